@@ -1,0 +1,48 @@
+"""Frames per second of the synthetic vineyard renderer on one core, at 224x224 and 640x480.
+
+    python scripts/bench_render.py [--frames 60] [--site grugliasco]
+
+Each frame is a new pose along a drive with terrain pitch/roll (so the homography path is timed) and sensor
+noise, as `vinetrain synth` renders them. OpenCV is held to one thread; the numpy work is single-threaded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import time
+
+import cv2
+import numpy as np
+
+from vinetrain.world import Pose, make_world, render
+
+
+def bench(world, size: tuple[int, int], frames: int) -> tuple[float, float]:
+    times = []
+    for i in range(frames):
+        base = world.layout.pose_on_midline(10.0 + 0.9 * i, yaw_offset=math.radians(((i % 3) - 1) * 23.5))
+        pose = Pose(base.x, base.y, base.yaw, pitch=0.01 * math.sin(i), roll=0.01 * math.cos(i))
+        start = time.perf_counter()
+        render(world, pose, size, rng=np.random.default_rng(i))
+        times.append(time.perf_counter() - start)
+    return 1.0 / statistics.median(times), 1.0 / statistics.mean(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=60)
+    parser.add_argument("--site", default="grugliasco")
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    world = make_world(args.site, seed=0)
+    render(world, world.layout.pose_on_midline(5.0), (64, 48))  # warm-up
+    print(f"{'size':>9}  {'median fps':>10}  {'mean fps':>8}")
+    for size in ((224, 224), (640, 480)):
+        median_fps, mean_fps = bench(world, size, args.frames)
+        print(f"{size[0]:>4}x{size[1]:<4}  {median_fps:>10.1f}  {mean_fps:>8.1f}")
+
+
+if __name__ == "__main__":
+    main()

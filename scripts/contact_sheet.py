@@ -1,0 +1,69 @@
+"""Write docs/synth_samples.png: RGB, depth, true mask and rough VIA polygons of the synthetic sites.
+
+    python scripts/contact_sheet.py [--out docs/synth_samples.png] [--sites grugliasco,baone] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vinetrain.io import read_depth, read_json, read_mask, read_rgb, write_rgb
+from vinetrain.synth import SynthConfig, synth
+
+TILE = (320, 240)
+
+
+def label(tile: np.ndarray, text: str) -> np.ndarray:
+    tile = tile.copy()
+    cv2.putText(tile, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(tile, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+    return tile
+
+
+def depth_tile(depth: np.ndarray) -> np.ndarray:
+    scaled = (np.clip(depth / 10.0, 0, 1) * 255).astype(np.uint8)
+    colour = cv2.cvtColor(cv2.applyColorMap(scaled, cv2.COLORMAP_TURBO), cv2.COLOR_BGR2RGB)
+    colour[depth == 0] = 0
+    return colour
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("docs/synth_samples.png"))
+    parser.add_argument("--sites", default="grugliasco,baone")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    sites = args.sites.split(",")
+    with tempfile.TemporaryDirectory() as tmp:
+        root = synth(Path(tmp) / "s", SynthConfig(sites=sites, frames=2, seed=args.seed, width=TILE[0], height=TILE[1]))
+        rows = []
+        for site in sites:
+            via = read_json(root / site / "via.json")["_via_img_metadata"]
+            polygons = {entry["filename"]: entry["regions"] for entry in via.values()}
+            for orientation in ("centre", "left", "right"):
+                name = f"{site}_{orientation}_0001"
+                rgb = read_rgb(root / site / "images" / f"{name}.jpg")
+                mask = read_mask(root / site / "masks" / f"{name}.png")
+                overlay = rgb.copy()
+                for region in polygons[f"{name}.jpg"]:
+                    shape = region["shape_attributes"]
+                    points = np.stack([shape["all_points_x"], shape["all_points_y"]], 1).astype(np.int32)
+                    cv2.polylines(overlay, [points.reshape(-1, 1, 2)], True, (255, 230, 0), 2, cv2.LINE_AA)
+                tiles = [
+                    label(rgb, f"{site} / {orientation}"),
+                    label(depth_tile(read_depth(root / site / "depth" / f"{name}.png")), "depth 0-10 m"),
+                    label(np.repeat(mask[..., None] * 255, 3, 2).astype(np.uint8), "true canopy mask"),
+                    label(overlay, "rough VIA polygons"),
+                ]
+                rows.append(np.concatenate(tiles, axis=1))
+    write_rgb(args.out, np.concatenate(rows, axis=0))
+    print(f"wrote {args.out} ({len(rows)} rows of {len(tiles)} tiles)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+"""Tiny data sets in the DS layout (vinetrain/dataset/layout.py) for tests: green canopy blobs on soil."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from vinetrain.dataset.layout import MANIFEST_COLUMNS
+from vinetrain.io import write_csv, write_json, write_mask, write_rgb
+
+ORIENTATIONS = ("centre", "left", "right")
+
+
+def blob_frame(rng: np.random.Generator, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """A soil-coloured image with one or two green discs; the mask is the discs."""
+    yy, xx = np.mgrid[0:size, 0:size]
+    mask = np.zeros((size, size), bool)
+    for _ in range(rng.integers(1, 3)):
+        cy, cx = rng.uniform(0.2, 0.8, 2) * size
+        radius = rng.uniform(0.12, 0.3) * size
+        mask |= (yy - cy) ** 2 + (xx - cx) ** 2 < radius**2
+    image = np.empty((size, size, 3), np.float32)
+    image[:] = (0.45, 0.35, 0.25)
+    image[mask] = (0.2, 0.6, 0.2)
+    image += rng.normal(0, 0.04, image.shape)
+    return (np.clip(image, 0, 1) * 255).astype(np.uint8), mask
+
+
+def make_dataset(root: Path, per_split: dict[str, int] | None = None, size: int = 64, seed: int = 0) -> Path:
+    """DS at `root`: site 'vineyard_a' for train/val, site 'vineyard_b' for test; orientations cycle."""
+    per_split = per_split if per_split is not None else {"train": 8, "val": 4, "test": 6}
+    rng = np.random.default_rng(seed)
+    rows = []
+    for split, count in per_split.items():
+        site = "vineyard_b" if split == "test" else "vineyard_a"
+        for index in range(count):
+            orientation = ORIENTATIONS[index % 3]
+            sample_id = f"{site}__{split}_{index:03d}"
+            image, mask = blob_frame(rng, size)
+            write_rgb(root / "images" / f"{sample_id}.png", image)
+            write_mask(root / "masks" / f"{sample_id}.png", mask)
+            rows.append({"id": sample_id, "source": site, "site": site, "orientation": orientation, "split": split,
+                         "image": f"images/{sample_id}.png", "mask": f"masks/{sample_id}.png", "depth": "",
+                         "sha256": ""})
+    write_csv(root / "manifest.csv", rows, MANIFEST_COLUMNS)
+    write_json(root / "dataset.json", {"size": size, "test_site": "vineyard_b", "counts": per_split})
+    return root

@@ -1,0 +1,111 @@
+import urllib.error
+
+import pytest
+import torch
+import torchvision
+from typer.testing import CliRunner
+
+from vinetrain import paper
+from vinetrain.cli import app
+from vinetrain.errors import VinetrainError
+from vinetrain.model import MODELS, WithSigmoid, build_model
+from vinetrain.model.info import count_macs, count_parameters
+from vinetrain.model.paper import pool_geometry
+from vinetrain.model.pretrained import init_backbone
+
+
+def test_paper_model_has_the_papers_parameter_count_and_macs():
+    model = build_model("paper")
+    assert count_parameters(model) == 1_042_010 == paper.PARAMETERS
+    assert round(count_macs(model, 224, 224) / 1e6) == 184
+
+
+def test_layers_after_the_high_tap_are_removed():
+    features = build_model("paper").backbone.features
+    assert len(features) == 14
+    assert len(features[13].block) == 1  # only the expansion conv of block 13
+    assert features[13].block[0].out_channels == 672
+
+
+@pytest.mark.parametrize(("height", "width", "low", "high"), [(224, 224, (28, 28), (14, 14)),
+                                                               (240, 320, (30, 40), (15, 20))])
+def test_paper_model_shapes(height, width, low, high):
+    model = build_model("paper").eval()
+    x = torch.rand(2, 3, height, width)
+    with torch.no_grad():
+        low_f, high_f = model.backbone(x)
+        out = model(x)
+    assert low_f.shape == (2, 240, *low)
+    assert high_f.shape == (2, 672, *high)
+    assert out.shape == (2, 1, height, width)
+    probabilities = WithSigmoid(model)(x)
+    assert probabilities.min() >= 0 and probabilities.max() <= 1
+
+
+def test_pool_geometry_is_the_papers_at_224_and_scales_with_the_map():
+    assert pool_geometry(14, 14) == ((12, 12), (4, 5))
+    # 320x240 input: 15x20 map; kernel 12*15/14 = 12.9 -> 13, 12*20/14 = 17.1 -> 17; strides 4.3 -> 4, 7.1 -> 7
+    assert pool_geometry(15, 20) == ((13, 17), (4, 7))
+    assert pool_geometry(2, 2) == ((2, 2), (1, 1))
+
+
+def test_lraspp_reference_outputs_one_channel_at_input_size():
+    model = build_model("lraspp").eval()
+    with torch.no_grad():
+        assert model(torch.rand(1, 3, 64, 64)).shape == (1, 1, 64, 64)
+
+
+def test_unknown_model_name():
+    with pytest.raises(VinetrainError, match="unknown model 'unet'.*paper"):
+        build_model("unet")
+
+
+def test_info_command_prints_parameters_macs_and_taps():
+    result = CliRunner().invoke(app, ["info", "paper"])
+    assert result.exit_code == 0, result.output
+    assert "1,042,010" in result.output
+    assert "184.1 M" in result.output
+    assert "features[7].block[0]" in result.output and "features[13].block[0]" in result.output
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_pretrained_file_loads_into_the_backbone(tmp_path, name):
+    torch.manual_seed(1)
+    source = torchvision.models.mobilenet_v3_large(weights=None).state_dict()
+    path = tmp_path / "mnv3.pth"
+    torch.save(source, path)
+    model = build_model(name)
+    report = init_backbone(model, str(path))
+    own = model.state_dict()
+    prefix = model.backbone_state_prefix()
+    backbone_keys = [k for k in own if k.startswith(prefix)]
+    assert report.loaded == len(backbone_keys) and not report.missing and not report.mismatched
+    assert report.unused == len(source) - len(backbone_keys)
+    for key in backbone_keys:
+        assert torch.equal(own[key], source["features." + key[len(prefix):]])
+
+
+def test_pretrained_file_reports_shape_mismatches(tmp_path):
+    source = torchvision.models.mobilenet_v3_large(weights=None).state_dict()
+    source["features.0.0.weight"] = torch.zeros(16, 1, 3, 3)
+    torch.save(source, tmp_path / "bad.pth")
+    report = init_backbone(build_model("paper"), str(tmp_path / "bad.pth"))
+    assert report.mismatched == ["0.0.weight (16, 1, 3, 3) vs (16, 3, 3, 3)"]
+    assert "1 shape mismatches" in report.summary()
+
+
+def test_pretrained_file_of_another_network_is_refused(tmp_path):
+    torch.save(torch.nn.Linear(3, 2).state_dict(), tmp_path / "linear.pth")
+    with pytest.raises(VinetrainError, match="no tensor matches"):
+        init_backbone(build_model("paper"), str(tmp_path / "linear.pth"))
+    with pytest.raises(VinetrainError, match="file not found"):
+        init_backbone(build_model("paper"), str(tmp_path / "missing.pth"))
+
+
+def test_imagenet_offline_explains_how_to_pass_a_file(monkeypatch):
+    def offline(*args, **kwargs):
+        raise urllib.error.URLError("no network")
+
+    monkeypatch.setattr(torchvision.models._api, "load_state_dict_from_url", offline)
+    with pytest.raises(VinetrainError, match="--pretrained PATH"):
+        init_backbone(build_model("paper"), "imagenet")

@@ -1,0 +1,153 @@
+"""`vinetrain synth`: layout on disk, determinism, rough polygons, drives, refusal to overwrite."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from vinetrain import paper
+from vinetrain.cli import app
+from vinetrain.io import read_csv, read_depth, read_json, read_mask, read_rgb
+from vinetrain.synth import WALKING_SPEED, SynthConfig, synth
+from vinetrain.world.annotator import fill_polygons
+
+runner = CliRunner()
+
+
+def tree_digest(root):
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def issue_example(tmp_path_factory):
+    """The command of the issue, at the default 640x480."""
+    out = tmp_path_factory.mktemp("synth") / "s"
+    result = runner.invoke(app, ["synth", str(out), "--sites", "a,b", "--frames", "4", "--seed", "1"])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_layout_of_the_issue_example(issue_example):
+    out = issue_example
+    assert read_json(out / "synth.json")["seed"] == 1
+    for site in ("a", "b"):
+        stems = {f"{site}_{o}_{i:04d}" for o in paper.ORIENTATIONS for i in range(4)}
+        assert {p.stem for p in (out / site / "images").glob("*.jpg")} == stems
+        assert {p.stem for p in (out / site / "depth").glob("*.png")} == stems
+        assert {p.stem for p in (out / site / "masks").glob("*.png")} == stems
+        rgb = read_rgb(out / site / "images" / f"{site}_centre_0000.jpg")
+        assert rgb.shape == (480, 640, 3)
+        raw_depth = cv2.imread(str(out / site / "depth" / f"{site}_centre_0000.png"), cv2.IMREAD_UNCHANGED)
+        assert raw_depth.dtype == np.uint16 and raw_depth.max() <= 10_000
+        mask = cv2.imread(str(out / site / "masks" / f"{site}_centre_0000.png"), cv2.IMREAD_UNCHANGED)
+        assert set(np.unique(mask)) <= {0, 255}
+
+        manifest = read_csv(out / site / "manifest.csv")
+        assert len(manifest) == 12
+        assert list(manifest[0]) == ["file", "site", "orientation", "sequence_index", "x", "y", "yaw",
+                                     "lateral_offset", "heading_error"]
+
+        via = read_json(out / site / "via.json")
+        assert set(via) == {"_via_settings", "_via_img_metadata", "_via_attributes"}
+        assert len(via["_via_img_metadata"]) == 12
+        for key, entry in via["_via_img_metadata"].items():
+            size = (out / site / "images" / entry["filename"]).stat().st_size
+            assert key == f"{entry['filename']}{size}" and entry["size"] == size
+            assert entry["regions"], f"no polygon for {entry['filename']}"
+            for region in entry["regions"]:
+                assert region["shape_attributes"]["name"] == "polygon"
+                assert region["region_attributes"] == {"type": "vine"}
+
+
+def test_rough_polygons_cover_the_canopy_and_are_coarser(issue_example):
+    via = read_json(issue_example / "a" / "via.json")["_via_img_metadata"]
+    coverage, growth, ious = [], [], []
+    for entry in via.values():
+        truth = read_mask(issue_example / "a" / "masks" / entry["filename"].replace(".jpg", ".png"))
+        polygons = [np.stack([r["shape_attributes"]["all_points_x"], r["shape_attributes"]["all_points_y"]], 1)
+                    for r in entry["regions"]]
+        rough = fill_polygons(polygons, truth.shape)
+        coverage.append((rough & truth).sum() / truth.sum())
+        growth.append(rough.sum() / truth.sum())
+        ious.append((rough & truth).sum() / (rough | truth).sum())
+    assert min(coverage) > 0.93 and np.mean(coverage) > 0.96
+    assert np.mean(growth) > 1.25
+    assert np.mean(ious) < 0.8
+
+
+def test_frames_form_a_drive_along_the_row(issue_example):
+    manifest = read_csv(issue_example / "b" / "manifest.csv")
+    for orientation in paper.ORIENTATIONS:
+        rows = [r for r in manifest if r["orientation"] == orientation]
+        assert [int(r["sequence_index"]) for r in rows] == list(range(4))
+        xy = np.array([[float(r["x"]), float(r["y"])] for r in rows])
+        steps = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+        np.testing.assert_allclose(steps, WALKING_SPEED * paper.FRAME_STRIDE / paper.CAMERA_FPS, rtol=0.05)
+        assert all(abs(float(r["lateral_offset"])) < 0.2 for r in rows)
+        side = {"centre": 0.0, "left": -1.0, "right": 1.0}[orientation] * math.radians(23.5)
+        assert all(abs(float(r["heading_error"]) - side) < math.radians(5) for r in rows)
+
+
+def test_same_seed_same_bytes(tmp_path):
+    config = SynthConfig(sites=["grugliasco", "z"], frames=2, seed=5, width=96, height=72)
+    first = tree_digest(synth(tmp_path / "one", config))
+    second = tree_digest(synth(tmp_path / "two", config))
+    assert first == second
+    other = tree_digest(synth(tmp_path / "three", SynthConfig(sites=["grugliasco", "z"], frames=2, seed=6,
+                                                              width=96, height=72)))
+    assert other["z/images/z_centre_0000.jpg"] != first["z/images/z_centre_0000.jpg"]
+
+
+def test_depth_png_holds_millimetres(tmp_path):
+    out = synth(tmp_path / "s", SynthConfig(sites=["baone"], frames=1, width=64, height=48))
+    depth = read_depth(out / "baone" / "depth" / "baone_centre_0000.png")
+    assert depth.dtype == np.float32
+    ground = depth[-1, 32]  # bottom centre: flat ground about h * fy / (v - cy) away
+    fy = 24 / math.tan(math.radians(paper.CAMERA_VFOV_DEG) / 2)
+    assert ground == pytest.approx(paper.CAMERA_HEIGHT_M * fy / 23.5, rel=0.1)
+
+
+def test_refuses_non_empty_output_without_overwrite(tmp_path):
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "keep.txt").write_text("user data")
+    args = ["synth", str(out), "--sites", "q", "--frames", "1", "--size", "64x48"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2
+    assert "not empty" in result.output and "--overwrite" in result.output
+    assert (out / "keep.txt").read_text() == "user data"
+    result = runner.invoke(app, [*args, "--overwrite"])
+    assert result.exit_code == 0, result.output
+    assert not (out / "keep.txt").exists() and (out / "q" / "via.json").is_file()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(["--frames", "0"], "--frames"), (["--size", "64by48"], "WIDTHxHEIGHT"), (["--sites", "a,a"], "twice"),
+     (["--sites", "../x"], "folder name"), (["--curve-radius", "3"], "too tight")],
+)
+def test_bad_options_fail_cleanly_and_write_nothing(tmp_path, args, message):
+    out = tmp_path / "s"
+    result = runner.invoke(app, ["synth", str(out), "--frames", "1", "--size", "64x48", *args])
+    assert result.exit_code == 2, result.output
+    assert message in result.output
+    assert not out.exists()
+    assert not list(tmp_path.iterdir())
+
+
+def test_video_is_the_drive_at_30_fps(tmp_path):
+    out = synth(tmp_path / "s", SynthConfig(sites=["baone"], frames=1, width=64, height=48, video=True))
+    capture = cv2.VideoCapture(str(out / "baone" / "videos" / "baone_left.mp4"))
+    assert capture.get(cv2.CAP_PROP_FPS) == pytest.approx(30)
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == paper.FRAME_STRIDE
+    ok, first = capture.read()
+    capture.release()
+    assert ok
+    still = read_rgb(out / "baone" / "images" / "baone_left_0000.jpg")
+    # Frame 0 of the video is image 0 of the drive (both lossy-compressed, so compare loosely).
+    assert np.abs(cv2.cvtColor(first, cv2.COLOR_BGR2RGB).astype(int) - still.astype(int)).mean() < 12

@@ -1,0 +1,226 @@
+"""`vinetrain annotate-refine`: a VIA file and its images -> one 0/255 canopy mask per annotated image.
+
+    OUT/<image path, suffix .png>     mask of the image's size (sub-folders of the VIA names are kept)
+    OUT/report.csv                    per image: size, regions used, rough and refined canopy area in pixels
+    OUT/previews/<image path>.jpg     with `preview`: the refined mask tinted over the image, rough outline
+
+Images listed in the VIA file without any region are taken as not annotated yet and get no mask; an image
+whose regions all fail the class filter is annotated as having no canopy and gets an empty mask.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+
+import cv2
+import numpy as np
+
+from vinetrain.annotations.raster import rasterise, reaches_outside
+from vinetrain.annotations.via import (
+    ImageAnnotation,
+    Region,
+    ViaFile,
+    parse_label_filter,
+    read_via,
+    region_matches,
+    resolve_image,
+)
+from vinetrain.errors import VinetrainError, VinetrainWarning
+from vinetrain.io import read_rgb, staged_dir, write_csv, write_mask, write_rgb
+from vinetrain.parallel import map_ordered
+from vinetrain.refine import (
+    CanopyModel,
+    RefineSettings,
+    apply_model,
+    features,
+    fit_canopy_model,
+    pixel_samples,
+)
+
+REPORT = "report.csv"
+PREVIEWS = "previews"
+REPORT_COLUMNS = ("image", "mask", "width", "height", "regions", "clipped_regions", "rough_px", "refined_px")
+
+
+@dataclass(frozen=True)
+class _Job:
+    index: int
+    filename: str  # as in the VIA file
+    image: Path
+    mask: PurePosixPath  # relative to the output folder
+    regions: tuple[Region, ...]  # those passing the class filter
+
+
+@dataclass(frozen=True)
+class _Options:
+    line_width: float
+    point_radius: float | None
+    settings: RefineSettings | None  # None: no refinement
+    preview: bool
+
+
+def annotate_refine(
+    via: str | Path,
+    images: str | Path,
+    out: str | Path,
+    *,
+    refine: bool = True,
+    settings: RefineSettings | None = None,
+    labels: Sequence[str] = (),
+    line_width: float = 10.0,
+    point_radius: float | None = None,
+    shared: bool = False,
+    workers: int = 1,
+    preview: bool = False,
+    overwrite: bool = False,
+) -> list[dict[str, object]]:
+    """Write one mask per annotated image of `via` into `out`, refined by a Gaussian mixture unless not `refine`.
+
+    `labels` ("key=value") keep only the regions whose attributes match; `shared` fits one mixture on a sample
+    of all images (one site, one light) instead of one per image. Returns the report rows. Nothing is left in
+    `out` unless every image succeeds.
+    """
+    via, images, out = Path(via), Path(images), Path(out)
+    if not images.is_dir():
+        raise VinetrainError(f"{images}: images folder not found")
+    _refuse_overlap(out, images, via)
+    if line_width <= 0:
+        raise VinetrainError(f"--line-width must be positive, got {line_width}")
+    if point_radius is not None and point_radius <= 0:
+        raise VinetrainError(f"--point-radius must be positive, got {point_radius}")
+    jobs = _plan(read_via(via), images, parse_label_filter(labels))
+    settings = (settings or RefineSettings()) if refine else None
+    options = _Options(line_width, point_radius, settings, preview)
+    with staged_dir(out, overwrite) as staging:
+        model = _shared_model(jobs, options, workers) if settings is not None and shared else None
+        tasks = [(job, options, staging, model) for job in jobs]
+        results = map_ordered(_process, tasks, workers, "refining masks" if settings else "rasterising masks")
+        rows = [row for row, _ in results]
+        write_csv(staging / REPORT, rows, REPORT_COLUMNS)
+    for (_, clipped), job in zip(results, jobs, strict=True):
+        if clipped:
+            warnings.warn(
+                f"{via}: image {job.filename!r}: region(s) {', '.join(clipped)} reach outside the "
+                "image and were clipped to it",
+                VinetrainWarning,
+                stacklevel=2,
+            )
+    return rows
+
+
+def _refuse_overlap(out: Path, *inputs: Path) -> None:
+    # The output folder is replaced whole on --overwrite: it must not hold the inputs.
+    target = out.resolve()
+    for path in inputs:
+        if path.resolve() == target or target in path.resolve().parents:
+            raise VinetrainError(f"{out}: the output folder would contain the input {path}; choose another --out")
+
+
+def _plan(annotations: ViaFile, images: Path, wanted: dict[str, frozenset[str]]) -> list[_Job]:
+    source = annotations.source
+    annotated = [image for image in annotations.images if image.regions]
+    unannotated = [image.filename for image in annotations.images if not image.regions]
+    if not annotated:
+        raise VinetrainError(f"{source}: none of its {len(annotations.images)} image(s) has a region; nothing to do")
+    if unannotated:
+        shown = ", ".join(repr(name) for name in unannotated[:3]) + (", ..." if len(unannotated) > 3 else "")
+        warnings.warn(
+            f"{source}: {len(unannotated)} image(s) without regions get no mask: {shown}", VinetrainWarning, stacklevel=3
+        )
+    if wanted and not any(region_matches(r, wanted) for image in annotated for r in image.regions):
+        raise VinetrainError(f"{source}: no region matches {_describe(wanted)}; attributes found: {_seen(annotated)}")
+    jobs, outputs, missing = [], {}, []
+    for index, image in enumerate(annotated):
+        path = resolve_image(images, image.filename, source)
+        if not path.is_file():
+            missing.append(image.filename)
+        mask = PurePosixPath(*path.relative_to(images).parts).with_suffix(".png")
+        if mask in outputs:
+            raise VinetrainError(
+                f"{source}: images {outputs[mask]!r} and {image.filename!r} would both be written as mask {mask}"
+            )
+        outputs[mask] = image.filename
+        regions = tuple(r for r in image.regions if region_matches(r, wanted))
+        jobs.append(_Job(index, image.filename, path, mask, regions))
+    if missing:
+        shown = ", ".join(repr(name) for name in missing[:3]) + (", ..." if len(missing) > 3 else "")
+        raise VinetrainError(f"{source}: {len(missing)} annotated image(s) not found in {images}: {shown}")
+    return jobs
+
+
+def _describe(wanted: dict[str, frozenset[str]]) -> str:
+    return " and ".join(f"{key}={'|'.join(sorted(values))}" for key, values in wanted.items())
+
+
+def _seen(annotated: Sequence[ImageAnnotation]) -> str:
+    pairs = sorted({f"{k}={v!r}" for image in annotated for r in image.regions for k, v in r.attributes.items()})
+    return ", ".join(pairs[:10]) + (", ..." if len(pairs) > 10 else "") if pairs else "none"
+
+
+def _rough(job: _Job, options: _Options) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    rgb = read_rgb(job.image)
+    height, width = rgb.shape[:2]
+    rough = rasterise(job.regions, width, height, options.line_width, options.point_radius)
+    clipped = [r.id for r in job.regions if reaches_outside(r.shape, width, height)]
+    return rgb, rough, clipped
+
+
+def _rng(settings: RefineSettings, job: _Job) -> np.random.Generator:
+    # Seeded per image, so the result does not depend on which worker took which image.
+    return np.random.default_rng((settings.seed, job.index))
+
+
+def _sample(task: tuple[_Job, _Options, int]) -> tuple[np.ndarray, np.ndarray]:
+    job, options, count = task
+    rgb, rough, _ = _rough(job, options)
+    return pixel_samples(features(rgb, options.settings.color_space), rough, options.settings.band, count, _rng(options.settings, job))
+
+
+def _shared_model(jobs: Sequence[_Job], options: _Options, workers: int) -> CanopyModel | None:
+    per_image = -(-options.settings.sample // len(jobs))
+    samples = map_ordered(_sample, [(job, options, per_image) for job in jobs], workers, "sampling pixels")
+    inside = np.concatenate([s[0] for s in samples])
+    outside = np.concatenate([s[1] for s in samples])
+    return fit_canopy_model(inside, outside, options.settings)
+
+
+def _process(task: tuple[_Job, _Options, Path, CanopyModel | None]) -> tuple[dict[str, object], list[str]]:
+    job, options, staging, model = task
+    rgb, rough, clipped = _rough(job, options)
+    settings = options.settings
+    if settings is None:
+        refined = rough
+    else:
+        feats = features(rgb, settings.color_space)
+        if model is None:
+            inside, outside = pixel_samples(feats, rough, settings.band, settings.sample, _rng(settings, job))
+            model = fit_canopy_model(inside, outside, settings)
+        refined = apply_model(feats, rough, model, settings.cleanup)
+    write_mask(staging / job.mask, refined)
+    if options.preview:
+        write_rgb((staging / PREVIEWS / job.mask).with_suffix(".jpg"), overlay(rgb, rough, refined))
+    height, width = rough.shape
+    row = {
+        "image": job.filename,
+        "mask": str(job.mask),
+        "width": width,
+        "height": height,
+        "regions": len(job.regions),
+        "clipped_regions": len(clipped),
+        "rough_px": int(rough.sum()),
+        "refined_px": int(refined.sum()),
+    }
+    return row, clipped
+
+
+def overlay(rgb: np.ndarray, rough: np.ndarray, refined: np.ndarray) -> np.ndarray:
+    """The refined mask tinted magenta over the image, and the rough mask's outline in yellow."""
+    shown = rgb.copy()
+    shown[refined] = (0.5 * shown[refined] + 0.5 * np.array([255, 0, 255])).astype(np.uint8)
+    contours, _ = cv2.findContours(rough.astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+    thickness = max(1, round(max(rgb.shape[:2]) / 400))
+    cv2.drawContours(shown, contours, -1, (255, 255, 0), thickness)
+    return shown

@@ -1,0 +1,110 @@
+"""Job settings as dataclasses, loaded from YAML with command-line overrides.
+
+Each job declares its own dataclass next to the code that uses it; this module only knows how to fill one
+from a YAML file and a dict of overrides, refusing unknown keys and wrongly typed values with a message that
+names the file and the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from vinetrain.errors import VinetrainError
+
+C = TypeVar("C")
+
+
+def _coerce(value: Any, annotation: Any, where: str) -> Any:
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for option in (a for a in args if a is not type(None)):
+            try:
+                return _coerce(value, option, where)
+            except VinetrainError as exc:
+                errors.append(str(exc))
+        raise VinetrainError(errors[0] if errors else f"{where}: unexpected value {value!r}")
+    if origin is typing.Literal:
+        if value not in args:
+            raise VinetrainError(f"{where}: {value!r} is not one of {', '.join(map(repr, args))}")
+        return value
+    if origin in (list, tuple):
+        if not isinstance(value, list | tuple):
+            raise VinetrainError(f"{where}: expected a list, got {value!r}")
+        item_type = args[0] if args else Any
+        items = [_coerce(v, item_type, f"{where}[{i}]") for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
+    if annotation is bool:
+        if isinstance(value, bool):
+            return value
+        raise VinetrainError(f"{where}: expected true or false, got {value!r}")
+    if annotation is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise VinetrainError(f"{where}: expected an integer, got {value!r}")
+    if annotation is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        raise VinetrainError(f"{where}: expected a number, got {value!r}")
+    if annotation is str:
+        if isinstance(value, str):
+            return value
+        raise VinetrainError(f"{where}: expected a string, got {value!r}")
+    return value
+
+
+def from_mapping(cls: type[C], values: Mapping[str, Any], source: str = "config") -> C:
+    """Build dataclass `cls` from `values`; unknown keys and bad types raise VinetrainError."""
+    hints = typing.get_type_hints(cls)
+    fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(values) - fields)
+    if unknown:
+        raise VinetrainError(
+            f"{source}: unknown key(s) {', '.join(unknown)}; known keys are {', '.join(sorted(fields))}"
+        )
+    kwargs = {name: _coerce(value, hints[name], f"{source}: {name}") for name, value in values.items()}
+    return cls(**kwargs)
+
+
+def load_config(cls: type[C], path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> C:
+    """Defaults of `cls`, updated by the YAML file at `path`, updated by `overrides` (None values ignored)."""
+    values: dict[str, Any] = {}
+    source = "config"
+    if path is not None:
+        path = Path(path)
+        source = str(path)
+        try:
+            loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise VinetrainError(f"{path}: cannot read config ({exc.strerror or exc})") from exc
+        except yaml.YAMLError as exc:
+            raise VinetrainError(f"{path}: not valid YAML ({exc})") from exc
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise VinetrainError(f"{path}: a config file must be a mapping of keys to values")
+        values.update(loaded)
+    config = from_mapping(cls, values, source)
+    if overrides:
+        given = {k: v for k, v in overrides.items() if v is not None}
+        checked = from_mapping(cls, given, "command line")
+        config = dataclasses.replace(config, **{k: getattr(checked, k) for k in given})
+    return config
+
+
+def to_dict(config: object) -> dict[str, Any]:
+    return dataclasses.asdict(config)  # type: ignore[arg-type]
+
+
+def dump_yaml(config: object) -> str:
+    return yaml.safe_dump(to_dict(config), sort_keys=False)

@@ -1,0 +1,135 @@
+"""`vinetrain evaluate`: the paper's segmentation metrics on one split of a data set.
+
+IoU and pixel accuracy of the masks thresholded at `threshold` are computed per image and averaged over images,
+as the paper reports them; precision at IoU > t is the share of images whose IoU exceeds t. Every figure is
+given overall, per site and per orientation. Overlays of the best and worst frames show where the errors are
+(green: canopy found, red: false canopy, blue: missed canopy).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.table import Table
+
+from vinetrain import paper
+from vinetrain.dataset.torch import SegmentationDataset
+from vinetrain.errors import VinetrainError
+from vinetrain.io import write_json, write_rgb
+from vinetrain.runtime import Predictor, load_model
+from vinetrain.train.metrics import per_image_scores, summarize
+
+OVERLAY_COLOURS = {"tp": (0, 200, 0), "fp": (230, 0, 0), "fn": (0, 90, 255)}
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    metrics: dict  # iou, pixel_accuracy, precision_at_iou, per_site, per_orientation, n_images
+    json: Path
+    overlays: list[Path]
+
+
+def _batches(dataset: SegmentationDataset, indices: list[int], size: int):
+    for start in range(0, len(indices), size):
+        chunk = indices[start : start + size]
+        pairs = [dataset[i] for i in chunk]
+        yield chunk, torch.stack([p[0] for p in pairs]), torch.stack([p[1] for p in pairs])
+
+
+def _check_sizes(dataset: SegmentationDataset, predictor: Predictor) -> None:
+    image, _ = dataset.load(0)
+    if predictor.input_size != (0, 0) and tuple(image.shape[:2]) != tuple(predictor.input_size):
+        raise VinetrainError(
+            f"{dataset.root}: images are {image.shape[1]}x{image.shape[0]} but the model was trained on "
+            f"{predictor.input_size[1]}x{predictor.input_size[0]}; build the data set at the model's size"
+        )
+
+
+def overlay(image: np.ndarray, predicted: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """RGB uint8: the frame beside it with true positives, false positives and misses coloured."""
+    marked = image.astype(np.float32).copy()
+    for name, region in (("tp", predicted & truth), ("fp", predicted & ~truth), ("fn", ~predicted & truth)):
+        marked[region] = 0.45 * marked[region] + 0.55 * np.array(OVERLAY_COLOURS[name], np.float32)
+    return np.concatenate([image, marked.astype(np.uint8)], axis=1)
+
+
+def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold: float = paper.SEG_THRESHOLD,
+             json_path: str | Path | None = None, out: str | Path | None = None, device: str = "auto",
+             batch_size: int = 16, n_overlays: int = 3) -> Evaluation:
+    """Score checkpoint (or ONNX file) `model` on `split` of DS `data`; write the JSON and the overlays.
+
+    Files go to `out` (default: MODEL's folder / eval-SPLIT); the JSON to `json_path` (default out/metrics.json),
+    and when only `json_path` is given the overlays go next to it.
+    """
+    if not 0.0 < threshold < 1.0:
+        raise VinetrainError(f"--threshold {threshold}: must be between 0 and 1")
+    if batch_size < 1:
+        raise VinetrainError(f"batch size must be at least 1, got {batch_size}")
+    predictor = load_model(model, device)
+    dataset = SegmentationDataset(data, split)
+    if len(dataset) == 0:
+        raise VinetrainError(f"{data}: the {split!r} split is empty; nothing to evaluate")
+    _check_sizes(dataset, predictor)
+
+    ious, accuracies = np.zeros(len(dataset)), np.zeros(len(dataset))
+    for chunk, images, masks in _batches(dataset, list(range(len(dataset))), batch_size):
+        iou, accuracy = per_image_scores(torch.from_numpy(predictor.predict(images)), masks, threshold)
+        ious[chunk], accuracies[chunk] = iou.numpy(), accuracy.numpy()
+
+    metrics = summarize(ious, accuracies)
+    for key, attribute in (("per_site", "site"), ("per_orientation", "orientation")):
+        groups: dict[str, list[int]] = defaultdict(list)
+        for index, sample in enumerate(dataset.samples):
+            groups[getattr(sample, attribute)].append(index)
+        metrics[key] = {name: summarize(ious[idx], accuracies[idx]) for name, idx in sorted(groups.items())}
+    n_images = metrics.pop("n_images")
+    metrics["n_images"] = n_images  # last, after the groups, for a readable JSON
+
+    if out is None:
+        out = Path(json_path).parent if json_path is not None else Path(model).parent / f"eval-{split}"
+    out = Path(out)
+    json_path = Path(json_path) if json_path is not None else out / "metrics.json"
+    write_json(json_path, metrics)
+    overlays = _write_overlays(predictor, dataset, ious, threshold, out, n_overlays, batch_size)
+    return Evaluation(metrics=metrics, json=json_path, overlays=overlays)
+
+
+def _write_overlays(predictor: Predictor, dataset: SegmentationDataset, ious: np.ndarray, threshold: float,
+                    out: Path, n: int, batch_size: int) -> list[Path]:
+    order = np.argsort(ious, kind="stable")
+    n = min(n, len(order) // 2 if len(order) > 1 else len(order))
+    picks = [("best", rank, int(i)) for rank, i in enumerate(order[::-1][:n], 1)]
+    picks += [("worst", rank, int(i)) for rank, i in enumerate(order[:n], 1)]
+    names = {i: f"{kind}{rank}_{dataset.samples[i].id}.png" for kind, rank, i in picks}
+    paths = []
+    for chunk, images, masks in _batches(dataset, [i for _, _, i in picks], batch_size):
+        predicted = predictor.predict(images)[:, 0] > threshold
+        for j, index in enumerate(chunk):
+            rgb = (images[j].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+            paths.append(write_rgb(out / names[index], overlay(rgb, predicted[j], masks[j, 0].numpy() > 0.5)))
+    return paths
+
+
+def print_report(evaluation: Evaluation, console: Console | None = None) -> None:
+    console = console or Console()
+    levels = list(evaluation.metrics["precision_at_iou"])
+    table = Table(title=f"segmentation ({evaluation.json})")
+    for name in ("group", "images", "IoU", "pixel acc", *(f"P@IoU>{level}" for level in levels)):
+        table.add_column(name, justify="right")
+
+    def add(name: str, row: dict) -> None:
+        table.add_row(name, str(row["n_images"]), f"{row['iou']:.3f}", f"{row['pixel_accuracy']:.3f}",
+                      *(f"{row['precision_at_iou'][level]:.3f}" for level in levels))
+
+    add("all", evaluation.metrics)
+    for key in ("per_site", "per_orientation"):
+        for name, row in evaluation.metrics[key].items():
+            add(name, row)
+    console.print(table)
+    if evaluation.overlays:
+        console.print(f"overlays: {evaluation.overlays[0].parent} ({len(evaluation.overlays)} frames)")

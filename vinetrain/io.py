@@ -1,0 +1,187 @@
+"""File I/O shared by every stage: atomic writes, images, depth, masks, staged output folders.
+
+Writes go to a temporary file in the same folder and are renamed into place, so a crash never leaves a
+half-written file behind. Output folders are built under a temporary name and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vinetrain.errors import VinetrainError
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path: str | Path, obj: object) -> Path:
+    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def read_json(path: str | Path) -> object:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise VinetrainError(f"{path}: cannot read ({exc.strerror or exc})") from exc
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise VinetrainError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from exc
+
+
+def write_csv(path: str | Path, rows: Sequence[Mapping[str, object]], fieldnames: Sequence[str] | None = None) -> Path:
+    if fieldnames is None:
+        fieldnames = list(rows[0].keys()) if rows else []
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(fieldnames), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return atomic_write_text(path, buffer.getvalue())
+
+
+def read_csv(path: str | Path) -> list[dict[str, str]]:
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8") as handle:
+            return list(csv.DictReader(handle))
+    except OSError as exc:
+        raise VinetrainError(f"{path}: cannot read ({exc.strerror or exc})") from exc
+
+
+def _encode(path: Path, image: np.ndarray, params: Sequence[int] = ()) -> bytes:
+    ok, buffer = cv2.imencode(path.suffix.lower() or ".png", image, list(params))
+    if not ok:
+        raise VinetrainError(f"{path}: OpenCV could not encode an image of shape {image.shape}")
+    return buffer.tobytes()
+
+
+def write_rgb(path: str | Path, rgb: np.ndarray, jpeg_quality: int = 92) -> Path:
+    """Write an RGB uint8 image; the format follows the suffix (JPEG quality fixed so output is repeatable)."""
+    path = Path(path)
+    params = (cv2.IMWRITE_JPEG_QUALITY, jpeg_quality) if path.suffix.lower() in (".jpg", ".jpeg") else ()
+    return atomic_write_bytes(path, _encode(path, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), params))
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    """Read an image file as RGB uint8, with a message naming the file when it cannot be decoded."""
+    path = Path(path)
+    if not path.is_file():
+        raise VinetrainError(f"{path}: image not found")
+    data = np.fromfile(path, dtype=np.uint8)
+    bgr = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    if bgr is None:
+        raise VinetrainError(f"{path}: not a readable image")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def image_size(path: str | Path) -> tuple[int, int]:
+    """(width, height) of an image file."""
+    height, width = read_rgb(path).shape[:2]
+    return width, height
+
+
+def write_mask(path: str | Path, mask: np.ndarray) -> Path:
+    """Write a boolean mask as a single-channel PNG of 0/255."""
+    path = Path(path)
+    return atomic_write_bytes(path, _encode(path, np.where(mask, 255, 0).astype(np.uint8)))
+
+
+def read_mask(path: str | Path) -> np.ndarray:
+    """Read a mask PNG (any non-zero pixel is canopy) as a boolean array."""
+    path = Path(path)
+    if not path.is_file():
+        raise VinetrainError(f"{path}: mask not found")
+    mask = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_GRAYSCALE)
+    if mask is None:
+        raise VinetrainError(f"{path}: not a readable mask image")
+    return mask > 127
+
+
+def write_depth(path: str | Path, depth_m: np.ndarray) -> Path:
+    """Write depth in metres as a uint16 PNG of millimetres (0 = no data), the RealSense convention."""
+    path = Path(path)
+    millimetres = np.clip(np.rint(depth_m * 1000.0), 0, np.iinfo(np.uint16).max).astype(np.uint16)
+    return atomic_write_bytes(path, _encode(path, millimetres))
+
+
+def read_depth(path: str | Path) -> np.ndarray:
+    """Read a uint16 millimetre depth PNG as float32 metres (0 = no data)."""
+    path = Path(path)
+    if not path.is_file():
+        raise VinetrainError(f"{path}: depth image not found")
+    depth = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if depth is None or depth.ndim != 2:
+        raise VinetrainError(f"{path}: not a single-channel depth PNG")
+    return depth.astype(np.float32) / 1000.0
+
+
+def list_images(folder: str | Path) -> list[Path]:
+    folder = Path(folder)
+    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+
+
+def is_nonempty_dir(path: Path) -> bool:
+    return path.is_dir() and any(path.iterdir())
+
+
+@contextlib.contextmanager
+def staged_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
+    """Build an output folder under a temporary name; move it to `out` only if the block succeeds.
+
+    An existing non-empty `out` is refused unless `overwrite`; then it is replaced whole, and only after the
+    new content is complete, so a failed re-run leaves the previous result intact.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise VinetrainError(f"{out}: exists and is not a folder")
+    if is_nonempty_dir(out) and not overwrite:
+        raise VinetrainError(f"{out}: folder exists and is not empty (pass --overwrite to replace it)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    try:
+        yield staging
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    if out.exists():
+        retired = out.with_name(f".{out.name}.old-{os.getpid()}")
+        os.replace(out, retired)
+        os.replace(staging, out)
+        shutil.rmtree(retired, ignore_errors=True)
+    else:
+        os.replace(staging, out)
+
+
+def iter_chunks(items: Sequence, size: int) -> Iterable[Sequence]:
+    for start in range(0, len(items), size):
+        yield items[start : start + size]

@@ -1,0 +1,107 @@
+"""The paper's segmenter: MobileNetV3-Large cut after its 1/16 tap, with the Lite R-ASPP variant of PAPER.md.
+
+Taps (the expansion activations the authors' Keras code names 'activation_15' and 'activation_29'):
+    low  = features[7].block[0]   1/8,  240 channels (28x28 at 224x224)
+    high = features[13].block[0]  1/16, 672 channels (14x14 at 224x224)
+Everything after `high` (the depthwise conv of block 13 onward, the last conv and the classifier) cannot reach the
+output, so it is removed: the backbone keeps torchvision's `features` indices, which lets ImageNet weights load by
+name.
+
+The head's 1x1 convs have biases, as Keras' Conv2D does by default; with them the parameter count is exactly the
+1,042,010 PAPER.md reports (torchvision counts BatchNorm running statistics as buffers, not parameters).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torchvision.models import mobilenet_v3_large
+
+from vinetrain import paper
+
+LOW_TAP = "features[7].block[0]"
+HIGH_TAP = "features[13].block[0]"
+_LOW_BLOCK, _HIGH_BLOCK = 7, 13
+
+
+def pool_geometry(height: int, width: int) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Kernel and stride of branch 2's average pooling for a 1/16 feature map of `height` x `width`.
+
+    The paper fixes kernel 12x12 and strides (4, 5) for the 14x14 map of a 224x224 input. Other sizes scale both
+    with the map, rounding to whole pixels (kernel at most the map, everything at least 1), so the 224x224 case is
+    exactly the paper's and the pooled context covers the same share of the image at any size.
+    """
+    reference = paper.INPUT_SIZE // 16
+    kernel = tuple(
+        min(size, max(1, round(k * size / reference))) for k, size in zip(paper.POOL_KERNEL, (height, width))
+    )
+    stride = tuple(max(1, round(s * size / reference)) for s, size in zip(paper.POOL_STRIDE, (height, width)))
+    return kernel, stride  # type: ignore[return-value]
+
+
+class PaperBackbone(nn.Module):
+    """torchvision's MobileNetV3-Large `features`, truncated after the 1/16 tap; returns (low, high)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        features = mobilenet_v3_large(weights=None).features
+        features[_HIGH_BLOCK].block = features[_HIGH_BLOCK].block[:1]
+        self.features = features[: _HIGH_BLOCK + 1]
+        self.low_channels = features[_LOW_BLOCK].block[0].out_channels
+        self.high_channels = features[_HIGH_BLOCK].block[0].out_channels
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        low = None
+        for index, layer in enumerate(self.features):
+            if index == _LOW_BLOCK:
+                # Block 7 has stride 2 and no residual, so it splits cleanly after its expansion.
+                low = layer.block[0](x)
+                x = layer.block[1:](low)
+            else:
+                x = layer(x)
+        return low, x
+
+
+class PaperHead(nn.Module):
+    def __init__(self, low_channels: int, high_channels: int, inter_channels: int = 128,
+                 dropout: float = paper.DROPOUT) -> None:
+        super().__init__()
+        self.cbr = nn.Sequential(
+            nn.Conv2d(high_channels, inter_channels, 1),
+            nn.BatchNorm2d(inter_channels),
+            nn.ReLU(inplace=True),
+        )
+        self.scale = nn.Conv2d(high_channels, inter_channels, 1)
+        # Dropout on the gated 1/16 features, just before their classifier: the head is where the parameters
+        # trained from scratch live, and the 1/8 branch is a single linear map that needs no regularising.
+        self.dropout = nn.Dropout2d(dropout)
+        self.high_classifier = nn.Conv2d(inter_channels, 1, 1)
+        self.low_classifier = nn.Conv2d(low_channels, 1, 1)
+
+    def forward(self, low: torch.Tensor, high: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        kernel, stride = pool_geometry(*high.shape[-2:])
+        gate = torch.sigmoid(self.scale(F.avg_pool2d(high, kernel, stride)))
+        gate = F.interpolate(gate, size=high.shape[-2:], mode="bilinear", align_corners=False)
+        x = self.cbr(high) * gate
+        x = F.interpolate(x, size=low.shape[-2:], mode="bilinear", align_corners=False)
+        x = self.high_classifier(self.dropout(x)) + self.low_classifier(low)
+        return F.interpolate(x, size=size, mode="bilinear", align_corners=False)
+
+
+class PaperSegmenter(nn.Module):
+    """Input N x 3 x H x W in [0, 1]; output N x 1 x H x W logits (apply a sigmoid for the paper's output)."""
+
+    taps = (LOW_TAP, HIGH_TAP)
+
+    def __init__(self, dropout: float = paper.DROPOUT) -> None:
+        super().__init__()
+        self.backbone = PaperBackbone()
+        self.head = PaperHead(self.backbone.low_channels, self.backbone.high_channels, dropout=dropout)
+
+    def backbone_state_prefix(self) -> str:
+        return "backbone.features."
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        low, high = self.backbone(x)
+        return self.head(low, high, x.shape[-2:])

@@ -1,0 +1,108 @@
+"""Backbone initialisation for transfer learning: ImageNet weights, a local state-dict file, or none.
+
+Weights are matched by name against torchvision's MobileNetV3-Large (`features.*` keys), so a file saved from
+`torchvision.models.mobilenet_v3_large().state_dict()` works, as does the backbone of a vinetrain checkpoint.
+"""
+
+from __future__ import annotations
+
+import urllib.error
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from torch import nn
+from torchvision.models import MobileNet_V3_Large_Weights
+
+from vinetrain.errors import VinetrainError
+
+IMAGENET = MobileNet_V3_Large_Weights.IMAGENET1K_V1
+# Key prefixes under which a MobileNetV3-Large backbone appears in files we accept.
+_SOURCE_PREFIXES = ("features.", "backbone.features.", "net.backbone.", "backbone.")
+
+
+@dataclass
+class LoadReport:
+    source: str
+    loaded: int = 0
+    missing: list[str] = field(default_factory=list)  # backbone keys the file did not provide
+    mismatched: list[str] = field(default_factory=list)  # same name, different shape
+    unused: int = 0  # keys of the file the backbone does not have (e.g. layers after the tap, the classifier)
+
+    def summary(self) -> str:
+        text = f"{self.source}: loaded {self.loaded} backbone tensors"
+        if self.unused:
+            text += f", ignored {self.unused} keys the model does not use"
+        if self.missing:
+            text += f"; {len(self.missing)} backbone tensors not in the file (e.g. {self.missing[0]})"
+        if self.mismatched:
+            text += f"; {len(self.mismatched)} shape mismatches (e.g. {self.mismatched[0]})"
+        return text
+
+
+def imagenet_state_dict() -> dict[str, torch.Tensor]:
+    """torchvision's ImageNet weights, downloaded once into the torch hub cache."""
+    try:
+        return IMAGENET.get_state_dict(progress=True, check_hash=True)
+    except (urllib.error.URLError, ConnectionError, TimeoutError) as exc:
+        cache = Path(torch.hub.get_dir()) / "checkpoints" / Path(IMAGENET.url).name
+        raise VinetrainError(
+            f"cannot download the ImageNet weights ({exc}). Offline, either copy {IMAGENET.url} to {cache}, "
+            "or pass a local state dict with `--pretrained PATH` (e.g. saved from "
+            "torchvision.models.mobilenet_v3_large(weights='IMAGENET1K_V1').state_dict()), "
+            "or train from scratch with `--pretrained none`"
+        ) from exc
+
+
+def file_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
+    path = Path(path)
+    if not path.is_file():
+        raise VinetrainError(f"--pretrained {path}: file not found (or use 'imagenet' or 'none')")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for foreign or corrupt files
+        raise VinetrainError(f"--pretrained {path}: not a readable PyTorch state dict ({exc})") from exc
+    if isinstance(state, dict) and isinstance(state.get("model"), dict):
+        state = state["model"]  # a vinetrain checkpoint
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise VinetrainError(f"--pretrained {path}: expected a dict of tensors (a state dict)")
+    return state
+
+
+def _as_features(state: dict[str, torch.Tensor]) -> tuple[dict[str, torch.Tensor], int]:
+    """Keys relative to `features` (e.g. '7.block.0.0.weight') and the count of keys with no such prefix."""
+    for prefix in _SOURCE_PREFIXES:
+        found = {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
+        if found:
+            return found, len(state) - len(found)
+    return {}, len(state)
+
+
+def load_backbone(model: nn.Module, state: dict[str, torch.Tensor], source: str) -> LoadReport:
+    """Copy the matching tensors of `state` into `model`'s backbone; raise if none match."""
+    features, unused = _as_features(state)
+    prefix = model.backbone_state_prefix()
+    own = {k[len(prefix):]: v for k, v in model.state_dict().items() if k.startswith(prefix)}
+    report = LoadReport(source=source, unused=unused + len(set(features) - set(own)))
+    matched = {}
+    for key, target in own.items():
+        if key not in features:
+            report.missing.append(key)
+        elif features[key].shape != target.shape:
+            report.mismatched.append(f"{key} {tuple(features[key].shape)} vs {tuple(target.shape)}")
+        else:
+            matched[prefix + key] = features[key]
+    if not matched:
+        raise VinetrainError(f"{source}: no tensor matches the MobileNetV3-Large backbone (is it another network?)")
+    model.load_state_dict(matched, strict=False)
+    report.loaded = len(matched)
+    return report
+
+
+def init_backbone(model: nn.Module, pretrained: str) -> LoadReport | None:
+    """`pretrained` is 'imagenet', 'none' or a path to a state-dict file."""
+    if pretrained == "none":
+        return None
+    if pretrained == "imagenet":
+        return load_backbone(model, imagenet_state_dict(), f"ImageNet ({IMAGENET.url})")
+    return load_backbone(model, file_state_dict(pretrained), str(pretrained))

@@ -1,0 +1,48 @@
+"""Constants of Aghi et al. (2021) as restated in shared/PAPER.md, kept in one place.
+
+Every default that comes from the paper refers to a name here, so a reader can see where a number is from.
+"""
+
+INPUT_SIZE = 224  # network input, pixels (square)
+SEG_THRESHOLD = 0.9  # threshold on the sigmoid output used for evaluation
+
+# Camera: Intel RealSense D435i colour stream, on a Clearpath Jackal, 10 cm above its plate.
+CAMERA_HFOV_DEG = 69.0
+CAMERA_VFOV_DEG = 42.0
+CAMERA_HEIGHT_M = 0.35
+CAMERA_TILT_DEG = 0.0
+CAMERA_FPS = 30
+DEPTH_MAX_RANGE_M = 10.0  # beyond this the RealSense reports 0 (no data)
+
+# Vineyard geometry of the paper's Gazebo worlds.
+ROW_SPACING_M = (1.70, 2.00)
+PLANT_SPACING_M = (0.70, 1.00)
+
+# Data collection: one frame in 25 of the 30 FPS videos; three camera orientations.
+FRAME_STRIDE = 25
+ORIENTATIONS = ("centre", "left", "right")
+# Table II mean abscissae (of 224): the corridor is left of centre in `left` frames, right in `right` frames.
+TABLE2_ABSCISSA = {"centre": 111.15, "left": 44.42, "right": 184.93}
+
+# SPC controller.
+FUSION_WINDOW = 3
+DEPTH_FACTOR = 0.5
+NOISE_FACTOR = 0.03
+EMA_ALPHA = 0.1
+V_MAX = 1.0
+W_MAX = 1.0
+
+# Network (MobileNetV3-Large + Lite R-ASPP variant).
+DROPOUT = 0.2
+POOL_KERNEL = (12, 12)  # branch 2 average pooling at 224x224 (a 14x14 map at 1/16)
+POOL_STRIDE = (4, 5)
+PARAMETERS = 1_042_010  # with the taps features[7].block[0] and features[13].block[0]
+MACS_224 = 184e6
+
+# Training (authors' code): soft-IoU loss, RMSprop, early stopping on a 10% validation split.
+EPOCHS = 10
+BATCH_SIZE = 32
+LEARNING_RATE = 1e-3
+PATIENCE = 3
+VAL_FRACTION = 0.1
+PRECISION_IOU_LEVELS = (0.4, 0.5, 0.6, 0.7)  # precision at IoU > level: share of test images

@@ -1,0 +1,92 @@
+"""One inference interface over the ways of running the segmenter.
+
+    predictor = load_model("runs/x/best.pt", device="auto")   # or a .onnx file
+    probabilities = predictor.predict(images)   # float N x 3 x H x W in [0, 1] -> float N x 1 x H x W in [0, 1]
+
+Evaluation, control, simulation and benchmarks use only this, so a new backend joins in one place.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from vinetrain.errors import VinetrainError
+from vinetrain.model import WithSigmoid
+from vinetrain.train.checkpoint import load_checkpoint, restore_model
+
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def resolve_device(choice: str) -> torch.device:
+    """'auto' picks CUDA when available; asking for CUDA without a GPU is an error rather than a silent CPU run."""
+    if choice not in DEVICES and not choice.startswith("cuda:"):
+        raise VinetrainError(f"--device {choice!r}: choose one of {', '.join(DEVICES)} (or cuda:N)")
+    if choice == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if choice.startswith("cuda") and not torch.cuda.is_available():
+        raise VinetrainError(f"--device {choice}: no CUDA GPU is available to PyTorch here; use --device cpu or auto")
+    return torch.device(choice)
+
+
+class Predictor(Protocol):
+    name: str  # architecture or backend description
+    input_size: tuple[int, int]  # (height, width) the model was trained at
+
+    def predict(self, images: np.ndarray | torch.Tensor) -> np.ndarray: ...
+
+
+def _as_batch(images: np.ndarray | torch.Tensor) -> np.ndarray:
+    array = images.detach().cpu().numpy() if isinstance(images, torch.Tensor) else np.asarray(images)
+    if array.ndim != 4 or array.shape[1] != 3:
+        raise VinetrainError(f"predict: expected images N x 3 x H x W, got shape {array.shape}")
+    return np.ascontiguousarray(array, dtype=np.float32)
+
+
+class TorchPredictor:
+    def __init__(self, model: torch.nn.Module, name: str, input_size: tuple[int, int], device: torch.device) -> None:
+        self.model = WithSigmoid(model).to(device).eval()
+        self.name = name
+        self.input_size = input_size
+        self.device = device
+
+    @torch.inference_mode()
+    def predict(self, images: np.ndarray | torch.Tensor) -> np.ndarray:
+        batch = torch.from_numpy(_as_batch(images)).to(self.device)
+        return self.model(batch).float().cpu().numpy()
+
+
+class OnnxPredictor:
+    def __init__(self, path: Path, device: torch.device) -> None:
+        import onnxruntime
+
+        providers = ["CUDAExecutionProvider"] if device.type == "cuda" else []
+        try:
+            self.session = onnxruntime.InferenceSession(str(path), providers=providers + ["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own untyped errors for bad files
+            raise VinetrainError(f"{path}: not a loadable ONNX model ({exc})") from exc
+        model_input = self.session.get_inputs()[0]
+        self.input_name = model_input.name
+        height, width = model_input.shape[2:4]
+        self.input_size = (height, width) if isinstance(height, int) and isinstance(width, int) else (0, 0)
+        self.name = f"onnx:{path.name}"
+
+    def predict(self, images: np.ndarray | torch.Tensor) -> np.ndarray:
+        # The exported graph ends in the sigmoid (vinetrain.model.WithSigmoid), so outputs are probabilities.
+        return self.session.run(None, {self.input_name: _as_batch(images)})[0]
+
+
+def load_model(path: str | Path, device: str = "auto") -> Predictor:
+    """A Predictor for a vinetrain checkpoint (.pt) or an ONNX file (.onnx)."""
+    path = Path(path)
+    torch_device = resolve_device(device)
+    if path.suffix.lower() == ".onnx":
+        if not path.is_file():
+            raise VinetrainError(f"{path}: ONNX file not found")
+        return OnnxPredictor(path, torch_device)
+    checkpoint = load_checkpoint(path)
+    model = restore_model(checkpoint, path)
+    return TorchPredictor(model, checkpoint["arch"], tuple(checkpoint["input_size"]), torch_device)

@@ -1,0 +1,191 @@
+"""`vinetrain synth`: drive a robot through synthetic vineyards and write what its RGB-D camera sees.
+
+For each site and each of the paper's three camera orientations, one drive along a corridor: frames one in 25
+of a 30 FPS camera on a robot at walking speed, with small lateral offsets, heading noise and terrain bumps that
+vary smoothly along the drive, so that consecutive files are a sequence a controller can be evaluated on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vinetrain import __version__, paper
+from vinetrain.annotations.write import AnnotatedImage, via2_project
+from vinetrain.errors import VinetrainError
+from vinetrain.io import staged_dir, write_csv, write_depth, write_json, write_mask, write_rgb
+from vinetrain.progress import track
+from vinetrain.world import Pose, World, make_world, render
+from vinetrain.world.annotator import rough_polygons
+from vinetrain.world.appearance import site_seed
+
+MANIFEST_COLUMNS = ("file", "site", "orientation", "sequence_index", "x", "y", "yaw", "lateral_offset", "heading_error")
+WALKING_SPEED = 1.1  # m/s
+RUN_UP_M = 8.0  # drives start at least this far into the rows, so the first frame already looks down a corridor
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    sites: list[str] = field(default_factory=lambda: ["grugliasco", "baone"])
+    frames: int = 40  # per site and orientation
+    seed: int = 0
+    width: int = 640
+    height: int = 480
+    video: bool = False
+    curve_radius: float | None = None  # None: straight rows; > 0 bends left, < 0 right
+    side_yaw_deg: float = 23.5  # camera yaw of the `left`/`right` drives; puts the corridor near x = 44 / 180 of 224
+    lateral_amplitude: float = 0.08  # metres
+    heading_amplitude_deg: float = 2.0
+    bump_amplitude_deg: float = 1.0
+    jpeg_quality: int = 92
+
+    def __post_init__(self) -> None:
+        if not self.sites:
+            raise VinetrainError("no sites given: pass --sites, e.g. --sites grugliasco,baone")
+        if len(set(self.sites)) != len(self.sites):
+            raise VinetrainError(f"--sites lists a site twice: {','.join(self.sites)}")
+        for site in self.sites:
+            if not site or any(c in site for c in "/\\") or site.startswith("."):
+                raise VinetrainError(f"site name {site!r} cannot be used as a folder name")
+        if self.frames < 1:
+            raise VinetrainError(f"--frames must be at least 1, got {self.frames}")
+        if self.width < 16 or self.height < 16:
+            raise VinetrainError(f"image size {self.width}x{self.height} is too small (16x16 at least)")
+
+
+@dataclass(frozen=True)
+class Wobble:
+    """A smooth random signal of the distance driven: a sum of sines with random wavelengths and phases."""
+
+    amplitudes: np.ndarray
+    wavelengths: np.ndarray
+    phases: np.ndarray
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, amplitude: float, wavelengths: tuple[float, float], n: int = 3) -> Wobble:
+        weights = rng.uniform(0.5, 1.0, n)
+        return cls(amplitude * weights / weights.sum(), rng.uniform(*wavelengths, n), rng.uniform(0, 2 * np.pi, n))
+
+    def __call__(self, s: float) -> float:
+        return float(np.sum(self.amplitudes * np.sin(2 * np.pi * s / self.wavelengths + self.phases)))
+
+
+@dataclass(frozen=True)
+class Drive:
+    site: str
+    orientation: str
+    corridor: int
+    start: float
+    yaw_offset: float
+    lateral: Wobble
+    heading: Wobble
+    pitch: Wobble
+    roll: Wobble
+
+    def pose(self, world: World, video_frame: int) -> tuple[Pose, float, float]:
+        """Pose at a video frame (30 FPS) of the drive, with its lateral offset and heading error."""
+        s = WALKING_SPEED * video_frame / paper.CAMERA_FPS
+        layout = world.layout
+        a = self.start + s
+        offset = self.lateral(s)
+        mid = layout.corridor_midlines()[self.corridor]
+        x, y = layout.to_world(a, mid + offset)
+        heading_error = self.yaw_offset + self.heading(s)
+        pose = Pose(float(x), float(y), float(layout.heading(a)) + heading_error, self.pitch(s), self.roll(s))
+        return pose, offset, heading_error
+
+
+def plan_drive(world: World, config: SynthConfig, orientation: str) -> Drive:
+    rng = np.random.default_rng([site_seed(world.name, config.seed), paper.ORIENTATIONS.index(orientation)])
+    n_corridors = world.layout.n_rows - 1
+    # Keep two rows on either side of the corridor so that the camera never looks past the vineyard's edge.
+    corridor = int(rng.integers(2, n_corridors - 2)) if n_corridors > 4 else n_corridors // 2
+    length = drive_length(config.frames)
+    start = float(rng.uniform(RUN_UP_M, max(RUN_UP_M, world.layout.length - length - RUN_UP_M)))
+    yaw = {"centre": 0.0, "left": -1.0, "right": 1.0}[orientation] * math.radians(config.side_yaw_deg)
+    return Drive(
+        site=world.name, orientation=orientation, corridor=corridor, start=start, yaw_offset=yaw,
+        lateral=Wobble.draw(rng, config.lateral_amplitude, (4.0, 20.0)),
+        heading=Wobble.draw(rng, math.radians(config.heading_amplitude_deg), (3.0, 12.0)),
+        pitch=Wobble.draw(rng, math.radians(config.bump_amplitude_deg), (0.4, 2.0)),
+        roll=Wobble.draw(rng, math.radians(config.bump_amplitude_deg), (0.5, 2.5)),
+    )
+
+
+def drive_length(frames: int) -> float:
+    return WALKING_SPEED * frames * paper.FRAME_STRIDE / paper.CAMERA_FPS
+
+
+def frame_name(site: str, orientation: str, index: int) -> str:
+    return f"{site}_{orientation}_{index:04d}"
+
+
+def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path:
+    """Write the synthetic data set of `config` to `out` (layout in data/README.md); returns `out`."""
+    out = Path(out)
+    jobs = [(site, orientation) for site in config.sites for orientation in paper.ORIENTATIONS]
+    try:
+        worlds = {
+            site: make_world(site, config.seed, curve_radius=config.curve_radius,
+                             length=drive_length(config.frames) + 2 * RUN_UP_M + 40.0)
+            for site in config.sites
+        }
+    except ValueError as exc:
+        raise VinetrainError(f"cannot build the vineyard: {exc}") from exc
+    size = (config.width, config.height)
+    with staged_dir(out, overwrite) as stage:
+        rows: dict[str, list[dict]] = {site: [] for site in config.sites}
+        annotated: dict[str, list[AnnotatedImage]] = {site: [] for site in config.sites}
+        frames = [(site, orientation, i) for site, orientation in jobs for i in range(config.frames)]
+        drives = {(site, o): plan_drive(worlds[site], config, o) for site, o in jobs}
+        for site, orientation, index in track(frames, "rendering frames", total=len(frames)):
+            drive, world = drives[site, orientation], worlds[site]
+            video_frame = index * paper.FRAME_STRIDE
+            pose, offset, heading_error = drive.pose(world, video_frame)
+            rgb, depth, mask = render(world, pose, size, rng=_frame_rng(world, config, orientation, video_frame))
+            name = frame_name(site, orientation, index)
+            site_dir = stage / site
+            image_path = write_rgb(site_dir / "images" / f"{name}.jpg", rgb, config.jpeg_quality)
+            write_depth(site_dir / "depth" / f"{name}.png", depth)
+            write_mask(site_dir / "masks" / f"{name}.png", mask)
+            annotated[site].append(AnnotatedImage(image_path.name, image_path.stat().st_size, rough_polygons(mask)))
+            rows[site].append({
+                "file": image_path.name, "site": site, "orientation": orientation, "sequence_index": index,
+                "x": f"{pose.x:.4f}", "y": f"{pose.y:.4f}", "yaw": f"{pose.yaw:.5f}",
+                "lateral_offset": f"{offset:.4f}", "heading_error": f"{heading_error:.5f}",
+            })
+        for site in config.sites:
+            write_csv(stage / site / "manifest.csv", rows[site], MANIFEST_COLUMNS)
+            write_json(stage / site / "via.json", via2_project(annotated[site], project_name=f"vinetrain synth {site}"))
+        if config.video:
+            for site, orientation in track(jobs, "writing videos", total=len(jobs)):
+                _write_video(stage / site / "videos" / f"{site}_{orientation}.mp4", worlds[site],
+                             drives[site, orientation], config)
+        write_json(stage / "synth.json", {"vinetrain": __version__, **dataclasses.asdict(config)})
+    return out
+
+
+def _frame_rng(world: World, config: SynthConfig, orientation: str, video_frame: int) -> np.random.Generator:
+    return np.random.default_rng(
+        [site_seed(world.name, config.seed), paper.ORIENTATIONS.index(orientation), video_frame, 1]
+    )
+
+
+def _write_video(path: Path, world: World, drive: Drive, config: SynthConfig) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    size = (config.width, config.height)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), paper.CAMERA_FPS, size)
+    if not writer.isOpened():
+        raise VinetrainError(f"{path}: OpenCV cannot write MP4 video on this machine (no mp4v encoder)")
+    try:
+        for video_frame in range(config.frames * paper.FRAME_STRIDE):
+            pose, _, _ = drive.pose(world, video_frame)
+            rgb, _, _ = render(world, pose, size, rng=_frame_rng(world, config, drive.orientation, video_frame))
+            writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    finally:
+        writer.release()

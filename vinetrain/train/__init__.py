@@ -1,0 +1,1 @@
+"""Training: soft-IoU transfer learning with early stopping, checkpoints, resume and DDP."""

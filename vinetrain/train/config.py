@@ -1,0 +1,31 @@
+"""Settings of a training job (`vinetrain train --config FILE`); defaults are the paper's."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from vinetrain import paper
+from vinetrain.model import DEFAULT_MODEL
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    model: str = DEFAULT_MODEL  # a name of vinetrain.model.MODELS
+    pretrained: str = "imagenet"  # 'imagenet', 'none' or a path to a state-dict file
+    freeze_backbone_epochs: int = paper.EPOCHS  # the paper trains the head only; lower it to fine-tune all
+    epochs: int = paper.EPOCHS
+    batch_size: int = paper.BATCH_SIZE  # global: split across processes under torchrun
+    optimizer: Literal["rmsprop", "adam"] = "rmsprop"
+    lr: float = paper.LEARNING_RATE
+    weight_decay: float = 0.0
+    scheduler: Literal["none", "cosine"] = "none"
+    loss: Literal["iou", "bce_iou"] = "iou"
+    patience: int = paper.PATIENCE  # epochs without a lower validation loss before stopping
+    threshold: float = paper.SEG_THRESHOLD  # for the validation IoU and pixel accuracy
+    augment: bool = True
+    seed: int = 0
+    workers: int = 0  # DataLoader worker processes
+    max_minutes: float | None = None  # wall-clock budget: no epoch starts that would end past it
+    amp: bool = True  # mixed precision, CUDA only
+    channels_last: bool = True  # CUDA only

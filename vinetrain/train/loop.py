@@ -1,0 +1,354 @@
+"""`vinetrain train`: one run folder per job, written as training goes.
+
+    RUN/config.yaml   the resolved TrainConfig
+    RUN/last.pt       everything needed to resume, after every epoch (and on Ctrl-C)
+    RUN/best.pt       weights of the epoch with the lowest validation loss
+    RUN/metrics.csv   one row per epoch
+    RUN/curves.png    loss and validation IoU per epoch
+
+Randomness (shuffling, dropout, augmentation) is re-seeded from (seed, epoch) at the start of every epoch, so a
+run resumed from last.pt repeats exactly what the uninterrupted run would have done. Ctrl-C saves last.pt with
+the weights reached mid-epoch; resuming it restarts that epoch from them (close to, but not exactly, the
+uninterrupted run).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader, DistributedSampler
+
+from vinetrain.config import dump_yaml, from_mapping, load_config, to_dict
+from vinetrain.errors import VinetrainError
+from vinetrain.io import atomic_write_text, is_nonempty_dir, write_csv
+from vinetrain.model import build_model
+from vinetrain.model.pretrained import init_backbone
+from vinetrain.runtime import resolve_device
+from vinetrain.train import distributed, report
+from vinetrain.train.checkpoint import load_checkpoint, restore_model, save_checkpoint
+from vinetrain.train.config import TrainConfig
+from vinetrain.train.data import training_splits
+from vinetrain.train.loss import LOSSES
+from vinetrain.train.metrics import per_image_scores
+
+METRIC_COLUMNS = ("epoch", "train_loss", "val_loss", "val_iou", "val_pixel_accuracy", "lr", "frozen",
+                  "seconds", "images_per_s")
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    run: Path
+    best: Path
+    last: Path
+    epochs: int  # epochs completed
+    best_epoch: int  # 1-based
+    best_metrics: dict[str, float]
+    stopped: str  # 'epochs', 'early stopping' or 'time budget'
+    images_per_s: float  # mean training throughput over the run's epochs, all processes together
+
+
+class NonFiniteLoss(Exception):
+    pass
+
+
+def resolve_config(config: str | Path | None, overrides: dict[str, Any] | None,
+                   resume: str | Path | None) -> tuple[TrainConfig, dict[str, Any] | None]:
+    """The job's TrainConfig and, when resuming, the checkpoint it continues from."""
+    if resume is None:
+        return load_config(TrainConfig, config, overrides), None
+    if config is not None:
+        raise VinetrainError("--config with --resume: a resumed run keeps its own config; override single options")
+    checkpoint = load_checkpoint(Path(resume) / "last.pt")
+    given = {k: v for k, v in (overrides or {}).items() if v is not None}
+    stored_model = checkpoint["config"].get("model")
+    if given.get("model", stored_model) != stored_model:
+        raise VinetrainError(f"--resume {resume}: the run trains {stored_model!r}; it cannot switch models")
+    return from_mapping(TrainConfig, {**checkpoint["config"], **given}, f"{resume}/last.pt + command line"), checkpoint
+
+
+def train(data: str | Path | None, out: str | Path | None = None, config: str | Path | None = None,
+          overrides: dict[str, Any] | None = None, device: str = "auto", resume: str | Path | None = None,
+          overwrite: bool = False) -> TrainResult:
+    """Train a segmenter on DS `data` into the run folder `out` (or continue the run folder `resume`).
+
+    `config` is a YAML file of TrainConfig keys and `overrides` a dict of keys that replace it (None values are
+    ignored). Under torchrun each process calls this; only the first writes files.
+    """
+    cfg, checkpoint = resolve_config(config, overrides, resume)
+    if resume is not None:
+        out = Path(out) if out is not None else Path(resume)
+        data = data if data is not None else checkpoint["data"]
+    if data is None or out is None:
+        raise VinetrainError("train: --data and --out are required (unless resuming a run with --resume)")
+    torch_device = resolve_device(device)
+    context = distributed.setup(torch_device.type)
+    try:
+        if context.distributed and torch_device.type == "cuda":
+            torch_device = torch.device("cuda", context.local_rank)
+        return Trainer(Path(data), Path(out), cfg, torch_device, context, checkpoint, overwrite).run()
+    finally:
+        distributed.cleanup(context)
+
+
+class Trainer:
+    def __init__(self, data: Path, out: Path, cfg: TrainConfig, device: torch.device,
+                 context: distributed.Context, checkpoint: dict[str, Any] | None, overwrite: bool) -> None:
+        if cfg.batch_size % context.world_size:
+            raise VinetrainError(f"batch_size {cfg.batch_size} does not split over {context.world_size} processes")
+        for name in ("epochs", "batch_size", "patience"):
+            if getattr(cfg, name) < 1:
+                raise VinetrainError(f"{name} must be at least 1, got {getattr(cfg, name)}")
+        self.data, self.out, self.cfg, self.device, self.context = data, out, cfg, device, context
+        self.train_set, self.val_set, self.input_size = training_splits(data, cfg.augment, cfg.seed)
+        self.cuda = device.type == "cuda"
+        self.amp = cfg.amp and self.cuda
+        self.memory_format = torch.channels_last if cfg.channels_last and self.cuda else torch.contiguous_format
+        self.loss_fn = LOSSES[cfg.loss]
+
+        self.model = build_model(cfg.model)
+        self.optimizer = self._optimizer()
+        self.scheduler = (torch.optim.lr_scheduler.CosineAnnealingLR(self.optimizer, T_max=cfg.epochs)
+                          if cfg.scheduler == "cosine" else None)
+        self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp)
+        self.rows: list[dict[str, Any]] = []
+        self.early = {"best_loss": math.inf, "best_epoch": 0, "bad_epochs": 0}
+        self.epoch = 0
+        self.elapsed = 0.0  # wall clock of this invocation: a resumed run gets its own max_minutes
+        self.stopped = ""
+        if checkpoint is None:
+            self._start_run_folder(overwrite)
+            loaded = init_backbone(self.model, cfg.pretrained)
+            if loaded is not None:
+                self.say(loaded.summary())
+        else:
+            self._restore(checkpoint)
+        self.model.to(self.device, memory_format=self.memory_format)
+        self._frozen: bool | None = None
+        self.net: nn.Module = self.model
+
+    def say(self, text: str) -> None:
+        if self.context.is_main:
+            report.console.print(text)
+
+    def _optimizer(self) -> torch.optim.Optimizer:
+        params, cfg = self.model.parameters(), self.cfg
+        if cfg.optimizer == "rmsprop":
+            return torch.optim.RMSprop(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+        return torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+
+    def _start_run_folder(self, overwrite: bool) -> None:
+        if self.context.is_main:
+            if self.out.exists() and not self.out.is_dir():
+                raise VinetrainError(f"{self.out}: exists and is not a folder")
+            if is_nonempty_dir(self.out):
+                if not overwrite:
+                    raise VinetrainError(f"{self.out}: run folder exists and is not empty "
+                                         f"(pass --overwrite to replace it, or --resume {self.out} to continue it)")
+                shutil.rmtree(self.out)
+            self.out.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(self.out / "config.yaml", dump_yaml(self.cfg))
+        distributed.barrier(self.context)
+
+    def _restore(self, checkpoint: dict[str, Any]) -> None:
+        restore_model(checkpoint, self.out / "last.pt", self.model)
+        if tuple(checkpoint["input_size"]) != self.input_size:
+            raise VinetrainError(f"{self.data}: images are {self.input_size} but the run was trained on "
+                                 f"{tuple(checkpoint['input_size'])}")
+        self.optimizer.load_state_dict(checkpoint["optimizer"])
+        for group in self.optimizer.param_groups:  # an override of lr on resume takes effect
+            group.setdefault("initial_lr", group["lr"])
+        if self.scheduler is not None and checkpoint.get("scheduler"):
+            self.scheduler.load_state_dict(checkpoint["scheduler"])
+        if checkpoint.get("scaler"):
+            self.scaler.load_state_dict(checkpoint["scaler"])
+        self.rows = list(checkpoint["metrics"])
+        self.early = dict(checkpoint["early_stopping"])
+        self.epoch = checkpoint["epoch"]
+        if self.context.is_main:
+            atomic_write_text(self.out / "config.yaml", dump_yaml(self.cfg))
+        self.say(f"resuming {self.out} after epoch {self.epoch}")
+
+    # --- one epoch -------------------------------------------------------------------------------------------
+
+    def _set_frozen(self, frozen: bool) -> None:
+        """Freeze or thaw the backbone; DDP registers trainable parameters when built, so rebuild it on change."""
+        if frozen == self._frozen:
+            return
+        for p in self.model.backbone.parameters():
+            p.requires_grad_(not frozen)
+        self._frozen = frozen
+        if self.context.distributed:
+            ids = [self.device.index] if self.cuda else None
+            self.net = DistributedDataParallel(self.model, device_ids=ids)
+
+    def _loader(self, epoch: int) -> DataLoader:
+        batch = self.cfg.batch_size // self.context.world_size
+        generator = torch.Generator().manual_seed(self.cfg.seed * 100_003 + epoch)
+        self.train_set.set_epoch(epoch)
+        if self.context.distributed:
+            sampler = DistributedSampler(self.train_set, self.context.world_size, self.context.rank,
+                                         shuffle=True, seed=self.cfg.seed)
+            sampler.set_epoch(epoch)
+            return DataLoader(self.train_set, batch, sampler=sampler, num_workers=self.cfg.workers,
+                              pin_memory=self.cuda, generator=generator)
+        return DataLoader(self.train_set, batch, shuffle=True, num_workers=self.cfg.workers,
+                          pin_memory=self.cuda, generator=generator)
+
+    def _to_device(self, images: torch.Tensor, masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        images = images.to(self.device, non_blocking=True).contiguous(memory_format=self.memory_format)
+        return images, masks.to(self.device, non_blocking=True)
+
+    def train_one_epoch(self, epoch: int) -> tuple[float, int]:
+        """Mean training loss over this process's batches, and the number of images this process saw."""
+        self.net.train()
+        if self._frozen:
+            self.model.backbone.eval()  # frozen BatchNorm keeps its ImageNet statistics
+        loader = self._loader(epoch)
+        total, seen = 0.0, 0
+        with report.batches(len(loader), f"epoch {epoch + 1}/{self.cfg.epochs}", self.context.is_main) as bar:
+            for step, (images, masks) in enumerate(loader):
+                images, masks = self._to_device(images, masks)
+                with torch.autocast(self.device.type, dtype=torch.float16, enabled=self.amp):
+                    logits = self.net(images)
+                loss = self.loss_fn(logits, masks)
+                # Every process must stop together, or the others would wait for it in the gradient all-reduce.
+                if distributed.any_process(not torch.isfinite(loss).item(), self.context):
+                    raise NonFiniteLoss(f"loss is {loss.item()} at epoch {epoch + 1}, batch {step + 1}")
+                self.optimizer.zero_grad(set_to_none=True)
+                self.scaler.scale(loss).backward()
+                self.scaler.step(self.optimizer)
+                self.scaler.update()
+                with torch.no_grad():
+                    iou, _ = per_image_scores(torch.sigmoid(logits.float()), masks, self.cfg.threshold)
+                total += loss.item() * len(images)
+                seen += len(images)
+                bar.advance(loss=total / seen, iou=iou.mean().item())
+        return total / max(seen, 1), seen
+
+    @torch.no_grad()
+    def validate(self) -> dict[str, float]:
+        """Validation loss, IoU and pixel accuracy (means over images); every process scores the whole split,
+        which keeps their early-stopping decisions identical without communication."""
+        self.model.eval()
+        loader = DataLoader(self.val_set, self.cfg.batch_size // self.context.world_size,
+                            num_workers=self.cfg.workers)
+        loss_sum, ious, accuracies = 0.0, [], []
+        for images, masks in loader:
+            images, masks = self._to_device(images, masks)
+            with torch.autocast(self.device.type, dtype=torch.float16, enabled=self.amp):
+                logits = self.model(images)
+            loss_sum += self.loss_fn(logits, masks).item() * len(images)
+            iou, accuracy = per_image_scores(torch.sigmoid(logits.float()), masks, self.cfg.threshold)
+            ious += iou.tolist()
+            accuracies += accuracy.tolist()
+        n = len(ious)
+        return {"val_loss": loss_sum / n, "val_iou": sum(ious) / n, "val_pixel_accuracy": sum(accuracies) / n}
+
+    # --- the run ---------------------------------------------------------------------------------------------
+
+    def checkpoint(self, full: bool) -> dict[str, Any]:
+        state = {
+            "arch": self.cfg.model,
+            "model": {k: v.detach().cpu() for k, v in self.model.state_dict().items()},
+            "config": to_dict(self.cfg),
+            "data": str(self.data),
+            "input_size": list(self.input_size),
+            "epoch": self.epoch,
+            "metrics": list(self.rows),
+        }
+        if full:
+            state.update(
+                optimizer=self.optimizer.state_dict(),
+                scheduler=self.scheduler.state_dict() if self.scheduler is not None else None,
+                scaler=self.scaler.state_dict() if self.amp else None,
+                early_stopping=dict(self.early),
+                stopped=self.stopped,
+            )
+        return state
+
+    def _save_epoch(self, improved: bool) -> None:
+        if not self.context.is_main:
+            return
+        if improved:
+            save_checkpoint(self.out / "best.pt", self.checkpoint(full=False))
+        save_checkpoint(self.out / "last.pt", self.checkpoint(full=True))
+        write_csv(self.out / "metrics.csv", self.rows, METRIC_COLUMNS)
+        report.plot_curves(self.rows, self.out / "curves.png")
+
+    def _out_of_time(self) -> bool:
+        if self.cfg.max_minutes is None or not self.rows:
+            return False
+        last_epoch_s = self.rows[-1]["seconds"]
+        return self.elapsed + last_epoch_s > self.cfg.max_minutes * 60
+
+    def run(self) -> TrainResult:
+        cfg = self.cfg
+        try:
+            while not self.stopped:
+                if self.early["bad_epochs"] >= cfg.patience:
+                    self.stopped = "early stopping"
+                elif self.epoch >= cfg.epochs:
+                    self.stopped = "epochs"
+                elif self._out_of_time():
+                    self.stopped = "time budget"
+                else:
+                    self._one_epoch()
+        except KeyboardInterrupt:
+            if self.context.is_main:
+                self.stopped = "interrupted"
+                save_checkpoint(self.out / "last.pt", self.checkpoint(full=True))
+                report.console.print(f"interrupted: saved {self.out / 'last.pt'} (resume with --resume {self.out})")
+            raise
+        except NonFiniteLoss as exc:
+            kept = f"{self.out / 'last.pt'} keeps epoch {self.epoch}" if self.epoch else "no epoch completed"
+            raise VinetrainError(f"training stopped: {exc}; {kept}. Try a lower lr or loss: bce_iou") from exc
+        if self.context.is_main:
+            save_checkpoint(self.out / "last.pt", self.checkpoint(full=True))
+        return self._result()
+
+    def _one_epoch(self) -> None:
+        cfg, epoch = self.cfg, self.epoch
+        torch.manual_seed(cfg.seed * 100_003 + epoch)  # dropout: same draws in a resumed run
+        self._set_frozen(epoch < cfg.freeze_backbone_epochs)
+        lr = self.optimizer.param_groups[0]["lr"]
+        start = time.perf_counter()
+        loss, seen = self.train_one_epoch(epoch)
+        train_s = time.perf_counter() - start
+        loss_sum, seen_all = distributed.sum_over_processes([loss * seen, float(seen)], self.context)
+        scores = self.validate()
+        if self.scheduler is not None:
+            self.scheduler.step()
+        seconds = time.perf_counter() - start
+        self.elapsed += seconds
+        self.epoch += 1
+        self.rows.append({"epoch": self.epoch, "train_loss": loss_sum / seen_all, **scores, "lr": lr,
+                          "frozen": int(bool(self._frozen)), "seconds": round(seconds, 3),
+                          "images_per_s": round(seen_all / train_s, 2)})
+        improved = scores["val_loss"] < self.early["best_loss"]
+        if improved:
+            self.early.update(best_loss=scores["val_loss"], best_epoch=self.epoch, bad_epochs=0)
+        else:
+            self.early["bad_epochs"] += 1
+        self._save_epoch(improved)
+        self.say(report.epoch_line(self.rows[-1]))
+
+    def _result(self) -> TrainResult:
+        best_epoch = self.early["best_epoch"]
+        best_row = self.rows[best_epoch - 1] if best_epoch else {}
+        if self.context.is_main:
+            report.results_table(self.rows, best_epoch, self.stopped, self.out)
+        speeds = [row["images_per_s"] for row in self.rows]
+        return TrainResult(
+            run=self.out, best=self.out / "best.pt", last=self.out / "last.pt", epochs=self.epoch,
+            best_epoch=best_epoch, best_metrics={k: best_row[k] for k in ("val_loss", "val_iou", "val_pixel_accuracy")}
+            if best_row else {}, stopped=self.stopped, images_per_s=sum(speeds) / len(speeds) if speeds else 0.0,
+        )

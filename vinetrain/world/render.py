@@ -1,0 +1,283 @@
+"""Render RGB, depth and the true canopy mask of a World from a robot pose.
+
+The scene is rendered for a level camera by casting one horizontal ray per image column against the row centre
+lines. The rows are vertical walls, so every hit is a vertical line in the world and each pixel of the column
+maps linearly to a height on it: a pixel is canopy when its height falls inside that plant's canopy envelope and
+not in a hole. The camera's tilt and the bumps' pitch and roll are a pure rotation about the optical centre, an
+exact homography of the level image, applied at the end with OpenCV.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from vinetrain.world import geometry as geo
+from vinetrain.world.camera import Pose, rotation_to_level
+from vinetrain.world.noise import sample
+from vinetrain.world.world import World
+
+CANOPY, WOOD, WIRE = 1, 2, 3
+FAR_DISTANCE = 80.0  # beyond this rows are below a pixel at any size we render; the ground and haze take over
+TEXEL_M = 0.025  # texture resolution on the canopy
+GROUND_TEXEL_M = 0.03
+MAX_FACE_OFFSET_M = 1.0  # caps the canopy-thickness correction for rays grazing a row
+POLE_WOOD = (0.42, 0.38, 0.33)
+WIRE_GREY = (0.5, 0.5, 0.52)
+
+
+@dataclass(frozen=True)
+class Frame:
+    rgb: np.ndarray  # float32 HxWx3 linear RGB
+    z_depth: np.ndarray  # float32 HxW, metres along the optical axis, 0 for sky
+    mask: np.ndarray  # bool HxW, true canopy
+
+
+def render(
+    world: World, pose: Pose, size: tuple[int, int] = (224, 224), rng: np.random.Generator | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render `world` from `pose` at `size` = (width, height).
+
+    Returns rgb uint8 HxWx3, depth float32 HxW in metres (z-depth; 0 = no data: sky, or beyond the camera's
+    range) and the true canopy mask, bool HxW. Sensor effects (noise, motion blur) need `rng`; without it
+    the image is noise-free. The result is a pure function of the arguments.
+    """
+    width, height = size
+    camera = world.camera
+    k_out = camera.intrinsics(width, height)
+    pitch = math.radians(camera.tilt_deg) + pose.pitch
+    if abs(pitch) < 1e-9 and abs(pose.roll) < 1e-9:
+        frame = _render_level(world, pose, k_out, width, height)
+    else:
+        frame = _render_rotated(world, pose, k_out, width, height, pitch, pose.roll)
+    depth = np.where(frame.z_depth <= camera.max_range, frame.z_depth, 0.0).astype(np.float32)
+    rgb = _sensor(frame.rgb, world, rng)
+    return rgb, depth, frame.mask
+
+
+def _render_rotated(world: World, pose: Pose, k_out: np.ndarray, width: int, height: int, pitch: float, roll: float) -> Frame:
+    rotation = rotation_to_level(pitch, roll)
+    # Output pixels along the border, seen from the level camera, bound the level image that must be rendered.
+    edge = np.linspace(0.0, 1.0, 33)
+    border = np.concatenate([
+        np.stack([edge * width, np.zeros_like(edge)], 1), np.stack([edge * width, np.full_like(edge, height)], 1),
+        np.stack([np.zeros_like(edge), edge * height], 1), np.stack([np.full_like(edge, width), edge * height], 1),
+    ])
+    rays = rotation @ np.linalg.inv(k_out) @ np.vstack([border.T, np.ones(len(border))])
+    if np.any(rays[2] <= 0.05):
+        raise ValueError("camera tilt plus terrain pitch is too steep for this field of view")
+    projected = (k_out @ (rays / rays[2]))[:2]
+    low = np.floor(projected.min(axis=1)) - 2
+    high = np.ceil(projected.max(axis=1)) + 2
+    k_level = k_out.copy()
+    k_level[0, 2] -= low[0]
+    k_level[1, 2] -= low[1]
+    level_w, level_h = (int(v) for v in high - low)
+    level = _render_level(world, pose, k_level, level_w, level_h)
+
+    to_level = k_level @ rotation @ np.linalg.inv(k_out)
+    level_norm = _ray_norms(k_level, level_w, level_h)
+    out_norm = _ray_norms(k_out, width, height)
+    warp = lambda image, interp: cv2.warpPerspective(  # noqa: E731
+        image, to_level, (width, height), flags=interp | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE
+    )
+    rgb = warp(level.rgb, cv2.INTER_LINEAR)
+    # Range, unlike z-depth, does not change under a rotation about the optical centre: warp it, then re-project.
+    distance = warp((level.z_depth * level_norm).astype(np.float32), cv2.INTER_NEAREST)
+    mask = warp(level.mask.astype(np.uint8), cv2.INTER_NEAREST).astype(bool)
+    return Frame(rgb=rgb, z_depth=distance / out_norm, mask=mask)
+
+
+def _ray_norms(k: np.ndarray, width: int, height: int) -> np.ndarray:
+    xc = (np.arange(width) + 0.5 - k[0, 2]) / k[0, 0]
+    yc = (np.arange(height) + 0.5 - k[1, 2]) / k[1, 1]
+    return np.sqrt(1.0 + xc[None, :] ** 2 + yc[:, None] ** 2).astype(np.float32)
+
+
+def _render_level(world: World, pose: Pose, k: np.ndarray, width: int, height: int) -> Frame:
+    layout, look, tex = world.layout, world.appearance, world.textures
+    cam_h = world.camera.height
+    fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
+    xc = (np.arange(width) + 0.5 - cx) / fx
+    yc = (np.arange(height) + 0.5 - cy) / fy
+    n_u = np.sqrt(1.0 + xc * xc)
+    forward = np.array([math.cos(pose.yaw), math.sin(pose.yaw)])
+    right = np.array([math.sin(pose.yaw), -math.cos(pose.yaw)])
+    directions = (forward[None, :] + xc[:, None] * right[None, :]) / n_u[:, None]
+
+    hits = layout.intersect((pose.x, pose.y), directions, FAR_DISTANCE)
+    plants = layout.plants
+    key = hits.row * geo.ROW_KEY_STRIDE + hits.a
+    plant = _nearest(plants.key, key)
+    # The rays meet the near face of the canopy, half its thickness before the centre line.
+    distance = hits.distance - np.minimum(plants.thickness[plant] / 2 / hits.sin_incidence, MAX_FACE_OFFSET_M)
+    distance = np.where(np.isfinite(hits.distance), np.maximum(distance, 0.05), np.inf)
+    pole_gap = np.abs(key - plants.pole_key[_nearest(plants.pole_key, key)])
+
+    # Candidate (pixel row, column, layer) triples: the pixels of each column whose ray is between the ground
+    # and the top of the plants where it meets that layer. Far layers span few pixels, so this stays small.
+    n_layers = distance.shape[1]
+    finite = np.isfinite(distance)
+    safe = np.where(finite, distance, 1.0)
+    v_top = np.ceil(cy + fy * (cam_h - geo.MAX_PLANT_HEIGHT) * n_u[:, None] / safe - 0.5)
+    v_bottom = np.floor(cy + fy * cam_h * n_u[:, None] / safe - 0.5)
+    v0 = np.clip(v_top, 0, height).astype(np.int64)
+    v1 = np.clip(v_bottom, -1, height - 1).astype(np.int64)
+    counts = np.where(finite, np.maximum(v1 - v0 + 1, 0), 0).ravel()
+    layer_index = np.repeat(np.arange(width * n_layers), counts)
+    starts = np.repeat(np.cumsum(counts) - counts, counts)
+    v = np.repeat(v0.ravel(), counts) + (np.arange(len(layer_index)) - starts)
+    u, j = np.divmod(layer_index, n_layers)
+    t = distance.ravel()[layer_index]
+    z = cam_h - yc[v] * t / n_u[u]
+    p = plant.ravel()[layer_index]
+    a = hits.a.ravel()[layer_index]
+    row = hits.row.ravel()[layer_index]
+
+    kind = _classify(world, z, a, row, p, pole_gap.ravel()[layer_index])
+    hit = kind > 0
+    pixel = v[hit] * width + u[hit]
+    nearest_layer = np.full(width * height, n_layers, np.int64)
+    np.minimum.at(nearest_layer, pixel, j[hit])
+    winner = np.flatnonzero(hit)[j[hit] == nearest_layer[pixel]]
+    pixel = v[winner] * width + u[winner]
+
+    rgb = np.empty((height * width, 3), np.float32)
+    z_depth = np.zeros(height * width, np.float32)
+    mask = np.zeros(height * width, bool)
+    kind_w = kind[winner]
+    rgb[pixel] = _shade_plants(world, kind_w, z[winner], a[winner], row[winner], p[winner], pose, t[winner])
+    z_depth[pixel] = t[winner] / n_u[u[winner]]
+    mask[pixel] = kind_w == CANOPY
+
+    # Everything else is ground (rays going down) or sky.
+    resolved = np.zeros(height * width, bool)
+    resolved[pixel] = True
+    grid_v, grid_u = np.divmod(np.arange(height * width), width)
+    down = ~resolved & (yc[grid_v] > 1e-6)
+    gv, gu = grid_v[down], grid_u[down]
+    ground_t = cam_h * n_u[gu] / yc[gv]
+    gx = pose.x + ground_t * directions[gu, 0]
+    gy = pose.y + ground_t * directions[gu, 1]
+    ga, gl = layout.to_rows(gx, gy)
+    rgb[down] = _shade_ground(world, ga, gl, ground_t)
+    z_depth[down] = ground_t / n_u[gu]
+    sky = ~resolved & ~down
+    su, sv = grid_u[sky], grid_v[sky]
+    rgb[sky] = _shade_sky(look, tex, directions[su], -yc[sv] / n_u[su])
+    return Frame(rgb=rgb.reshape(height, width, 3), z_depth=z_depth.reshape(height, width), mask=mask.reshape(height, width))
+
+
+def _nearest(sorted_keys: np.ndarray, key: np.ndarray) -> np.ndarray:
+    index = np.clip(np.searchsorted(sorted_keys, key), 1, len(sorted_keys) - 1)
+    left_closer = np.abs(key - sorted_keys[index - 1]) < np.abs(sorted_keys[index] - key)
+    return np.where(left_closer, index - 1, index)
+
+
+def _canopy_texel(a: np.ndarray, z: np.ndarray, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # Each row reads the texture at its own offset, so neighbouring rows do not show the same leaves.
+    return (a + row * 37.3) / TEXEL_M, z / TEXEL_M
+
+
+def _classify(world: World, z, a, row, plant, pole_gap) -> np.ndarray:
+    plants, tex = world.layout.plants, world.textures
+    bottom, top = plants.bottom[plant], plants.top[plant]
+    along = np.abs(a - plants.a[plant])
+    height_share = np.clip((z - bottom) / (top - bottom), 0.0, 1.0)
+    envelope = plants.half_length[plant] * np.sqrt(np.clip(1.0 - np.abs(2.0 * height_share - 1.0) ** 5, 0.0, 1.0))
+    tu, tv = _canopy_texel(a, z, row)
+    clumps = sample(tex.clumps, tu, tv)
+    ragged_edge = envelope * (0.8 + 0.4 * sample(tex.leaves, tu * 0.5, tv * 0.5))
+    canopy = (
+        plants.present[plant] & (z > bottom) & (z < top) & (along < ragged_edge) & (clumps < plants.density[plant])
+    )
+    trunk = plants.present[plant] & (along < geo.TRUNK_HALF_WIDTH) & (z < bottom + 0.1)
+    cordon = plants.present[plant] & (np.abs(z - bottom) < 0.025) & (along < plants.half_length[plant])
+    pole = (pole_gap < geo.POLE_HALF_WIDTH) & (z < geo.POLE_HEIGHT)
+    wire = np.zeros_like(canopy)
+    for wire_height in geo.WIRE_HEIGHTS:
+        wire |= np.abs(z - wire_height) < geo.WIRE_HALF_THICKNESS
+    kind = np.where(wire, WIRE, 0)
+    kind = np.where(trunk | cordon | pole, WOOD, kind)
+    return np.where(canopy, CANOPY, kind).astype(np.int8)
+
+
+def _sun(look) -> tuple[float, float, float]:
+    """Sun direction in the row frame (along, across, up)."""
+    elevation, azimuth = math.radians(look.sun_elevation_deg), math.radians(look.sun_azimuth_deg)
+    return math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth), math.sin(elevation)
+
+
+def _haze(rgb: np.ndarray, look, distance: np.ndarray) -> np.ndarray:
+    weight = np.exp(-distance / look.haze_distance)[:, None]
+    return rgb * weight + np.asarray(look.sky_horizon, np.float32) * (1.0 - weight)
+
+
+def _shade_plants(world: World, kind, z, a, row, plant, pose: Pose, distance) -> np.ndarray:
+    look, plants, tex, layout = world.appearance, world.layout.plants, world.textures, world.layout
+    _, sun_across, sun_up = _sun(look)
+    # Light on the face turned towards the camera: the robot sees the sunny or the shaded side of a row.
+    _, camera_l = layout.to_rows(pose.x, pose.y)
+    facing = np.sign(camera_l - layout.row_offsets[row])
+    direct = look.sunlight * (0.5 * np.maximum(facing * sun_across, 0.0) + 0.5 * sun_up)
+    tu, tv = _canopy_texel(a, z, row)
+    fine = sample(tex.leaves, tu, tv)
+    # Leaves next to a hole sit deeper in the canopy and get less light.
+    depth_in_canopy = np.clip((plants.density[plant] - sample(tex.clumps, tu, tv)) / 0.2, 0.0, 1.0)
+    light = (look.ambient + direct * (0.4 + 0.6 * depth_in_canopy)) * (0.6 + 0.6 * fine)
+    foliage = np.asarray(look.foliage, np.float32) * plants.tint[plant]
+    wood = np.where((z > geo.POLE_HEIGHT - 0.05)[:, None] | (kind[:, None] == WOOD), look.wood, POLE_WOOD)
+    base = np.where((kind == CANOPY)[:, None], foliage, np.where((kind == WIRE)[:, None], WIRE_GREY, wood))
+    grain = sample(tex.grain, tu * 2, tv * 2)
+    light = np.where(kind == CANOPY, light, (look.ambient + direct) * (0.75 + 0.35 * grain))
+    return _haze(base * light[:, None], look, distance).astype(np.float32)
+
+
+def _shade_ground(world: World, a, l, distance) -> np.ndarray:
+    look, tex, layout = world.appearance, world.textures, world.layout
+    grass_noise = sample(tex.ground, a / (4 * GROUND_TEXEL_M), l / (4 * GROUND_TEXEL_M))
+    grass = np.clip((look.grass_cover - grass_noise) / 0.08 + 0.5, 0.0, 1.0)
+    grain = sample(tex.grain, a / (GROUND_TEXEL_M / 8), l / (GROUND_TEXEL_M / 8))
+    soil = np.asarray(look.soil, np.float32) * (0.8 + 0.35 * grain)[:, None]
+    green = np.asarray(look.grass, np.float32) * (0.6 + 0.6 * grain)[:, None]
+    base = soil * (1.0 - grass[:, None]) + green * grass[:, None]
+    # Rows cast a band of shade displaced across the rows by the sun; leaf holes make it dappled.
+    sun_along, sun_across, sun_up = _sun(look)
+    cot = 1.0 / max(sun_up, 0.05)
+    mean_bottom, mean_top = np.mean(look.canopy_bottom), np.mean(look.canopy_top)
+    centre = -sun_across * cot * (mean_bottom + mean_top) / 2
+    half = abs(sun_across) * cot * (mean_top - mean_bottom) / 2 + np.mean(look.canopy_thickness) / 2
+    gaps = l[:, None] - (layout.row_offsets[None, :] + centre)
+    in_band = np.abs(gaps).min(axis=1) < half
+    dapple = sample(tex.clumps, (a - sun_along * cot * mean_top) / TEXEL_M / 4, l / TEXEL_M / 4) < 0.75
+    shade = np.where(in_band & dapple, look.shadow_strength, 0.0)
+    light = (look.ambient + look.sunlight * sun_up * (1.0 - shade)) * 1.1
+    return _haze(base * light[:, None], look, distance).astype(np.float32)
+
+
+def _shade_sky(look, tex, directions: np.ndarray, elevation_tan: np.ndarray) -> np.ndarray:
+    rise = np.clip(elevation_tan / 0.8, 0.0, 1.0) ** 0.6
+    zenith, horizon = np.asarray(look.sky_zenith, np.float32), np.asarray(look.sky_horizon, np.float32)
+    sky = horizon * (1.0 - rise[:, None]) + zenith * rise[:, None]
+    # Clouds on a plane high above: perspective makes them shrink towards the horizon.
+    reach = 1.0 / np.maximum(elevation_tan, 0.03)
+    cloud = sample(tex.clouds, directions[:, 0] * reach * 40, directions[:, 1] * reach * 40)
+    amount = np.clip((cloud - (1.0 - look.cloud_cover)) / 0.15, 0.0, 1.0) * np.clip(elevation_tan / 0.05, 0, 1)
+    white = np.float32(0.95) * (0.85 + 0.15 * cloud)
+    return (sky * (1.0 - amount[:, None]) + white[:, None] * amount[:, None]).astype(np.float32)
+
+
+def _sensor(rgb: np.ndarray, world: World, rng: np.random.Generator | None) -> np.ndarray:
+    look = world.appearance
+    image = rgb * np.float32(look.exposure)
+    if rng is not None:
+        blur = look.motion_blur_px * rgb.shape[1] / 640.0 * rng.uniform(0.3, 1.0)
+        if blur >= 1.0:
+            length = int(round(blur)) * 2 + 1
+            image = cv2.blur(image, (length, 1))
+        image = image + np.float32(look.noise_sigma) * rng.standard_normal(image.shape, dtype=np.float32)
+    encoded = np.clip(image, 0.0, 1.0) ** (1.0 / 2.2)
+    return np.rint(encoded * 255.0).astype(np.uint8)

@@ -1,0 +1,71 @@
+"""A World bundles one site's row layout, its appearance, the camera and the textures rendered from it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vinetrain.world.appearance import Appearance, site_appearance, site_seed
+from vinetrain.world.camera import Camera
+from vinetrain.world.geometry import Layout, make_layout
+from vinetrain.world.noise import tileable_noise
+
+TEXTURE_SIZE = 256
+
+
+@dataclass(frozen=True)
+class Textures:
+    clumps: np.ndarray  # leaf clumps and holes in the canopy
+    leaves: np.ndarray  # fine leaf-scale brightness
+    ground: np.ndarray  # grass patches
+    grain: np.ndarray  # fine soil and bark grain
+    clouds: np.ndarray
+
+
+@dataclass(frozen=True)
+class World:
+    name: str
+    layout: Layout
+    appearance: Appearance
+    camera: Camera
+    textures: Textures
+
+
+def make_world(
+    site: str = "grugliasco",
+    seed: int = 0,
+    curve_radius: float | None = None,
+    camera: Camera | None = None,
+    appearance: Appearance | None = None,
+    n_rows: int = 12,
+    length: float = 120.0,
+) -> World:
+    """The world of `site` (a preset name, or any name for a random site drawn from (name, seed)).
+
+    `n_rows` rows of `length` metres; the robot's corridors lie between them.
+    """
+    appearance = appearance or site_appearance(site, seed)
+    rng = np.random.default_rng(site_seed(site, seed) ^ 0x5EED)
+    layout = make_layout(
+        rng,
+        spacing=appearance.row_spacing,
+        plant_spacing=appearance.plant_spacing,
+        canopy_bottom=appearance.canopy_bottom,
+        canopy_top=appearance.canopy_top,
+        canopy_thickness=appearance.canopy_thickness,
+        canopy_density=appearance.canopy_density,
+        tint_variation=appearance.foliage_variation,
+        missing_share=appearance.missing_plants,
+        n_rows=n_rows,
+        length=length,
+        curve_radius=curve_radius,
+    )
+    textures = Textures(
+        clumps=tileable_noise(rng, TEXTURE_SIZE, (16, 32, 64), (0.5, 0.3, 0.2)),
+        leaves=tileable_noise(rng, TEXTURE_SIZE, (64, 128), (0.5, 0.5)),
+        ground=tileable_noise(rng, TEXTURE_SIZE, (8, 16, 32), (0.55, 0.3, 0.15)),
+        grain=tileable_noise(rng, TEXTURE_SIZE, (64, 256), (0.5, 0.5)),
+        clouds=tileable_noise(rng, TEXTURE_SIZE, (4, 8, 16, 32), (0.45, 0.3, 0.15, 0.1)),
+    )
+    return World(name=site, layout=layout, appearance=appearance, camera=camera or Camera(), textures=textures)
