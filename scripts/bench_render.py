@@ -4,6 +4,8 @@
 
 Each frame is a new pose along a drive with terrain pitch/roll (so the homography path is timed) and sensor
 noise, as `vinetrain synth` renders them. OpenCV is held to one thread; the numpy work is single-threaded.
+Besides wall-clock rates it prints rates from this process's CPU time, which other jobs on a shared machine
+disturb much less.
 """
 
 from __future__ import annotations
@@ -20,14 +22,15 @@ from vinetrain.world import Pose, make_world, render
 
 
 def bench(world, size: tuple[int, int], frames: int) -> tuple[float, float]:
-    times = []
+    """(frames/s from the median wall time, frames/s from CPU time)."""
+    times, cpu_start = [], time.process_time()
     for i in range(frames):
         base = world.layout.pose_on_midline(10.0 + 0.9 * i, yaw_offset=math.radians(((i % 3) - 1) * 23.5))
         pose = Pose(base.x, base.y, base.yaw, pitch=0.01 * math.sin(i), roll=0.01 * math.cos(i))
         start = time.perf_counter()
         render(world, pose, size, rng=np.random.default_rng(i))
         times.append(time.perf_counter() - start)
-    return 1.0 / statistics.median(times), 1.0 / statistics.mean(times)
+    return 1.0 / statistics.median(times), frames / (time.process_time() - cpu_start)
 
 
 def main() -> None:
@@ -38,10 +41,10 @@ def main() -> None:
     cv2.setNumThreads(1)
     world = make_world(args.site, seed=0)
     render(world, world.layout.pose_on_midline(5.0), (64, 48))  # warm-up
-    print(f"{'size':>9}  {'median fps':>10}  {'mean fps':>8}")
+    print(f"{'size':>9}  {'wall fps (median)':>17}  {'cpu-time fps':>12}")
     for size in ((224, 224), (640, 480)):
-        median_fps, mean_fps = bench(world, size, args.frames)
-        print(f"{size[0]:>4}x{size[1]:<4}  {median_fps:>10.1f}  {mean_fps:>8.1f}")
+        wall_fps, cpu_fps = bench(world, size, args.frames)
+        print(f"{size[0]:>4}x{size[1]:<4}  {wall_fps:>17.1f}  {cpu_fps:>12.1f}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Write docs/synth_samples.png: RGB, depth, true mask and rough VIA polygons of the synthetic sites.
 
-    python scripts/contact_sheet.py [--out docs/synth_samples.png] [--sites grugliasco,baone] [--seed 0]
+python scripts/contact_sheet.py [--out docs/synth_samples.png] [--sites grugliasco,baone] [--seed 0]
 """
 
 from __future__ import annotations

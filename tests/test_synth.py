@@ -20,7 +20,11 @@ runner = CliRunner()
 
 
 def tree_digest(root):
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +53,17 @@ def test_layout_of_the_issue_example(issue_example):
 
         manifest = read_csv(out / site / "manifest.csv")
         assert len(manifest) == 12
-        assert list(manifest[0]) == ["file", "site", "orientation", "sequence_index", "x", "y", "yaw",
-                                     "lateral_offset", "heading_error"]
+        assert list(manifest[0]) == [
+            "file",
+            "site",
+            "orientation",
+            "sequence_index",
+            "x",
+            "y",
+            "yaw",
+            "lateral_offset",
+            "heading_error",
+        ]
 
         via = read_json(out / site / "via.json")
         assert set(via) == {"_via_settings", "_via_img_metadata", "_via_attributes"}
@@ -69,8 +82,10 @@ def test_rough_polygons_cover_the_canopy_and_are_coarser(issue_example):
     coverage, growth, ious = [], [], []
     for entry in via.values():
         truth = read_mask(issue_example / "a" / "masks" / entry["filename"].replace(".jpg", ".png"))
-        polygons = [np.stack([r["shape_attributes"]["all_points_x"], r["shape_attributes"]["all_points_y"]], 1)
-                    for r in entry["regions"]]
+        polygons = [
+            np.stack([r["shape_attributes"]["all_points_x"], r["shape_attributes"]["all_points_y"]], 1)
+            for r in entry["regions"]
+        ]
         rough = fill_polygons(polygons, truth.shape)
         coverage.append((rough & truth).sum() / truth.sum())
         growth.append(rough.sum() / truth.sum())
@@ -98,8 +113,9 @@ def test_same_seed_same_bytes(tmp_path):
     first = tree_digest(synth(tmp_path / "one", config))
     second = tree_digest(synth(tmp_path / "two", config))
     assert first == second
-    other = tree_digest(synth(tmp_path / "three", SynthConfig(sites=["grugliasco", "z"], frames=2, seed=6,
-                                                              width=96, height=72)))
+    other = tree_digest(
+        synth(tmp_path / "three", SynthConfig(sites=["grugliasco", "z"], frames=2, seed=6, width=96, height=72))
+    )
     assert other["z/images/z_centre_0000.jpg"] != first["z/images/z_centre_0000.jpg"]
 
 
@@ -128,8 +144,13 @@ def test_refuses_non_empty_output_without_overwrite(tmp_path):
 
 @pytest.mark.parametrize(
     ("args", "message"),
-    [(["--frames", "0"], "--frames"), (["--size", "64by48"], "WIDTHxHEIGHT"), (["--sites", "a,a"], "twice"),
-     (["--sites", "../x"], "folder name"), (["--curve-radius", "3"], "too tight")],
+    [
+        (["--frames", "0"], "--frames"),
+        (["--size", "64by48"], "WIDTHxHEIGHT"),
+        (["--sites", "a,a"], "twice"),
+        (["--sites", "../x"], "folder name"),
+        (["--curve-radius", "3"], "too tight"),
+    ],
 )
 def test_bad_options_fail_cleanly_and_write_nothing(tmp_path, args, message):
     out = tmp_path / "s"

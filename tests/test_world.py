@@ -144,17 +144,29 @@ def test_plant_spacing_within_paper_range(world):
 @given(
     radius=st.one_of(st.none(), st.floats(20, 500), st.floats(-500, -20)),
     a=st.floats(-10, 100),
-    l=st.floats(-8, 8),
+    across=st.floats(-8, 8),
 )
-def test_row_coordinates_round_trip(radius, a, l):
+def test_row_coordinates_round_trip(radius, a, across):
     # A curved row is a circle: positions more than half a turn along it are the same points again.
     assume(radius is None or abs(a) < 0.95 * math.pi * abs(radius))
-    layout = make_layout(np.random.default_rng(0), 1.8, (0.7, 1.0), (0.5, 0.7), (1.5, 1.8), (0.3, 0.5), (0.6, 0.8),
-                         0.1, 0.0, n_rows=6, length=20.0, curve_radius=radius)
-    x, y = layout.to_world(a, l)
+    layout = make_layout(
+        np.random.default_rng(0),
+        1.8,
+        (0.7, 1.0),
+        (0.5, 0.7),
+        (1.5, 1.8),
+        (0.3, 0.5),
+        (0.6, 0.8),
+        0.1,
+        0.0,
+        n_rows=6,
+        length=20.0,
+        curve_radius=radius,
+    )
+    x, y = layout.to_world(a, across)
     a2, l2 = layout.to_rows(x, y)
     assert a2 == pytest.approx(a, abs=1e-6)
-    assert l2 == pytest.approx(l, abs=1e-6)
+    assert l2 == pytest.approx(across, abs=1e-6)
 
 
 def test_curve_tighter_than_the_vineyard_is_refused():

@@ -109,7 +109,11 @@ def plan_drive(world: World, config: SynthConfig, orientation: str) -> Drive:
     start = float(rng.uniform(RUN_UP_M, max(RUN_UP_M, world.layout.length - length - RUN_UP_M)))
     yaw = {"centre": 0.0, "left": -1.0, "right": 1.0}[orientation] * math.radians(config.side_yaw_deg)
     return Drive(
-        site=world.name, orientation=orientation, corridor=corridor, start=start, yaw_offset=yaw,
+        site=world.name,
+        orientation=orientation,
+        corridor=corridor,
+        start=start,
+        yaw_offset=yaw,
         lateral=Wobble.draw(rng, config.lateral_amplitude, (4.0, 20.0)),
         heading=Wobble.draw(rng, math.radians(config.heading_amplitude_deg), (3.0, 12.0)),
         pitch=Wobble.draw(rng, math.radians(config.bump_amplitude_deg), (0.4, 2.0)),
@@ -131,8 +135,12 @@ def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path
     jobs = [(site, orientation) for site in config.sites for orientation in paper.ORIENTATIONS]
     try:
         worlds = {
-            site: make_world(site, config.seed, curve_radius=config.curve_radius,
-                             length=drive_length(config.frames) + 2 * RUN_UP_M + 40.0)
+            site: make_world(
+                site,
+                config.seed,
+                curve_radius=config.curve_radius,
+                length=drive_length(config.frames) + 2 * RUN_UP_M + 40.0,
+            )
             for site in config.sites
         }
     except ValueError as exc:
@@ -154,18 +162,30 @@ def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path
             write_depth(site_dir / "depth" / f"{name}.png", depth)
             write_mask(site_dir / "masks" / f"{name}.png", mask)
             annotated[site].append(AnnotatedImage(image_path.name, image_path.stat().st_size, rough_polygons(mask)))
-            rows[site].append({
-                "file": image_path.name, "site": site, "orientation": orientation, "sequence_index": index,
-                "x": f"{pose.x:.4f}", "y": f"{pose.y:.4f}", "yaw": f"{pose.yaw:.5f}",
-                "lateral_offset": f"{offset:.4f}", "heading_error": f"{heading_error:.5f}",
-            })
+            rows[site].append(
+                {
+                    "file": image_path.name,
+                    "site": site,
+                    "orientation": orientation,
+                    "sequence_index": index,
+                    "x": f"{pose.x:.4f}",
+                    "y": f"{pose.y:.4f}",
+                    "yaw": f"{pose.yaw:.5f}",
+                    "lateral_offset": f"{offset:.4f}",
+                    "heading_error": f"{heading_error:.5f}",
+                }
+            )
         for site in config.sites:
             write_csv(stage / site / "manifest.csv", rows[site], MANIFEST_COLUMNS)
             write_json(stage / site / "via.json", via2_project(annotated[site], project_name=f"vinetrain synth {site}"))
         if config.video:
             for site, orientation in track(jobs, "writing videos", total=len(jobs)):
-                _write_video(stage / site / "videos" / f"{site}_{orientation}.mp4", worlds[site],
-                             drives[site, orientation], config)
+                _write_video(
+                    stage / site / "videos" / f"{site}_{orientation}.mp4",
+                    worlds[site],
+                    drives[site, orientation],
+                    config,
+                )
         write_json(stage / "synth.json", {"vinetrain": __version__, **dataclasses.asdict(config)})
     return out
 

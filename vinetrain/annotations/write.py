@@ -42,20 +42,38 @@ def via2_project(images: Sequence[AnnotatedImage], project_name: str = "vinetrai
         }
     return {
         "_via_settings": {
-            "ui": {"annotation_editor_height": 25, "annotation_editor_fontsize": 0.8, "leftsidebar_width": 18,
-                   "image_grid": {"img_height": 80, "rshape_fill": "none", "rshape_fill_opacity": 0.3,
-                                  "rshape_stroke": "yellow", "rshape_stroke_width": 2, "show_region_shape": True,
-                                  "show_image_policy": "all"},
-                   "image": {"region_label": "__via_region_id__", "region_color": "__via_default_region_color__",
-                             "region_label_font": "10px Sans", "on_image_annotation_editor_placement": "NEAR_REGION"}},
+            "ui": {
+                "annotation_editor_height": 25,
+                "annotation_editor_fontsize": 0.8,
+                "leftsidebar_width": 18,
+                "image_grid": {
+                    "img_height": 80,
+                    "rshape_fill": "none",
+                    "rshape_fill_opacity": 0.3,
+                    "rshape_stroke": "yellow",
+                    "rshape_stroke_width": 2,
+                    "show_region_shape": True,
+                    "show_image_policy": "all",
+                },
+                "image": {
+                    "region_label": "__via_region_id__",
+                    "region_color": "__via_default_region_color__",
+                    "region_label_font": "10px Sans",
+                    "on_image_annotation_editor_placement": "NEAR_REGION",
+                },
+            },
             "core": {"buffer_size": 18, "filepath": {}, "default_filepath": ""},
             "project": {"name": project_name},
         },
         "_via_img_metadata": metadata,
         "_via_attributes": {
             "region": {
-                "type": {"type": "dropdown", "description": "class", "options": {"vine": ""},
-                         "default_options": {"vine": True}},
+                "type": {
+                    "type": "dropdown",
+                    "description": "class",
+                    "options": {"vine": ""},
+                    "default_options": {"vine": True},
+                },
             },
             "file": {},
         },

@@ -17,10 +17,15 @@ def register(app: typer.Typer) -> None:
 
 def synth_command(
     out: Path = typer.Argument(..., help="Output folder (one sub-folder per site)."),
-    sites: str = typer.Option(None, help="Comma-separated site names. 'grugliasco' and 'baone' are presets "
-                              "modelled on the paper's two vineyards; any other name is a random site drawn "
-                              "from the name and --seed.  [default: grugliasco,baone]"),
-    frames: int = typer.Option(None, help="Frames per site and camera orientation (centre, left, right).  [default: 40]"),
+    sites: str = typer.Option(
+        None,
+        help="Comma-separated site names. 'grugliasco' and 'baone' are presets "
+        "modelled on the paper's two vineyards; any other name is a random site drawn "
+        "from the name and --seed.  [default: grugliasco,baone]",
+    ),
+    frames: int = typer.Option(
+        None, help="Frames per site and camera orientation (centre, left, right).  [default: 40]"
+    ),
     seed: int = typer.Option(None, help="Seed of the worlds and drives: same seed, same bytes.  [default: 0]"),
     size: str = typer.Option(None, help="Frame size WIDTHxHEIGHT.  [default: 640x480]"),
     video: bool = typer.Option(None, "--video/--no-video", help="Also write one 30 FPS MP4 per site and orientation."),
@@ -29,8 +34,13 @@ def synth_command(
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
 ) -> None:
     """Render synthetic RGB-D drives along vineyard rows, with true masks and rough VIA polygons."""
-    overrides = {"sites": common.parse_list(sites) if sites is not None else None, "frames": frames, "seed": seed,
-                 "video": video, "curve_radius": curve_radius}
+    overrides = {
+        "sites": common.parse_list(sites) if sites is not None else None,
+        "frames": frames,
+        "seed": seed,
+        "video": video,
+        "curve_radius": curve_radius,
+    }
     if size is not None:
         overrides["width"], overrides["height"] = common.parse_size(size)
     settings = load_config(SynthConfig, config, overrides)

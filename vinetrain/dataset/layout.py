@@ -1,10 +1,10 @@
 """The on-disk layout of a built data set (DS), shared by the builder and every reader.
 
-    DS/images/<id>.png     RGB, size x size
-    DS/masks/<id>.png      0/255 canopy mask, size x size
-    DS/depth/<id>.png      uint16 millimetres, only for sources that had depth
-    DS/manifest.csv        one row per sample, columns MANIFEST_COLUMNS
-    DS/dataset.json        how it was built (size, test site, validation share, seed, counts)
+DS/images/<id>.png     RGB, size x size
+DS/masks/<id>.png      0/255 canopy mask, size x size
+DS/depth/<id>.png      uint16 millimetres, only for sources that had depth
+DS/manifest.csv        one row per sample, columns MANIFEST_COLUMNS
+DS/dataset.json        how it was built (size, test site, validation share, seed, counts)
 """
 
 from __future__ import annotations
@@ -37,7 +37,9 @@ def read_manifest(root: str | Path) -> list[Sample]:
     root = Path(root)
     path = root / "manifest.csv"
     if not path.is_file():
-        raise VinetrainError(f"{root}: not a vinetrain data set (no manifest.csv; build one with `vinetrain build-dataset`)")
+        raise VinetrainError(
+            f"{root}: not a vinetrain data set (no manifest.csv; build one with `vinetrain build-dataset`)"
+        )
     rows = read_csv(path)
     if rows and set(MANIFEST_COLUMNS) - set(rows[0]):
         missing = ", ".join(sorted(set(MANIFEST_COLUMNS) - set(rows[0])))

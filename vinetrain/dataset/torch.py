@@ -58,7 +58,9 @@ class SegmentationDataset(Dataset):
         image = read_rgb(self.root / sample.image).astype(np.float32) / 255.0
         mask = read_mask(self.root / sample.mask)
         if image.shape[:2] != mask.shape:
-            raise VinetrainError(f"{self.root / sample.mask}: mask size {mask.shape} differs from its image {image.shape[:2]}")
+            raise VinetrainError(
+                f"{self.root / sample.mask}: mask size {mask.shape} differs from its image {image.shape[:2]}"
+            )
         return image, mask
 
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:

@@ -1,7 +1,7 @@
 """A procedural RGB-D vineyard: row geometry, site appearance, a ground-robot camera and a renderer.
 
-    world = make_world("grugliasco", seed=1)
-    rgb, depth, mask = render(world, world.layout.pose_on_midline(a=5.0), size=(224, 224))
+world = make_world("grugliasco", seed=1)
+rgb, depth, mask = render(world, world.layout.pose_on_midline(a=5.0), size=(224, 224))
 """
 
 from vinetrain.world.appearance import PRESETS, Appearance, site_appearance

@@ -6,7 +6,6 @@ one site meet new foliage, soil, light and geometry on another, as the paper's c
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 from dataclasses import dataclass
 
@@ -53,14 +52,32 @@ class Appearance:
 PRESETS: dict[str, Appearance] = {
     # Grugliasco (Piedmont): dense, dark canopy over brown soil with patchy grass, high summer sun.
     "grugliasco": Appearance(
-        row_spacing=1.8, canopy_density=(0.66, 0.82), foliage=(0.13, 0.33, 0.07), soil=(0.40, 0.30, 0.21),
-        grass=(0.28, 0.40, 0.13), grass_cover=0.5, cloud_cover=0.15, sun_elevation_deg=60.0, sun_azimuth_deg=25.0,
+        row_spacing=1.8,
+        canopy_density=(0.66, 0.82),
+        foliage=(0.13, 0.33, 0.07),
+        soil=(0.40, 0.30, 0.21),
+        grass=(0.28, 0.40, 0.13),
+        grass_cover=0.5,
+        cloud_cover=0.15,
+        sun_elevation_deg=60.0,
+        sun_azimuth_deg=25.0,
     ),
     # Valle San Giorgio di Baone (Veneto): lighter yellow-green leaves, pale dry soil, lower afternoon sun, haze.
     "baone": Appearance(
-        row_spacing=1.95, canopy_density=(0.58, 0.78), canopy_top=(1.4, 1.75), foliage=(0.22, 0.40, 0.09),
-        soil=(0.55, 0.46, 0.34), grass=(0.42, 0.45, 0.20), grass_cover=0.3, cloud_cover=0.45,
-        sun_elevation_deg=38.0, sun_azimuth_deg=-60.0, sunlight=0.9, ambient=0.5, haze_distance=80.0, exposure=0.85,
+        row_spacing=1.95,
+        canopy_density=(0.58, 0.78),
+        canopy_top=(1.4, 1.75),
+        foliage=(0.22, 0.40, 0.09),
+        soil=(0.55, 0.46, 0.34),
+        grass=(0.42, 0.45, 0.20),
+        grass_cover=0.3,
+        cloud_cover=0.45,
+        sun_elevation_deg=38.0,
+        sun_azimuth_deg=-60.0,
+        sunlight=0.9,
+        ambient=0.5,
+        haze_distance=80.0,
+        exposure=0.85,
     ),
 }
 
@@ -109,7 +126,3 @@ def site_appearance(site: str, seed: int) -> Appearance:
     if site in PRESETS:
         return PRESETS[site]
     return random_appearance(np.random.default_rng(site_seed(site, seed)))
-
-
-def replace(appearance: Appearance, **changes) -> Appearance:
-    return dataclasses.replace(appearance, **changes)

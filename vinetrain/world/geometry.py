@@ -1,9 +1,9 @@
 """Vineyard geometry in row coordinates, and horizontal ray casting against the rows.
 
-Row coordinates (a, l): `a` runs along the rows, `l` across them (positive to the left when facing +a), with the
-midline of the central corridor at l = 0. Straight rows are lines of constant l; curved rows are concentric
-circles, so the same (a, l) description serves both and every row stays parallel to its neighbours.
-"""
+Row coordinates (a, across): `a` runs along the rows, `across` across them (positive to the left when facing
++a), with the midline of the central corridor at across = 0. Straight rows are lines of constant `across`;
+curved rows are concentric circles, so the same description serves both and every row stays parallel to its
+neighbours."""
 
 from __future__ import annotations
 
@@ -45,14 +45,14 @@ ROW_KEY_STRIDE = 1.0e5
 class Layout:
     """Rows side by side, `n_rows` of them, `spacing` apart, optionally curved with radius `curve_radius`.
 
-    `curve_radius` > 0 bends the rows to the left (towards +l), < 0 to the right, None keeps them straight.
+    `curve_radius` > 0 bends the rows to the left (towards +across), < 0 to the right, None keeps them straight.
     """
 
     spacing: float
     n_rows: int
     length: float
     curve_radius: float | None
-    row_offsets: np.ndarray  # l of each row centre line
+    row_offsets: np.ndarray  # across of each row centre line
     plants: Plants
 
     @property
@@ -60,15 +60,15 @@ class Layout:
         return self.curve_radius is not None
 
     # -- coordinate transforms -------------------------------------------------------------------------------
-    def to_world(self, a: np.ndarray | float, l: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    def to_world(self, a: np.ndarray | float, across: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """(a, l) -> world (x, y)."""
-        a, l = np.asarray(a, np.float64), np.asarray(l, np.float64)
+        a, across = np.asarray(a, np.float64), np.asarray(across, np.float64)
         if not self.curved:
-            return a, l
+            return a, across
         radius = self.curve_radius
         sign = np.sign(radius)
         theta = a / abs(radius)
-        r = abs(radius) - sign * l
+        r = abs(radius) - sign * across
         return r * np.sin(theta), radius - sign * r * np.cos(theta)
 
     def to_rows(self, x: np.ndarray | float, y: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
@@ -91,15 +91,8 @@ class Layout:
         """l of the midline between each pair of neighbouring rows."""
         return (self.row_offsets[:-1] + self.row_offsets[1:]) / 2.0
 
-    def lateral_offset(self, l: np.ndarray | float) -> np.ndarray:
-        """Signed distance from `l` to the nearest corridor midline (positive = left of it)."""
-        l = np.asarray(l, np.float64)
-        mids = self.corridor_midlines()
-        nearest = mids[np.abs(l[..., None] - mids).argmin(axis=-1)]
-        return l - nearest
-
     # -- ray casting -----------------------------------------------------------------------------------------
-    def intersect(self, origin: tuple[float, float], direction: np.ndarray, max_distance: float) -> "Hits":
+    def intersect(self, origin: tuple[float, float], direction: np.ndarray, max_distance: float) -> Hits:
         """All crossings of horizontal rays with the row centre lines, nearest first, per ray.
 
         `direction` is (n, 2) of unit vectors. Returns arrays of shape (n, m), m = hits kept per ray, with
@@ -140,7 +133,11 @@ class Layout:
         a, _ = self.to_rows(hit_x, hit_y)
         if self.curved:
             # Arc length along each row itself, so plant spacing is true on inner and outer rows alike.
-            a = a * (abs(self.curve_radius) - np.sign(self.curve_radius) * self.row_offsets[rows]) / abs(self.curve_radius)
+            a = (
+                a
+                * (abs(self.curve_radius) - np.sign(self.curve_radius) * self.row_offsets[rows])
+                / abs(self.curve_radius)
+            )
         return Hits(distance=t, row=rows, a=a, sin_incidence=np.maximum(sin_incidence, 1e-3))
 
     def pose_on_midline(self, a: float, corridor: int | None = None, offset: float = 0.0, yaw_offset: float = 0.0):
@@ -148,8 +145,8 @@ class Layout:
         from vinetrain.world.camera import Pose
 
         mids = self.corridor_midlines()
-        l = mids[len(mids) // 2 if corridor is None else corridor] + offset
-        x, y = self.to_world(a, l)
+        across = mids[len(mids) // 2 if corridor is None else corridor] + offset
+        x, y = self.to_world(a, across)
         return Pose(float(x), float(y), float(self.heading(a)) + yaw_offset)
 
 
@@ -180,7 +177,9 @@ def make_layout(
     if curve_radius is not None and abs(curve_radius) <= spacing * n_rows / 2 + 1.0:
         raise ValueError(f"curve radius {curve_radius} m is too tight for {n_rows} rows {spacing:.2f} m apart")
     offsets = (np.arange(n_rows) - (n_rows - 1) / 2.0) * spacing + rng.uniform(-0.03, 0.03, n_rows)
-    columns: dict[str, list[np.ndarray]] = {k: [] for k in ("key", "row", "a", "hl", "bot", "top", "th", "den", "tint", "pres")}
+    columns: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("key", "row", "a", "hl", "bot", "top", "th", "den", "tint", "pres")
+    }
     pole_keys = []
     for row in range(n_rows):
         steps = rng.uniform(*plant_spacing, size=int(length / plant_spacing[0]) + 4)
@@ -202,9 +201,18 @@ def make_layout(
         pole_keys.append(row * ROW_KEY_STRIDE + (a[between] + a[between + 1]) / 2)
     cat = {k: np.concatenate(v) for k, v in columns.items()}
     plants = Plants(
-        key=cat["key"], row=cat["row"], a=cat["a"], half_length=cat["hl"], bottom=cat["bot"], top=cat["top"],
-        thickness=cat["th"], density=cat["den"], tint=cat["tint"].astype(np.float32), present=cat["pres"],
+        key=cat["key"],
+        row=cat["row"],
+        a=cat["a"],
+        half_length=cat["hl"],
+        bottom=cat["bot"],
+        top=cat["top"],
+        thickness=cat["th"],
+        density=cat["den"],
+        tint=cat["tint"].astype(np.float32),
+        present=cat["pres"],
         pole_key=np.concatenate(pole_keys),
     )
-    return Layout(spacing=spacing, n_rows=n_rows, length=length, curve_radius=curve_radius,
-                  row_offsets=offsets, plants=plants)
+    return Layout(
+        spacing=spacing, n_rows=n_rows, length=length, curve_radius=curve_radius, row_offsets=offsets, plants=plants
+    )

@@ -6,7 +6,9 @@ import cv2
 import numpy as np
 
 
-def tileable_noise(rng: np.random.Generator, size: int, cells: tuple[int, ...], weights: tuple[float, ...]) -> np.ndarray:
+def tileable_noise(
+    rng: np.random.Generator, size: int, cells: tuple[int, ...], weights: tuple[float, ...]
+) -> np.ndarray:
     """Fractal value noise in [0, 1] of shape (size, size), size a power of two, wrapping around at its edges.
 
     Each octave is a random grid of `cells` x `cells` values upsampled with cubic interpolation. Tiling the grid

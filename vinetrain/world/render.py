@@ -25,7 +25,8 @@ FAR_DISTANCE = 80.0  # beyond this rows are below a pixel at any size we render;
 TEXEL_M = 0.025  # texture resolution on the canopy
 GROUND_TEXEL_M = 0.03
 MAX_FACE_OFFSET_M = 1.0  # caps the canopy-thickness correction for rays grazing a row
-POLE_WOOD = (0.42, 0.38, 0.33)
+GAMMA_LEVELS = 4096
+_GAMMA_TABLE = np.rint((np.arange(GAMMA_LEVELS) / (GAMMA_LEVELS - 1)) ** (1.0 / 2.2) * 255.0).astype(np.uint8)
 WIRE_GREY = (0.5, 0.5, 0.52)
 
 
@@ -58,14 +59,20 @@ def render(
     return rgb, depth, frame.mask
 
 
-def _render_rotated(world: World, pose: Pose, k_out: np.ndarray, width: int, height: int, pitch: float, roll: float) -> Frame:
+def _render_rotated(
+    world: World, pose: Pose, k_out: np.ndarray, width: int, height: int, pitch: float, roll: float
+) -> Frame:
     rotation = rotation_to_level(pitch, roll)
     # Output pixels along the border, seen from the level camera, bound the level image that must be rendered.
     edge = np.linspace(0.0, 1.0, 33)
-    border = np.concatenate([
-        np.stack([edge * width, np.zeros_like(edge)], 1), np.stack([edge * width, np.full_like(edge, height)], 1),
-        np.stack([np.zeros_like(edge), edge * height], 1), np.stack([np.full_like(edge, width), edge * height], 1),
-    ])
+    border = np.concatenate(
+        [
+            np.stack([edge * width, np.zeros_like(edge)], 1),
+            np.stack([edge * width, np.full_like(edge, height)], 1),
+            np.stack([np.zeros_like(edge), edge * height], 1),
+            np.stack([np.full_like(edge, width), edge * height], 1),
+        ]
+    )
     rays = rotation @ np.linalg.inv(k_out) @ np.vstack([border.T, np.ones(len(border))])
     if np.any(rays[2] <= 0.05):
         raise ValueError("camera tilt plus terrain pitch is too steep for this field of view")
@@ -102,7 +109,7 @@ def _render_level(world: World, pose: Pose, k: np.ndarray, width: int, height: i
     cam_h = world.camera.height
     fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
     xc = (np.arange(width) + 0.5 - cx) / fx
-    yc = (np.arange(height) + 0.5 - cy) / fy
+    yc = ((np.arange(height) + 0.5 - cy) / fy).astype(np.float32)
     n_u = np.sqrt(1.0 + xc * xc)
     forward = np.array([math.cos(pose.yaw), math.sin(pose.yaw)])
     right = np.array([math.sin(pose.yaw), -math.cos(pose.yaw)])
@@ -115,60 +122,75 @@ def _render_level(world: World, pose: Pose, k: np.ndarray, width: int, height: i
     # The rays meet the near face of the canopy, half its thickness before the centre line.
     distance = hits.distance - np.minimum(plants.thickness[plant] / 2 / hits.sin_incidence, MAX_FACE_OFFSET_M)
     distance = np.where(np.isfinite(hits.distance), np.maximum(distance, 0.05), np.inf)
-    pole_gap = np.abs(key - plants.pole_key[_nearest(plants.pole_key, key)])
+    layers = _Layers(
+        t=distance.ravel().astype(np.float32),
+        a=hits.a.ravel().astype(np.float32),
+        row=hits.row.ravel(),
+        plant=plant.ravel(),
+        pole_gap=np.abs(key - plants.pole_key[_nearest(plants.pole_key, key)]).ravel().astype(np.float32),
+        inv_norm=np.repeat(1.0 / n_u, distance.shape[1]).astype(np.float32),
+    )
 
-    # Candidate (pixel row, column, layer) triples: the pixels of each column whose ray is between the ground
-    # and the top of the plants where it meets that layer. Far layers span few pixels, so this stays small.
+    # Candidate (pixel row, layer) pairs: the pixels of each column whose ray is between the ground and the top
+    # of the plants where it meets that layer. Far layers span few pixels, so this stays a few times H x W.
     n_layers = distance.shape[1]
     finite = np.isfinite(distance)
     safe = np.where(finite, distance, 1.0)
     v_top = np.ceil(cy + fy * (cam_h - geo.MAX_PLANT_HEIGHT) * n_u[:, None] / safe - 0.5)
     v_bottom = np.floor(cy + fy * cam_h * n_u[:, None] / safe - 0.5)
-    v0 = np.clip(v_top, 0, height).astype(np.int64)
-    v1 = np.clip(v_bottom, -1, height - 1).astype(np.int64)
+    v0 = np.clip(v_top, 0, height).astype(np.int32)
+    v1 = np.clip(v_bottom, -1, height - 1).astype(np.int32)
     counts = np.where(finite, np.maximum(v1 - v0 + 1, 0), 0).ravel()
-    layer_index = np.repeat(np.arange(width * n_layers), counts)
-    starts = np.repeat(np.cumsum(counts) - counts, counts)
-    v = np.repeat(v0.ravel(), counts) + (np.arange(len(layer_index)) - starts)
-    u, j = np.divmod(layer_index, n_layers)
-    t = distance.ravel()[layer_index]
-    z = cam_h - yc[v] * t / n_u[u]
-    p = plant.ravel()[layer_index]
-    a = hits.a.ravel()[layer_index]
-    row = hits.row.ravel()[layer_index]
+    layer = np.repeat(np.arange(width * n_layers, dtype=np.int32), counts)
+    starts = np.repeat((np.cumsum(counts) - counts).astype(np.int32), counts)
+    v = v0.ravel()[layer] + (np.arange(len(layer), dtype=np.int32) - starts)
+    z = cam_h - yc[v] * layers.t[layer] * layers.inv_norm[layer]
 
-    kind = _classify(world, z, a, row, p, pole_gap.ravel()[layer_index])
-    hit = kind > 0
-    pixel = v[hit] * width + u[hit]
-    nearest_layer = np.full(width * height, n_layers, np.int64)
-    np.minimum.at(nearest_layer, pixel, j[hit])
-    winner = np.flatnonzero(hit)[j[hit] == nearest_layer[pixel]]
-    pixel = v[winner] * width + u[winner]
+    kind = _classify(world, layers, layer, z)
+    hit = np.flatnonzero(kind)
+    column, depth_rank = np.divmod(layer[hit], n_layers)
+    pixel = v[hit] * width + column
+    nearest_rank = np.full(width * height, n_layers, np.int32)
+    np.minimum.at(nearest_rank, pixel, depth_rank)
+    first = depth_rank == nearest_rank[pixel]
+    winner, pixel = hit[first], pixel[first]
+    winner_layer = layer[winner]
 
     rgb = np.empty((height * width, 3), np.float32)
     z_depth = np.zeros(height * width, np.float32)
     mask = np.zeros(height * width, bool)
     kind_w = kind[winner]
-    rgb[pixel] = _shade_plants(world, kind_w, z[winner], a[winner], row[winner], p[winner], pose, t[winner])
-    z_depth[pixel] = t[winner] / n_u[u[winner]]
+    rgb[pixel] = _shade_plants(world, layers, winner_layer, kind_w, z[winner], pose)
+    z_depth[pixel] = layers.t[winner_layer] * layers.inv_norm[winner_layer]
     mask[pixel] = kind_w == CANOPY
 
     # Everything else is ground (rays going down) or sky.
-    resolved = np.zeros(height * width, bool)
-    resolved[pixel] = True
-    grid_v, grid_u = np.divmod(np.arange(height * width), width)
-    down = ~resolved & (yc[grid_v] > 1e-6)
-    gv, gu = grid_v[down], grid_u[down]
+    open_sky = np.ones((height, width), bool)
+    open_sky.ravel()[pixel] = False
+    below_horizon = (yc > 1e-6)[:, None]
+    gv, gu = np.nonzero(open_sky & below_horizon)
     ground_t = cam_h * n_u[gu] / yc[gv]
-    gx = pose.x + ground_t * directions[gu, 0]
-    gy = pose.y + ground_t * directions[gu, 1]
-    ga, gl = layout.to_rows(gx, gy)
-    rgb[down] = _shade_ground(world, ga, gl, ground_t)
-    z_depth[down] = ground_t / n_u[gu]
-    sky = ~resolved & ~down
-    su, sv = grid_u[sky], grid_v[sky]
-    rgb[sky] = _shade_sky(look, tex, directions[su], -yc[sv] / n_u[su])
-    return Frame(rgb=rgb.reshape(height, width, 3), z_depth=z_depth.reshape(height, width), mask=mask.reshape(height, width))
+    ga, gl = layout.to_rows(pose.x + ground_t * directions[gu, 0], pose.y + ground_t * directions[gu, 1])
+    ground_pixel = gv * width + gu
+    rgb[ground_pixel] = _shade_ground(world, ga, gl, ground_t)
+    z_depth[ground_pixel] = ground_t / n_u[gu]
+    sv, su = np.nonzero(open_sky & ~below_horizon)
+    rgb[sv * width + su] = _shade_sky(look, tex, directions[su], -yc[sv] / n_u[su])
+    return Frame(
+        rgb=rgb.reshape(height, width, 3), z_depth=z_depth.reshape(height, width), mask=mask.reshape(height, width)
+    )
+
+
+@dataclass(frozen=True)
+class _Layers:
+    """Where each column's ray meets each row, flattened (column-major over the depth-ordered hits)."""
+
+    t: np.ndarray  # horizontal distance to the canopy face
+    a: np.ndarray  # along-row coordinate
+    row: np.ndarray
+    plant: np.ndarray  # nearest plant
+    pole_gap: np.ndarray  # along-row distance to the nearest trellis pole
+    inv_norm: np.ndarray  # 1 / horizontal length of the column's camera ray (turns distance into z-depth)
 
 
 def _nearest(sorted_keys: np.ndarray, key: np.ndarray) -> np.ndarray:
@@ -182,21 +204,25 @@ def _canopy_texel(a: np.ndarray, z: np.ndarray, row: np.ndarray) -> tuple[np.nda
     return (a + row * 37.3) / TEXEL_M, z / TEXEL_M
 
 
-def _classify(world: World, z, a, row, plant, pole_gap) -> np.ndarray:
+def _classify(world: World, layers: _Layers, layer: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """What each candidate (layer, height) hits: 0 nothing, or CANOPY, WOOD, WIRE."""
     plants, tex = world.layout.plants, world.textures
-    bottom, top = plants.bottom[plant], plants.top[plant]
-    along = np.abs(a - plants.a[plant])
+    plant = layers.plant
+    present = plants.present[plant][layer]
+    bottom = plants.bottom[plant].astype(np.float32)[layer]
+    top = plants.top[plant].astype(np.float32)[layer]
+    half_length = plants.half_length[plant].astype(np.float32)[layer]
+    a = layers.a[layer]
+    along = np.abs(a - plants.a[plant].astype(np.float32)[layer])
     height_share = np.clip((z - bottom) / (top - bottom), 0.0, 1.0)
-    envelope = plants.half_length[plant] * np.sqrt(np.clip(1.0 - np.abs(2.0 * height_share - 1.0) ** 5, 0.0, 1.0))
-    tu, tv = _canopy_texel(a, z, row)
-    clumps = sample(tex.clumps, tu, tv)
+    envelope = half_length * np.sqrt(np.clip(1.0 - np.abs(2.0 * height_share - 1.0) ** 5, 0.0, 1.0))
+    tu, tv = _canopy_texel(a, z, layers.row[layer])
     ragged_edge = envelope * (0.8 + 0.4 * sample(tex.leaves, tu * 0.5, tv * 0.5))
-    canopy = (
-        plants.present[plant] & (z > bottom) & (z < top) & (along < ragged_edge) & (clumps < plants.density[plant])
-    )
-    trunk = plants.present[plant] & (along < geo.TRUNK_HALF_WIDTH) & (z < bottom + 0.1)
-    cordon = plants.present[plant] & (np.abs(z - bottom) < 0.025) & (along < plants.half_length[plant])
-    pole = (pole_gap < geo.POLE_HALF_WIDTH) & (z < geo.POLE_HEIGHT)
+    inside = present & (z > bottom) & (z < top) & (along < ragged_edge)
+    canopy = inside & (sample(tex.clumps, tu, tv) < plants.density[plant].astype(np.float32)[layer])
+    trunk = present & (along < geo.TRUNK_HALF_WIDTH) & (z < bottom + 0.1)
+    cordon = present & (np.abs(z - bottom) < 0.025) & (along < half_length)
+    pole = (layers.pole_gap[layer] < geo.POLE_HALF_WIDTH) & (z < geo.POLE_HEIGHT)
     wire = np.zeros_like(canopy)
     for wire_height in geo.WIRE_HEIGHTS:
         wire |= np.abs(z - wire_height) < geo.WIRE_HALF_THICKNESS
@@ -216,8 +242,11 @@ def _haze(rgb: np.ndarray, look, distance: np.ndarray) -> np.ndarray:
     return rgb * weight + np.asarray(look.sky_horizon, np.float32) * (1.0 - weight)
 
 
-def _shade_plants(world: World, kind, z, a, row, plant, pose: Pose, distance) -> np.ndarray:
+def _shade_plants(
+    world: World, layers: _Layers, layer: np.ndarray, kind: np.ndarray, z: np.ndarray, pose: Pose
+) -> np.ndarray:
     look, plants, tex, layout = world.appearance, world.layout.plants, world.textures, world.layout
+    a, row, plant = layers.a[layer], layers.row[layer], layers.plant[layer]
     _, sun_across, sun_up = _sun(look)
     # Light on the face turned towards the camera: the robot sees the sunny or the shaded side of a row.
     _, camera_l = layout.to_rows(pose.x, pose.y)
@@ -229,18 +258,17 @@ def _shade_plants(world: World, kind, z, a, row, plant, pose: Pose, distance) ->
     depth_in_canopy = np.clip((plants.density[plant] - sample(tex.clumps, tu, tv)) / 0.2, 0.0, 1.0)
     light = (look.ambient + direct * (0.4 + 0.6 * depth_in_canopy)) * (0.6 + 0.6 * fine)
     foliage = np.asarray(look.foliage, np.float32) * plants.tint[plant]
-    wood = np.where((z > geo.POLE_HEIGHT - 0.05)[:, None] | (kind[:, None] == WOOD), look.wood, POLE_WOOD)
-    base = np.where((kind == CANOPY)[:, None], foliage, np.where((kind == WIRE)[:, None], WIRE_GREY, wood))
+    base = np.where((kind == CANOPY)[:, None], foliage, np.where((kind == WIRE)[:, None], WIRE_GREY, look.wood))
     grain = sample(tex.grain, tu * 2, tv * 2)
     light = np.where(kind == CANOPY, light, (look.ambient + direct) * (0.75 + 0.35 * grain))
-    return _haze(base * light[:, None], look, distance).astype(np.float32)
+    return _haze(base * light[:, None], look, layers.t[layer]).astype(np.float32)
 
 
-def _shade_ground(world: World, a, l, distance) -> np.ndarray:
+def _shade_ground(world: World, a, across, distance) -> np.ndarray:
     look, tex, layout = world.appearance, world.textures, world.layout
-    grass_noise = sample(tex.ground, a / (4 * GROUND_TEXEL_M), l / (4 * GROUND_TEXEL_M))
+    grass_noise = sample(tex.ground, a / (4 * GROUND_TEXEL_M), across / (4 * GROUND_TEXEL_M))
     grass = np.clip((look.grass_cover - grass_noise) / 0.08 + 0.5, 0.0, 1.0)
-    grain = sample(tex.grain, a / (GROUND_TEXEL_M / 8), l / (GROUND_TEXEL_M / 8))
+    grain = sample(tex.grain, a / (GROUND_TEXEL_M / 8), across / (GROUND_TEXEL_M / 8))
     soil = np.asarray(look.soil, np.float32) * (0.8 + 0.35 * grain)[:, None]
     green = np.asarray(look.grass, np.float32) * (0.6 + 0.6 * grain)[:, None]
     base = soil * (1.0 - grass[:, None]) + green * grass[:, None]
@@ -250,12 +278,17 @@ def _shade_ground(world: World, a, l, distance) -> np.ndarray:
     mean_bottom, mean_top = np.mean(look.canopy_bottom), np.mean(look.canopy_top)
     centre = -sun_across * cot * (mean_bottom + mean_top) / 2
     half = abs(sun_across) * cot * (mean_top - mean_bottom) / 2 + np.mean(look.canopy_thickness) / 2
-    gaps = l[:, None] - (layout.row_offsets[None, :] + centre)
-    in_band = np.abs(gaps).min(axis=1) < half
-    dapple = sample(tex.clumps, (a - sun_along * cot * mean_top) / TEXEL_M / 4, l / TEXEL_M / 4) < 0.75
+    in_band = np.abs(across - centre - layout.row_offsets[_nearest_row(layout, across - centre)]) < half
+    dapple = sample(tex.clumps, (a - sun_along * cot * mean_top) / TEXEL_M / 4, across / TEXEL_M / 4) < 0.75
     shade = np.where(in_band & dapple, look.shadow_strength, 0.0)
     light = (look.ambient + look.sunlight * sun_up * (1.0 - shade)) * 1.1
     return _haze(base * light[:, None], look, distance).astype(np.float32)
+
+
+def _nearest_row(layout, across: np.ndarray) -> np.ndarray:
+    """Index of the row centre line nearest to each l (rows are evenly spaced up to a few centimetres)."""
+    first = layout.row_offsets[0]
+    return np.clip(np.rint((across - first) / layout.spacing), 0, layout.n_rows - 1).astype(np.int32)
 
 
 def _shade_sky(look, tex, directions: np.ndarray, elevation_tan: np.ndarray) -> np.ndarray:
@@ -279,5 +312,6 @@ def _sensor(rgb: np.ndarray, world: World, rng: np.random.Generator | None) -> n
             length = int(round(blur)) * 2 + 1
             image = cv2.blur(image, (length, 1))
         image = image + np.float32(look.noise_sigma) * rng.standard_normal(image.shape, dtype=np.float32)
-    encoded = np.clip(image, 0.0, 1.0) ** (1.0 / 2.2)
-    return np.rint(encoded * 255.0).astype(np.uint8)
+    # Display gamma through a 4096-entry table: a power function per pixel costs more than the whole shading.
+    levels = np.clip(image * np.float32(GAMMA_LEVELS - 1) + np.float32(0.5), 0, GAMMA_LEVELS - 1).astype(np.int32)
+    return _GAMMA_TABLE[levels]
