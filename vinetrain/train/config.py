@@ -28,4 +28,4 @@ class TrainConfig:
     workers: int = 0  # DataLoader worker processes
     max_minutes: float | None = None  # wall-clock budget: no epoch starts that would end past it
     amp: bool = True  # mixed precision, CUDA only
-    channels_last: bool = True  # CUDA only
+    channels_last: bool = True  # NHWC tensors: faster convs on CUDA and, for this network, ~2x on CPU too

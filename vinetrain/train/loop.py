@@ -111,7 +111,7 @@ class Trainer:
         self.train_set, self.val_set, self.input_size = training_splits(data, cfg.augment, cfg.seed)
         self.cuda = device.type == "cuda"
         self.amp = cfg.amp and self.cuda
-        self.memory_format = torch.channels_last if cfg.channels_last and self.cuda else torch.contiguous_format
+        self.memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
         self.loss_fn = LOSSES[cfg.loss]
 
         self.model = build_model(cfg.model)

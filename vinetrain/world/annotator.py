@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 
 CLOSE_SHARE = 0.06  # closing kernel, share of the image width: bridges plant gaps and leaf holes
-GROW_SHARE = 0.012  # outward margin of a hurried outline
-SIMPLIFY_SHARE = 0.012  # polygon simplification tolerance: a click every few tens of pixels
+GROW_SHARE = 0.025  # outward margin of a hurried outline
+SIMPLIFY_SHARE = 0.015  # polygon simplification tolerance: a click every few tens of pixels
 MIN_AREA_SHARE = 0.002  # canopy specks smaller than this are not worth a polygon
 
 

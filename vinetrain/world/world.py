@@ -62,7 +62,7 @@ def make_world(
         curve_radius=curve_radius,
     )
     textures = Textures(
-        clumps=tileable_noise(rng, TEXTURE_SIZE, (16, 32, 64), (0.5, 0.3, 0.2)),
+        clumps=tileable_noise(rng, TEXTURE_SIZE, (8, 16, 32), (0.5, 0.3, 0.2)),
         leaves=tileable_noise(rng, TEXTURE_SIZE, (64, 128), (0.5, 0.5)),
         ground=tileable_noise(rng, TEXTURE_SIZE, (8, 16, 32), (0.55, 0.3, 0.15)),
         grain=tileable_noise(rng, TEXTURE_SIZE, (64, 256), (0.5, 0.5)),

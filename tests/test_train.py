@@ -1,0 +1,156 @@
+import pytest
+import torch
+import yaml
+from typer.testing import CliRunner
+
+from dsfixture import make_dataset
+from vinetrain.cli import app
+from vinetrain.errors import VinetrainError
+from vinetrain.io import read_csv, write_csv
+from vinetrain.train import loop
+from vinetrain.train.checkpoint import load_checkpoint
+
+TINY = {"pretrained": "none", "epochs": 2, "batch_size": 4, "freeze_backbone_epochs": 1, "workers": 0}
+
+
+@pytest.fixture(scope="module")
+def ds(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("ds"))
+
+
+def run_train(ds, out, **overrides):
+    return loop.train(ds, out, overrides={**TINY, **overrides}, device="cpu")
+
+
+def test_train_writes_the_run_folder(ds, tmp_path):
+    result = run_train(ds, tmp_path / "run")
+    run = tmp_path / "run"
+    for name in ("best.pt", "last.pt", "metrics.csv", "curves.png", "config.yaml"):
+        assert (run / name).is_file(), name
+    rows = read_csv(run / "metrics.csv")
+    assert [r["epoch"] for r in rows] == ["1", "2"]
+    assert [r["frozen"] for r in rows] == ["1", "0"]
+    assert result.epochs == 2 and result.stopped == "epochs" and result.images_per_s > 0
+    last = torch.load(run / "last.pt", weights_only=True)
+    assert last["arch"] == "paper" and last["epoch"] == 2 and last["input_size"] == [64, 64]
+    assert yaml.safe_load((run / "config.yaml").read_text()) == last["config"]
+    assert last["config"]["batch_size"] == 4
+
+
+def test_resume_gives_the_same_result_as_an_uninterrupted_run(ds, tmp_path, monkeypatch):
+    settings = {"epochs": 3, "scheduler": "cosine", "augment": True}
+    run_train(ds, tmp_path / "full", **settings)
+
+    real_epoch = loop.Trainer._one_epoch
+
+    def interrupted_at_epoch_3(self):
+        if self.epoch == 2:
+            raise KeyboardInterrupt
+        real_epoch(self)
+
+    monkeypatch.setattr(loop.Trainer, "_one_epoch", interrupted_at_epoch_3)
+    with pytest.raises(KeyboardInterrupt):
+        run_train(ds, tmp_path / "split", **settings)
+    assert load_checkpoint(tmp_path / "split" / "last.pt")["epoch"] == 2  # Ctrl-C wrote last.pt
+    monkeypatch.setattr(loop.Trainer, "_one_epoch", real_epoch)
+    loop.train(None, resume=tmp_path / "split", device="cpu")
+
+    full = load_checkpoint(tmp_path / "full" / "last.pt")
+    split = load_checkpoint(tmp_path / "split" / "last.pt")
+    assert split["epoch"] == 3
+    for key, tensor in full["model"].items():
+        assert torch.equal(tensor, split["model"][key]), key
+    timing = ("seconds", "images_per_s")
+    assert ([{k: v for k, v in r.items() if k not in timing} for r in full["metrics"]]
+            == [{k: v for k, v in r.items() if k not in timing} for r in split["metrics"]])
+
+
+def test_early_stopping_keeps_the_best_epoch(ds, tmp_path, monkeypatch):
+    losses = iter([0.5, 0.4, 0.45, 0.46, 0.3])
+    monkeypatch.setattr(loop.Trainer, "validate",
+                        lambda self: {"val_loss": next(losses), "val_iou": 0.5, "val_pixel_accuracy": 0.9})
+    result = run_train(ds, tmp_path / "run", epochs=5, patience=2)
+    assert result.stopped == "early stopping" and result.epochs == 4 and result.best_epoch == 2
+    assert load_checkpoint(tmp_path / "run" / "best.pt")["epoch"] == 2
+
+
+def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(ds, tmp_path, monkeypatch):
+    calls = []
+
+    def breaks_in_epoch_2(logits, target):
+        calls.append(1)
+        # epoch 1 computes the loss for 2 training batches and 1 validation batch
+        return logits.mean() * (float("nan") if len(calls) > 3 else 1.0)
+
+    monkeypatch.setitem(loop.LOSSES, "iou", breaks_in_epoch_2)
+    with pytest.raises(VinetrainError, match="loss is nan at epoch 2.*keeps epoch 1"):
+        run_train(ds, tmp_path / "run")
+    assert load_checkpoint(tmp_path / "run" / "last.pt")["epoch"] == 1
+
+
+def test_time_budget_stops_between_epochs(ds, tmp_path):
+    result = run_train(ds, tmp_path / "run", epochs=5, max_minutes=1e-6)
+    assert result.stopped == "time budget" and result.epochs == 1
+
+
+# --- bad input: a clear message and exit status 2 -------------------------------------------------------------
+
+def cli(*args):
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def test_cli_train_and_existing_run_folder(ds, tmp_path):
+    config = tmp_path / "tiny.yaml"
+    config.write_text(yaml.safe_dump({**TINY, "epochs": 1}))
+    args = ("train", "--data", ds, "--out", tmp_path / "run", "--config", config, "--device", "cpu")
+    result = cli(*args)
+    assert result.exit_code == 0, result.output
+    assert "best.pt" in result.output  # the results table names the weights
+    again = cli(*args)
+    assert again.exit_code == 2 and "--overwrite" in again.output
+
+
+def test_unknown_config_key(ds, tmp_path):
+    config = tmp_path / "bad.yaml"
+    config.write_text("epochs: 1\nlearning_rate: 0.1\n")
+    result = cli("train", "--data", ds, "--out", tmp_path / "run", "--config", config)
+    assert result.exit_code == 2 and "unknown key(s) learning_rate" in result.output
+
+
+def test_empty_data_set(tmp_path):
+    empty = make_dataset(tmp_path / "ds", per_split={})
+    result = cli("train", "--data", empty, "--out", tmp_path / "run", "--pretrained", "none")
+    assert result.exit_code == 2 and "'train' split is empty" in result.output
+
+
+def test_mismatched_data_set(tmp_path):
+    ds = make_dataset(tmp_path / "ds")
+    rows = read_csv(ds / "manifest.csv")
+    rows[0]["mask"] = rows[1]["mask"].replace("train_001", "missing")
+    write_csv(ds / "manifest.csv", rows)
+    result = cli("train", "--data", ds, "--out", tmp_path / "run", "--pretrained", "none")
+    assert result.exit_code == 2 and "the file is missing" in result.output
+
+    other = make_dataset(tmp_path / "ds2", per_split={"train": 2, "val": 1})
+    make_dataset(tmp_path / "small", per_split={"val": 1}, size=32)
+    (tmp_path / "small" / "images").rename(other / "small_images")
+    rows = read_csv(other / "manifest.csv")
+    rows[-1]["image"] = "small_images/" + rows[-1]["image"].split("/")[1]
+    write_csv(other / "manifest.csv", rows)
+    result = cli("train", "--data", other, "--out", tmp_path / "run2", "--pretrained", "none")
+    assert result.exit_code == 2 and "differs from its image" in result.output
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without a GPU")
+def test_cuda_without_a_gpu(ds, tmp_path):
+    result = cli("train", "--data", ds, "--out", tmp_path / "run", "--device", "cuda", "--pretrained", "none")
+    assert result.exit_code == 2 and "no CUDA GPU" in result.output
+
+
+def test_resume_refuses_a_checkpoint_of_another_architecture(ds, tmp_path):
+    run_train(ds, tmp_path / "run", epochs=1)
+    checkpoint = load_checkpoint(tmp_path / "run" / "last.pt")
+    torch.save({**checkpoint, "config": {**checkpoint["config"], "model": "lraspp"}, "arch": "lraspp"},
+               tmp_path / "run" / "last.pt")
+    result = cli("train", "--resume", tmp_path / "run", "--epochs", 2, "--device", "cpu")
+    assert result.exit_code == 2 and "do not fit the 'lraspp' architecture" in result.output
