@@ -1,14 +1,19 @@
+from pathlib import Path
+
 import pytest
 import torch
 import yaml
+from dsfixture import make_dataset
 from typer.testing import CliRunner
 
-from dsfixture import make_dataset
+from vinetrain import paper
 from vinetrain.cli import app
+from vinetrain.config import load_config
 from vinetrain.errors import VinetrainError
 from vinetrain.io import read_csv, write_csv
 from vinetrain.train import loop
 from vinetrain.train.checkpoint import load_checkpoint
+from vinetrain.train.config import TrainConfig
 
 TINY = {"pretrained": "none", "epochs": 2, "batch_size": 4, "freeze_backbone_epochs": 1, "workers": 0}
 
@@ -154,3 +159,13 @@ def test_resume_refuses_a_checkpoint_of_another_architecture(ds, tmp_path):
                tmp_path / "run" / "last.pt")
     result = cli("train", "--resume", tmp_path / "run", "--epochs", 2, "--device", "cpu")
     assert result.exit_code == 2 and "do not fit the 'lraspp' architecture" in result.output
+
+
+def test_shipped_configs_load():
+    configs = Path(__file__).resolve().parents[1] / "configs"
+    paper_cfg = load_config(TrainConfig, configs / "train_paper.yaml")
+    assert (paper_cfg.pretrained, paper_cfg.epochs, paper_cfg.batch_size, paper_cfg.lr, paper_cfg.patience) == (
+        "imagenet", paper.EPOCHS, paper.BATCH_SIZE, paper.LEARNING_RATE, paper.PATIENCE)
+    assert (paper_cfg.optimizer, paper_cfg.loss) == ("rmsprop", "iou")
+    demo = load_config(TrainConfig, configs / "train_demo.yaml")
+    assert demo.pretrained == "none" and demo.max_minutes is not None and demo.max_minutes < 10

@@ -29,7 +29,7 @@ from vinetrain.annotations.via import (
     resolve_image,
 )
 from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import read_rgb, staged_dir, write_csv, write_mask, write_rgb
+from vinetrain.io import read_rgb, refuse_overlap, staged_dir, write_csv, write_mask, write_rgb
 from vinetrain.parallel import map_ordered
 from vinetrain.refine import (
     CanopyModel,
@@ -37,7 +37,7 @@ from vinetrain.refine import (
     apply_model,
     features,
     fit_canopy_model,
-    pixel_samples,
+    pixel_sample,
 )
 
 REPORT = "report.csv"
@@ -86,7 +86,7 @@ def annotate_refine(
     via, images, out = Path(via), Path(images), Path(out)
     if not images.is_dir():
         raise VinetrainError(f"{images}: images folder not found")
-    _refuse_overlap(out, images, via)
+    refuse_overlap(out, (images, via))
     if line_width <= 0:
         raise VinetrainError(f"--line-width must be positive, got {line_width}")
     if point_radius is not None and point_radius <= 0:
@@ -111,14 +111,6 @@ def annotate_refine(
     return rows
 
 
-def _refuse_overlap(out: Path, *inputs: Path) -> None:
-    # The output folder is replaced whole on --overwrite: it must not hold the inputs.
-    target = out.resolve()
-    for path in inputs:
-        if path.resolve() == target or target in path.resolve().parents:
-            raise VinetrainError(f"{out}: the output folder would contain the input {path}; choose another --out")
-
-
 def _plan(annotations: ViaFile, images: Path, wanted: dict[str, frozenset[str]]) -> list[_Job]:
     source = annotations.source
     annotated = [image for image in annotations.images if image.regions]
@@ -126,9 +118,10 @@ def _plan(annotations: ViaFile, images: Path, wanted: dict[str, frozenset[str]])
     if not annotated:
         raise VinetrainError(f"{source}: none of its {len(annotations.images)} image(s) has a region; nothing to do")
     if unannotated:
-        shown = ", ".join(repr(name) for name in unannotated[:3]) + (", ..." if len(unannotated) > 3 else "")
         warnings.warn(
-            f"{source}: {len(unannotated)} image(s) without regions get no mask: {shown}", VinetrainWarning, stacklevel=3
+            f"{source}: {len(unannotated)} image(s) without regions get no mask: {_examples(unannotated)}",
+            VinetrainWarning,
+            stacklevel=3,
         )
     if wanted and not any(region_matches(r, wanted) for image in annotated for r in image.regions):
         raise VinetrainError(f"{source}: no region matches {_describe(wanted)}; attributes found: {_seen(annotated)}")
@@ -146,9 +139,12 @@ def _plan(annotations: ViaFile, images: Path, wanted: dict[str, frozenset[str]])
         regions = tuple(r for r in image.regions if region_matches(r, wanted))
         jobs.append(_Job(index, image.filename, path, mask, regions))
     if missing:
-        shown = ", ".join(repr(name) for name in missing[:3]) + (", ..." if len(missing) > 3 else "")
-        raise VinetrainError(f"{source}: {len(missing)} annotated image(s) not found in {images}: {shown}")
+        raise VinetrainError(f"{source}: {len(missing)} annotated image(s) not found in {images}: {_examples(missing)}")
     return jobs
+
+
+def _examples(names: Sequence[str], count: int = 3) -> str:
+    return ", ".join(repr(name) for name in names[:count]) + (", ..." if len(names) > count else "")
 
 
 def _describe(wanted: dict[str, frozenset[str]]) -> str:
@@ -175,16 +171,17 @@ def _rng(settings: RefineSettings, job: _Job) -> np.random.Generator:
 
 def _sample(task: tuple[_Job, _Options, int]) -> tuple[np.ndarray, np.ndarray]:
     job, options, count = task
+    settings = options.settings
     rgb, rough, _ = _rough(job, options)
-    return pixel_samples(features(rgb, options.settings.color_space), rough, options.settings.band, count, _rng(options.settings, job))
+    return pixel_sample(rgb, features(rgb, settings.color_space), rough, count, _rng(settings, job))
 
 
 def _shared_model(jobs: Sequence[_Job], options: _Options, workers: int) -> CanopyModel | None:
     per_image = -(-options.settings.sample // len(jobs))
     samples = map_ordered(_sample, [(job, options, per_image) for job in jobs], workers, "sampling pixels")
-    inside = np.concatenate([s[0] for s in samples])
-    outside = np.concatenate([s[1] for s in samples])
-    return fit_canopy_model(inside, outside, options.settings)
+    feats = np.concatenate([s[0] for s in samples])
+    rgb = np.concatenate([s[1] for s in samples])
+    return fit_canopy_model(feats, rgb, options.settings)
 
 
 def _process(task: tuple[_Job, _Options, Path, CanopyModel | None]) -> tuple[dict[str, object], list[str]]:
@@ -196,8 +193,7 @@ def _process(task: tuple[_Job, _Options, Path, CanopyModel | None]) -> tuple[dic
     else:
         feats = features(rgb, settings.color_space)
         if model is None:
-            inside, outside = pixel_samples(feats, rough, settings.band, settings.sample, _rng(settings, job))
-            model = fit_canopy_model(inside, outside, settings)
+            model = fit_canopy_model(*pixel_sample(rgb, feats, rough, settings.sample, _rng(settings, job)), settings)
         refined = apply_model(feats, rough, model, settings.cleanup)
     write_mask(staging / job.mask, refined)
     if options.preview:

@@ -118,8 +118,8 @@ def _write_overlays(predictor: Predictor, dataset: SegmentationDataset, ious: np
 def print_report(evaluation: Evaluation, console: Console | None = None) -> None:
     console = console or Console()
     levels = list(evaluation.metrics["precision_at_iou"])
-    table = Table(title=f"segmentation ({evaluation.json})")
-    for name in ("group", "images", "IoU", "pixel acc", *(f"P@IoU>{level}" for level in levels)):
+    table = Table(title=f"segmentation, P>t: share of images with IoU > t ({evaluation.json})")
+    for name in ("group", "images", "IoU", "acc", *(f"P>{level}" for level in levels)):
         table.add_column(name, justify="right")
 
     def add(name: str, row: dict) -> None:

@@ -185,3 +185,12 @@ def staged_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
 def iter_chunks(items: Sequence, size: int) -> Iterable[Sequence]:
     for start in range(0, len(items), size):
         yield items[start : start + size]
+
+
+def refuse_overlap(out: str | Path, inputs: Iterable[str | Path]) -> None:
+    """Refuse an output folder that is, or holds, one of the inputs: `--overwrite` replaces it whole."""
+    target = Path(out).resolve()
+    for path in inputs:
+        resolved = Path(path).resolve()
+        if resolved == target or target in resolved.parents:
+            raise VinetrainError(f"{out}: the output folder would contain the input {path}; choose another output")

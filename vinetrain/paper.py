@@ -46,3 +46,8 @@ LEARNING_RATE = 1e-3
 PATIENCE = 3
 VAL_FRACTION = 0.1
 PRECISION_IOU_LEVELS = (0.4, 0.5, 0.6, 0.7)  # precision at IoU > level: share of test images
+
+# torchvision's ImageNet weights expect inputs normalised with these statistics; the models take RGB in [0, 1]
+# (the paper's input) and normalise inside, as the authors' Keras MobileNetV3 rescales inside its graph.
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)

@@ -1,42 +1,59 @@
 """Refine a rough canopy mask with a Gaussian mixture over pixel colours (the paper's mask refinement).
 
-A hand-drawn polygon around a vine row also encloses the sky, soil and grass seen through the foliage. A
-mixture of `components` Gaussians is fitted on the colours of a random sample of the pixels inside the rough
-mask; every pixel inside is then assigned to its most likely component, and the pixels of canopy components are
-kept. The refined mask is always a subset of the rough one.
+A hand-drawn polygon around a vine row also encloses the sky, soil, wood and grass seen through and around
+the foliage. A mixture of `components` Gaussians is fitted on the colours of a random sample of the pixels
+inside the rough mask; every pixel inside is then assigned its most likely component, and the pixels of the
+canopy components are kept. The refined mask is always a subset of the rough one.
 
-Which components are canopy. The authors keep the component that happens to get label 1, which is a coin toss
-between canopy and background. Here a component is canopy when it is more common inside the rough mask than
-in a thin band just outside it: the annotator drew the polygon around the canopy, so what the polygon encloses
-is enriched in canopy and what lies just beyond it is enriched in background. The rule needs no assumption
-about colour (leaves may be green, yellow or red), works for any number of components, and does not depend on
-label order. When there is no band to compare with (the mask covers the whole image), the component holding
-most of the inside pixels is taken as canopy, the same premise (the polygon is mostly canopy) in its simplest
-form.
+Which components are canopy. The authors keep the component that happens to get label 1, a coin toss between
+canopy and background. Here each component is scored by the excess green 2g - r - b of its mean colour
+(r, g, b: chromatic coordinates R / (R + G + B), ...; the usual vegetation index of RGB images, insensitive to
+brightness, so sunlit and shaded leaves score alike). The greenest component is taken as pure foliage and the
+least green one as pure background, and a component is canopy when its mean colour is at least half foliage
+read as an additive mix of the two. Chromatic coordinates weight each colour by its brightness R + G + B, so
+the greenness of a half-and-half mix, the threshold, is the brightness-weighted mean of the two greennesses:
+a canopy component can look only slightly green next to a bright sky. When the components hardly differ in
+greenness, the rough mask holds one kind of surface and all are kept. The rule depends on colour, not on label
+order or on the share a component holds, and it works for any number of components: canopy usually needs
+several (sunlit, shaded, hazy distant leaves), and so does the background (sky, soil, wood).
+Rejected alternatives, on the synthetic vineyard (scripts/eval_refine.py): the plain midpoint of the two
+greennesses drops hazy and half-shaded leaves (mean IoU up to 0.02 lower); "only the greenest component" drops
+the shaded and hazy leaves once there are more than two components; "components more common inside the polygon
+than in a band just outside it" drops distant canopy whose colour matches the grass below the rows. "The
+component holding most pixels" fails whenever gaps outnumber leaves (tests/test_refine.py).
+The rule assumes green foliage, which the paper's task (summer vineyards) provides.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import cv2
 import numpy as np
-from sklearn.mixture import GaussianMixture
+
+if TYPE_CHECKING:
+    from sklearn.mixture import GaussianMixture
 
 ColorSpace = Literal["rgb", "hsv", "lab"]
 COLOR_SPACES: tuple[str, ...] = ("rgb", "hsv", "lab")
 _CONVERSIONS = {"hsv": cv2.COLOR_RGB2HSV, "lab": cv2.COLOR_RGB2LAB}
+# Below this spread of excess green between components, the rough mask holds one kind of surface (shades of
+# foliage, or noise): nothing is removed. Foliage scores about 0.3-0.7, sky, soil and wood about 0-0.05.
+MIN_GREENNESS_SPREAD = 0.1
 
 
 @dataclass(frozen=True)
 class RefineSettings:
-    components: int = 2  # the authors' tool: 2 components
-    color_space: ColorSpace = "lab"
+    # Defaults measured on the synthetic vineyard (scripts/eval_refine.py). The authors used 2 components and
+    # 5 initialisations; with a colour rule, 5 components let sunlit, shaded and hazy leaves, sky, soil and wood
+    # each have their own, and more initialisations cost time for little gain.
+    components: int = 5
+    color_space: ColorSpace = "rgb"
     covariance: Literal["full", "tied", "diag", "spherical"] = "full"  # authors: full
-    n_init: int = 5  # authors: 5 initialisations
-    sample: int = 20_000  # pixels the mixture is fitted on (per image, or in all with a shared model)
-    band: float = 0.02  # width of the comparison band outside the rough mask, as a share of the image diagonal
+    n_init: int = 1
+    sample: int = 10_000  # pixels the mixture is fitted on (per image, or in all with a shared model)
     cleanup: int = 0  # side of the morphological opening + closing kernel in pixels; 0 turns it off
     seed: int = 0
 
@@ -47,8 +64,8 @@ class RefineSettings:
             raise ValueError(f"color_space must be one of {', '.join(COLOR_SPACES)}, got {self.color_space!r}")
         if self.n_init < 1 or self.sample < 10 * self.components:
             raise ValueError(f"n_init must be >= 1 and sample >= {10 * self.components}")
-        if not 0 < self.band < 0.5 or self.cleanup < 0:
-            raise ValueError(f"band must be in (0, 0.5) and cleanup >= 0, got {self.band}, {self.cleanup}")
+        if self.cleanup < 0:
+            raise ValueError(f"cleanup must be >= 0, got {self.cleanup}")
 
 
 @dataclass(frozen=True)
@@ -58,46 +75,59 @@ class CanopyModel:
     mixture: GaussianMixture
     canopy: np.ndarray  # bool per component
 
-    def is_canopy(self, features: np.ndarray) -> np.ndarray:
-        """Bool per row of `features` (N x 3)."""
-        if len(features) == 0:
+    def is_canopy(self, feats: np.ndarray) -> np.ndarray:
+        """Bool per row of `feats` (N x 3 uint8).
+
+        Each distinct colour is classified once, through a table over all 2^24 colours: a frame holds far fewer
+        distinct colours than pixels, so this is several times faster than predicting every pixel, and exact.
+        """
+        if len(feats) == 0:
             return np.zeros(0, dtype=bool)
-        return self.canopy[self.mixture.predict(features)]
+        codes = (feats[:, 0].astype(np.int32) << 16) | (feats[:, 1].astype(np.int32) << 8) | feats[:, 2]
+        table = np.zeros(1 << 24, dtype=bool)
+        table[codes] = True
+        colours = np.flatnonzero(table)
+        distinct = np.stack([colours >> 16, (colours >> 8) & 255, colours & 255], axis=1).astype(np.float64)
+        table[colours] = self.canopy[self.mixture.predict(distinct)]
+        return table[codes]
 
 
 def features(rgb: np.ndarray, color_space: ColorSpace) -> np.ndarray:
-    """(H, W, 3) float64 pixel features in the chosen colour space (8-bit OpenCV scales)."""
-    converted = rgb if color_space == "rgb" else cv2.cvtColor(rgb, _CONVERSIONS[color_space])
-    return converted.astype(np.float64)
+    """(H, W, 3) uint8 pixel features in the chosen colour space (OpenCV's 8-bit scales)."""
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {rgb.dtype} of shape {rgb.shape}")
+    return rgb if color_space == "rgb" else cv2.cvtColor(rgb, _CONVERSIONS[color_space])
 
 
-def outside_band(rough: np.ndarray, band: float) -> np.ndarray:
-    """Pixels within `band` x image diagonal of the rough mask but not in it."""
-    radius = max(1, int(round(band * float(np.hypot(*rough.shape)))))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-    grown = cv2.dilate(rough.astype(np.uint8), kernel).astype(bool)
-    return grown & ~rough
+def excess_green(rgb: np.ndarray) -> np.ndarray:
+    """2g - r - b on chromatic coordinates, for (..., 3) RGB values; 0 for black."""
+    rgb = np.asarray(rgb, dtype=np.float64)
+    total = rgb.sum(axis=-1)
+    exg = 2.0 * rgb[..., 1] - rgb[..., 0] - rgb[..., 2]
+    return np.divide(exg, total, out=np.zeros_like(total), where=total > 0)
 
 
-def sample_rows(values: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
-    """At most `count` rows of `values`, drawn without replacement."""
-    if len(values) <= count:
-        return values
-    return values[rng.choice(len(values), size=count, replace=False)]
-
-
-def pixel_samples(
-    feats: np.ndarray, rough: np.ndarray, band: float, count: int, rng: np.random.Generator
+def pixel_sample(
+    rgb: np.ndarray, feats: np.ndarray, rough: np.ndarray, count: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Feature samples from inside the rough mask and from the band just outside it."""
-    inside = sample_rows(feats[rough], count, rng)
-    outside = sample_rows(feats[outside_band(rough, band)], count, rng)
-    return inside, outside
+    """At most `count` pixels drawn from inside the rough mask: (features as float64, RGB values), each (N, 3)."""
+    inside = np.flatnonzero(rough)
+    if len(inside) > count:
+        inside = rng.choice(inside, size=count, replace=False)
+    return feats.reshape(-1, 3)[inside].astype(np.float64), rgb.reshape(-1, 3)[inside]
 
 
-def fit_canopy_model(inside: np.ndarray, outside: np.ndarray, settings: RefineSettings) -> CanopyModel | None:
-    """Fit the mixture on `inside` samples and label its canopy components; None when too few samples."""
-    if len(inside) < 10 * settings.components:
+def fit_canopy_model(feats: np.ndarray, rgb: np.ndarray, settings: RefineSettings) -> CanopyModel | None:
+    """Fit the mixture on sampled features and mark its canopy components; None when too few samples.
+
+    `rgb` holds the same pixels' RGB values, from which each component's greenness is measured whatever
+    colour space the mixture is fitted in.
+    """
+    # Imported here: scikit-learn is slow to import, and most commands never fit.
+    from sklearn.exceptions import ConvergenceWarning
+    from sklearn.mixture import GaussianMixture
+
+    if len(feats) < 10 * settings.components:
         return None
     mixture = GaussianMixture(
         n_components=settings.components,
@@ -105,13 +135,25 @@ def fit_canopy_model(inside: np.ndarray, outside: np.ndarray, settings: RefineSe
         n_init=settings.n_init,
         reg_covar=1e-3,  # flat regions (sky, saturated highlights) would otherwise give singular covariances
         random_state=settings.seed,
-    ).fit(inside)
-    share_inside = np.bincount(mixture.predict(inside), minlength=settings.components) / len(inside)
-    if len(outside) == 0:
-        canopy = share_inside == share_inside.max()
-    else:
-        share_outside = np.bincount(mixture.predict(outside), minlength=settings.components) / len(outside)
-        canopy = share_inside > share_outside
+    )
+    with warnings.catch_warnings():
+        # Fewer distinct colours than components (flat or blank images) makes k-means warn once per image; the
+        # fit is still usable, and components that come out alike are kept or dropped together below.
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        mixture.fit(feats)
+    labels = mixture.predict(feats)
+    present = np.flatnonzero(np.bincount(labels, minlength=settings.components))
+    means = np.array([rgb[labels == k].mean(axis=0) for k in present])
+    greenness = excess_green(means)
+    foliage, background = np.argmax(greenness), np.argmin(greenness)
+    canopy = np.zeros(settings.components, dtype=bool)
+    if greenness[foliage] - greenness[background] < MIN_GREENNESS_SPREAD:
+        canopy[present] = True
+        return CanopyModel(mixture, canopy)
+    brightness = means.sum(axis=1)
+    pair = [foliage, background]
+    threshold = np.average(greenness[pair], weights=brightness[pair] + 1e-9)  # + 1e-9: black has no weight
+    canopy[present] = greenness >= threshold
     return CanopyModel(mixture, canopy)
 
 
@@ -134,12 +176,15 @@ def apply_model(feats: np.ndarray, rough: np.ndarray, model: CanopyModel | None,
 
 
 def refine_mask(
-    rgb: np.ndarray, rough: np.ndarray, settings: RefineSettings = RefineSettings(), rng: np.random.Generator | None = None
+    rgb: np.ndarray,
+    rough: np.ndarray,
+    settings: RefineSettings = RefineSettings(),
+    rng: np.random.Generator | None = None,
 ) -> np.ndarray:
     """Refine one image's rough mask with a mixture fitted on that image alone (the authors' way)."""
     if rgb.shape[:2] != rough.shape:
         raise ValueError(f"image is {rgb.shape[1]}x{rgb.shape[0]} but the mask is {rough.shape[1]}x{rough.shape[0]}")
     rng = rng if rng is not None else np.random.default_rng(settings.seed)
     feats = features(rgb, settings.color_space)
-    inside, outside = pixel_samples(feats, rough, settings.band, settings.sample, rng)
-    return apply_model(feats, rough, fit_canopy_model(inside, outside, settings), settings.cleanup)
+    model = fit_canopy_model(*pixel_sample(rgb, feats, rough, settings.sample, rng), settings)
+    return apply_model(feats, rough, model, settings.cleanup)

@@ -13,6 +13,7 @@ import numpy as np
 
 from vinetrain.annotations.via import Ellipse, Point, Polygon, Polyline, Region, Shape
 
+
 def rasterise(
     regions: Iterable[Region],
     width: int,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath, PureWindowsPath
@@ -122,8 +123,7 @@ def parse_via(data: object, source: str = "<VIA>") -> ViaFile:
         )
     if not images:
         raise VinetrainError(f"{source}: the VIA file lists no images")
-    names = [image.filename for image in images]
-    duplicates = sorted({name for name in names if names.count(name) > 1})
+    duplicates = sorted(name for name, n in Counter(image.filename for image in images).items() if n > 1)
     if duplicates:
         raise VinetrainError(f"{source}: image {duplicates[0]!r} is listed more than once; merge its entries in VIA")
     return ViaFile(source=source, flavour=flavour, images=tuple(images))
@@ -184,7 +184,8 @@ def _via2_shape(attrs: Mapping[str, object]) -> tuple[str, Shape]:
         return kind, _ellipse(_number(attrs, "cx"), _number(attrs, "cy"), r, r)
     if kind == "ellipse":
         theta = _number(attrs, "theta") if "theta" in attrs else 0.0
-        return kind, _ellipse(_number(attrs, "cx"), _number(attrs, "cy"), _number(attrs, "rx"), _number(attrs, "ry"), theta)
+        cx, cy, rx, ry = (_number(attrs, key) for key in ("cx", "cy", "rx", "ry"))
+        return kind, _ellipse(cx, cy, rx, ry, theta)
     if kind == "point":
         return kind, Point(_number(attrs, "cx"), _number(attrs, "cy"))
     raise _Bad(f"unknown shape {kind!r} (known shapes: {', '.join(SHAPE_NAMES)})")

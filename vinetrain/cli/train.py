@@ -37,6 +37,8 @@ def register(app: typer.Typer) -> None:
         lr: float = typer.Option(None, help="Learning rate (overrides the config)."),
         model: str = typer.Option(None, help="paper or lraspp (overrides the config)."),
         pretrained: str = typer.Option(None, help="imagenet, none, or a state-dict file (overrides the config)."),
+        freeze_backbone_epochs: int = typer.Option(None, help="Epochs to train the head only before training all "
+                                                   "layers (overrides the config)."),
         loss: str = typer.Option(None, help="iou (the paper's soft IoU) or bce_iou (overrides the config)."),
         seed: int = typer.Option(None, help="Random seed (overrides the config)."),
         max_minutes: float = typer.Option(None, help="Wall-clock budget for this invocation (overrides the config)."),
@@ -46,12 +48,15 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Train the segmenter with the paper's soft-IoU loss and early stopping on the validation split.
 
+        Settings not given come from --config, else the paper's (ImageNet weights, 10 epochs, batch 32, RMSprop).
+
         Under `torchrun --nproc_per_node N -m vinetrain train ...` it trains with DistributedDataParallel.
         """
         from vinetrain.train.loop import train as run_training
 
         overrides = {"epochs": epochs, "batch_size": batch_size, "lr": lr, "model": model, "pretrained": pretrained,
-                     "loss": loss, "seed": seed, "max_minutes": max_minutes}
+                     "freeze_backbone_epochs": freeze_backbone_epochs, "loss": loss, "seed": seed,
+                     "max_minutes": max_minutes}
         run_training(data, out, config, overrides, device=device, resume=resume, overwrite=overwrite)
 
     @app.command()

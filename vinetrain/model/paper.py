@@ -19,6 +19,7 @@ from torch import nn
 from torchvision.models import mobilenet_v3_large
 
 from vinetrain import paper
+from vinetrain.model.normalize import ImageNetNormalize
 
 LOW_TAP = "features[7].block[0]"
 HIGH_TAP = "features[13].block[0]"
@@ -33,10 +34,9 @@ def pool_geometry(height: int, width: int) -> tuple[tuple[int, int], tuple[int, 
     exactly the paper's and the pooled context covers the same share of the image at any size.
     """
     reference = paper.INPUT_SIZE // 16
-    kernel = tuple(
-        min(size, max(1, round(k * size / reference))) for k, size in zip(paper.POOL_KERNEL, (height, width))
-    )
-    stride = tuple(max(1, round(s * size / reference)) for s, size in zip(paper.POOL_STRIDE, (height, width)))
+    sizes = (height, width)
+    kernel = tuple(min(n, max(1, round(k * n / reference))) for k, n in zip(paper.POOL_KERNEL, sizes, strict=True))
+    stride = tuple(max(1, round(s * size / reference)) for s, size in zip(paper.POOL_STRIDE, sizes, strict=True))
     return kernel, stride  # type: ignore[return-value]
 
 
@@ -80,7 +80,8 @@ class PaperHead(nn.Module):
         self.low_classifier = nn.Conv2d(low_channels, 1, 1)
 
     def forward(self, low: torch.Tensor, high: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-        kernel, stride = pool_geometry(*high.shape[-2:])
+        # Whole pixels: an exported graph (ONNX tracing) then holds the pooling of its fixed input size.
+        kernel, stride = pool_geometry(int(high.shape[-2]), int(high.shape[-1]))
         gate = torch.sigmoid(self.scale(F.avg_pool2d(high, kernel, stride)))
         gate = F.interpolate(gate, size=high.shape[-2:], mode="bilinear", align_corners=False)
         x = self.cbr(high) * gate
@@ -90,12 +91,14 @@ class PaperHead(nn.Module):
 
 
 class PaperSegmenter(nn.Module):
-    """Input N x 3 x H x W in [0, 1]; output N x 1 x H x W logits (apply a sigmoid for the paper's output)."""
+    """Input N x 3 x H x W in [0, 1] (normalised inside for the ImageNet backbone); output N x 1 x H x W logits
+    (apply a sigmoid for the paper's output)."""
 
     taps = (LOW_TAP, HIGH_TAP)
 
     def __init__(self, dropout: float = paper.DROPOUT) -> None:
         super().__init__()
+        self.normalize = ImageNetNormalize()
         self.backbone = PaperBackbone()
         self.head = PaperHead(self.backbone.low_channels, self.backbone.high_channels, dropout=dropout)
 
@@ -103,5 +106,5 @@ class PaperSegmenter(nn.Module):
         return "backbone.features."
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        low, high = self.backbone(x)
+        low, high = self.backbone(self.normalize(x))
         return self.head(low, high, x.shape[-2:])

@@ -23,9 +23,15 @@ class TrainConfig:
     loss: Literal["iou", "bce_iou"] = "iou"
     patience: int = paper.PATIENCE  # epochs without a lower validation loss before stopping
     threshold: float = paper.SEG_THRESHOLD  # for the validation IoU and pixel accuracy
+    # MobileNetV3's BatchNorm momentum is 0.01 (Keras' 0.99): fine for fine-tuning, but from scratch with few
+    # steps its running statistics lag far behind the weights and validation sees a different network.
+    bn_momentum: float | None = None  # None keeps the model's own
     augment: bool = True
     seed: int = 0
     workers: int = 0  # DataLoader worker processes
+    # PyTorch CPU threads for this process (None: its default, one per core). On a shared machine one thread
+    # per process is far faster than two fighting for a busy core.
+    threads: int | None = None
     max_minutes: float | None = None  # wall-clock budget: no epoch starts that would end past it
     amp: bool = True  # mixed precision, CUDA only
     channels_last: bool = True  # NHWC tensors: faster convs on CUDA and, for this network, ~2x on CPU too

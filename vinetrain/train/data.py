@@ -20,7 +20,8 @@ def check_split(dataset: SegmentationDataset, what: str) -> tuple[int, int]:
     return image.shape[0], image.shape[1]
 
 
-def training_splits(root: str | Path, augment: bool, seed: int) -> tuple[SegmentationDataset, SegmentationDataset, tuple[int, int]]:
+def training_splits(root: str | Path, augment: bool,
+                    seed: int) -> tuple[SegmentationDataset, SegmentationDataset, tuple[int, int]]:
     train = SegmentationDataset(root, "train", augment=augment, seed=seed)
     val = SegmentationDataset(root, "val")
     size = check_split(train, "nothing to train on")

@@ -14,7 +14,6 @@ uninterrupted run).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import shutil
 import time
@@ -113,8 +112,22 @@ class Trainer:
         self.amp = cfg.amp and self.cuda
         self.memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
         self.loss_fn = LOSSES[cfg.loss]
+        if cfg.threads is not None:
+            torch.set_num_threads(cfg.threads)
 
+        torch.manual_seed(cfg.seed)  # the initial weights, for runs without pretrained ones
         self.model = build_model(cfg.model)
+        if cfg.bn_momentum is not None:
+            for module in self.model.modules():
+                if isinstance(module, nn.modules.batchnorm._BatchNorm):
+                    module.momentum = cfg.bn_momentum
+        if checkpoint is None:
+            self._start_run_folder(overwrite)
+            loaded = init_backbone(self.model, cfg.pretrained)
+            if loaded is not None:
+                self.say(loaded.summary())
+        # On the device before the optimizer exists, so that restored optimizer state lands there too.
+        self.model.to(self.device, memory_format=self.memory_format)
         self.optimizer = self._optimizer()
         self.scheduler = (torch.optim.lr_scheduler.CosineAnnealingLR(self.optimizer, T_max=cfg.epochs)
                           if cfg.scheduler == "cosine" else None)
@@ -124,14 +137,8 @@ class Trainer:
         self.epoch = 0
         self.elapsed = 0.0  # wall clock of this invocation: a resumed run gets its own max_minutes
         self.stopped = ""
-        if checkpoint is None:
-            self._start_run_folder(overwrite)
-            loaded = init_backbone(self.model, cfg.pretrained)
-            if loaded is not None:
-                self.say(loaded.summary())
-        else:
+        if checkpoint is not None:
             self._restore(checkpoint)
-        self.model.to(self.device, memory_format=self.memory_format)
         self._frozen: bool | None = None
         self.net: nn.Module = self.model
 
@@ -164,8 +171,6 @@ class Trainer:
             raise VinetrainError(f"{self.data}: images are {self.input_size} but the run was trained on "
                                  f"{tuple(checkpoint['input_size'])}")
         self.optimizer.load_state_dict(checkpoint["optimizer"])
-        for group in self.optimizer.param_groups:  # an override of lr on resume takes effect
-            group.setdefault("initial_lr", group["lr"])
         if self.scheduler is not None and checkpoint.get("scheduler"):
             self.scheduler.load_state_dict(checkpoint["scheduler"])
         if checkpoint.get("scaler"):

@@ -14,7 +14,8 @@ import torch
 from vinetrain import paper
 
 
-def per_image_scores(probabilities: torch.Tensor, target: torch.Tensor, threshold: float) -> tuple[torch.Tensor, torch.Tensor]:
+def per_image_scores(probabilities: torch.Tensor, target: torch.Tensor,
+                     threshold: float) -> tuple[torch.Tensor, torch.Tensor]:
     """(IoU, pixel accuracy) of each image: probabilities and target N x 1 x H x W, target in {0, 1}."""
     predicted = (probabilities > threshold).flatten(1)
     truth = (target > 0.5).flatten(1)

@@ -1,0 +1,151 @@
+"""build-dataset: resizing, mask re-thresholding, splits, manifest, the Dataset reading it back, bad input."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from vinetrain.cli import app
+from vinetrain.dataset.build import build_dataset
+from vinetrain.dataset.layout import MANIFEST_COLUMNS, read_info, read_manifest
+from vinetrain.dataset.torch import SegmentationDataset
+from vinetrain.errors import VinetrainError, VinetrainWarning
+from vinetrain.io import read_csv, read_depth, read_mask, read_rgb, write_csv, write_depth, write_mask, write_rgb
+
+
+def make_site(root, name, count, size=(80, 60), depth=True, manifest=True):
+    """root/name/{images,masks,depth}/<name>_<i>.* : left half canopy, plus a one-pixel stripe at 7/8 width."""
+    site = root / name
+    width, height = size
+    rows = []
+    for i in range(count):
+        stem = f"{name}_{i:02d}"
+        image = np.full((height, width, 3), (20 * i) % 256, np.uint8)
+        mask = np.zeros((height, width), bool)
+        mask[:, : width // 2] = True
+        mask[:, width * 7 // 8] = True  # 1/80 of the width: a tenth of an output pixel at 8 px, so it vanishes
+        write_rgb(site / "images" / f"{stem}.jpg", image)
+        write_mask(site / "masks" / f"{stem}.png", mask)
+        if depth:
+            write_depth(site / "depth" / f"{stem}.png", np.full((height, width), 1.5 + i, np.float32))
+        rows.append({"file": f"{stem}.jpg", "orientation": ("centre", "left", "right")[i % 3]})
+    if manifest:
+        write_csv(site / "manifest.csv", rows)
+    return site
+
+
+def test_build_resizes_rethresholds_splits_and_reads_back(tmp_path):
+    a = make_site(tmp_path, "alpha", 10)
+    b = make_site(tmp_path, "beta", 4, depth=False, manifest=False)
+    out = tmp_path / "ds"
+    samples = build_dataset([a, b], out, size=8, test_site="beta", val=0.2, seed=3)
+    assert [s.split for s in samples].count("test") == 4
+    assert [s.split for s in samples].count("val") == 2  # 0.2 of the 10 others
+    assert {s.site for s in samples if s.split == "test"} == {"beta"}
+    assert samples[0].id == "alpha__alpha_00" and samples[0].image == "images/alpha__alpha_00.png"
+    assert [s.orientation for s in samples[:3]] == ["centre", "left", "right"]
+    assert {s.orientation for s in samples if s.site == "beta"} == {"unknown"}
+    assert all(s.depth for s in samples if s.site == "alpha") and not any(s.depth for s in samples if s.site == "beta")
+
+    assert tuple(read_csv(out / "manifest.csv")[0]) == MANIFEST_COLUMNS
+    assert read_manifest(out) == samples
+    info = read_info(out)
+    assert info["counts"] == {"train": 8, "val": 2, "test": 4} and info["size"] == 8
+    first = samples[0]
+    assert read_rgb(out / first.image).shape == (8, 8, 3)
+    expected = np.zeros((8, 8), bool)
+    expected[:, :4] = True  # the left half stays; the stripe (area 1/10 of an output pixel) is dropped
+    np.testing.assert_array_equal(read_mask(out / first.mask), expected)
+    np.testing.assert_allclose(read_depth(out / first.depth), 1.5)
+    digest = hashlib.sha256(b"".join((out / p).read_bytes() for p in (first.image, first.mask, first.depth)))
+    assert first.sha256 == digest.hexdigest()
+
+    train = SegmentationDataset(out, "train", augment=True, seed=1)
+    assert len(train) == 8 and train.samples[0].split == "train"
+    train.set_epoch(2)
+    image, mask = train[0]
+    assert tuple(image.shape) == (3, 8, 8) and tuple(mask.shape) == (1, 8, 8)
+    assert len(SegmentationDataset(out, "test")) == 4
+
+
+def test_mask_covering_half_of_an_output_pixel_is_kept(tmp_path):
+    site = make_site(tmp_path, "s", 1, size=(20, 20), depth=False)
+    mask = np.zeros((20, 20), bool)
+    mask[:, :10] = True  # output pixel 0 covers x in [0, 20): exactly half canopy
+    write_mask(site / "masks" / "s_00.png", mask)
+    build_dataset([site], tmp_path / "ds", size=1, val=0.0)
+    assert read_mask(tmp_path / "ds" / "masks" / "s__s_00.png").all()
+
+
+def test_the_same_seed_gives_the_same_split_and_another_seed_another(tmp_path):
+    site = make_site(tmp_path, "s", 20, depth=False)
+    splits = [[s.split for s in build_dataset([site], tmp_path / f"ds{run}", size=8, seed=seed)]
+              for run, seed in enumerate((0, 0, 1))]
+    assert splits[0] == splits[1] != splits[2]
+    assert splits[0].count("val") == 2 and "test" not in splits[0]
+
+
+def test_images_without_masks_are_left_out_with_a_warning(tmp_path):
+    site = make_site(tmp_path, "s", 3, depth=False)
+    (site / "masks" / "s_01.png").unlink()
+    with pytest.warns(VinetrainWarning, match=r"1 image\(s\) without a mask .* s_01.jpg"):
+        samples = build_dataset([site], tmp_path / "ds", size=8)
+    assert [s.id for s in samples] == ["s__s_00", "s__s_02"]
+
+
+def refused(sources, out, message, **kwargs):
+    with pytest.raises(VinetrainError, match=message):
+        build_dataset(sources, out, size=8, **kwargs)
+    assert not out.exists()
+    assert not list(out.parent.glob(f".{out.name}.partial-*"))
+
+
+def test_mask_and_image_size_mismatch_is_refused_and_nothing_written(tmp_path):
+    site = make_site(tmp_path, "s", 5)
+    write_mask(site / "masks" / "s_03.png", np.zeros((30, 40), bool))
+    refused([site], tmp_path / "ds", r"s_03.png: mask is 40x30 but its image s_03.jpg is 80x60", workers=2)
+
+
+def test_depth_size_mismatch_is_refused(tmp_path):
+    site = make_site(tmp_path, "s", 2)
+    write_depth(site / "depth" / "s_01.png", np.ones((10, 10), np.float32))
+    refused([site], tmp_path / "ds", r"s_01.png: depth is 10x10")
+
+
+def test_bad_sources_and_options_are_refused(tmp_path):
+    a = make_site(tmp_path, "a", 2, depth=False)
+    refused([], tmp_path / "ds", "no source folder")
+    refused([tmp_path / "nothing"], tmp_path / "ds", "no images/ folder")
+    refused([a], tmp_path / "ds", "--test-site 'b' is none of the sources' sites: a", test_site="b")
+    refused([a], tmp_path / "ds", "every source is the test site", test_site="a")
+    refused([a], tmp_path / "ds", r"--val must be a share in \[0, 1\)", val=1.0)
+    other = make_site(tmp_path / "elsewhere", "a", 1, depth=False)
+    refused([a, other], tmp_path / "ds", "are both site 'a'")
+    with pytest.raises(VinetrainError, match="would contain the input"):
+        build_dataset([a], tmp_path, size=8, overwrite=True)
+    assert (a / "images").is_dir()
+
+
+def test_empty_and_orphaned_masks_are_refused(tmp_path):
+    site = make_site(tmp_path, "s", 2, depth=False)
+    for mask in (site / "masks").iterdir():
+        mask.unlink()
+    with pytest.warns(VinetrainWarning):
+        refused([site], tmp_path / "ds", "no image has a mask")
+    write_mask(site / "masks" / "ghost.png", np.zeros((60, 80), bool))
+    refused([site], tmp_path / "ds", "ghost.png: mask without an image")
+
+
+def test_cli_build_dataset_and_existing_output(tmp_path):
+    a, b = make_site(tmp_path, "a", 4, depth=False), make_site(tmp_path, "b", 2, depth=False)
+    out = tmp_path / "ds"
+    args = ["build-dataset", str(a), str(b), "--out", str(out), "--size", "16", "--test-site", "b", "--val", "0.25"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "wrote 6 samples" in result.output and "train 3, val 1, test 2" in result.output
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 2 and "error:" in result.output and "--overwrite" in result.output
+    assert CliRunner().invoke(app, [*args, "--overwrite"]).exit_code == 0

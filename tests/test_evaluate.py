@@ -1,0 +1,115 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+from dsfixture import make_dataset
+from typer.testing import CliRunner
+
+from vinetrain import evaluate as evaluate_module
+from vinetrain.cli import app
+from vinetrain.dataset.torch import SegmentationDataset
+from vinetrain.errors import VinetrainError
+from vinetrain.evaluate import evaluate
+from vinetrain.model import WithSigmoid
+from vinetrain.runtime import load_model
+from vinetrain.train.checkpoint import load_checkpoint, restore_model
+from vinetrain.train.loop import train
+
+KEYS = ["iou", "pixel_accuracy", "precision_at_iou", "per_site", "per_orientation", "n_images"]
+
+
+@pytest.fixture(scope="module")
+def ds(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("ds"))
+
+
+@pytest.fixture(scope="module")
+def run(ds, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    train(ds, out, overrides={"pretrained": "none", "epochs": 1, "batch_size": 4}, device="cpu", overwrite=True)
+    return out
+
+
+class AllCanopy:
+    """Predicts canopy everywhere: then each image's IoU and pixel accuracy are its true canopy fraction."""
+
+    name, input_size = "all-canopy", (64, 64)
+
+    def predict(self, images):
+        return np.ones((len(images), 1, *images.shape[2:]), np.float32)
+
+
+def test_metrics_of_a_known_predictor_per_site_and_orientation(ds, tmp_path, monkeypatch):
+    monkeypatch.setattr(evaluate_module, "load_model", lambda path, device: AllCanopy())
+    result = evaluate("unused.pt", ds, "test", json_path=tmp_path / "m.json")
+    test = SegmentationDataset(ds, "test")
+    fractions = np.array([test[i][1].mean().item() for i in range(len(test))])
+    orientations = np.array([s.orientation for s in test.samples])
+    metrics = json.loads((tmp_path / "m.json").read_text())
+    assert list(metrics) == KEYS
+    assert metrics["n_images"] == 6
+    assert metrics["iou"] == pytest.approx(fractions.mean())
+    assert metrics["pixel_accuracy"] == pytest.approx(fractions.mean())
+    levels = (0.4, 0.5, 0.6, 0.7)
+    assert metrics["precision_at_iou"] == {f"{t:g}": pytest.approx((fractions > t).mean()) for t in levels}
+    assert list(metrics["per_site"]) == ["vineyard_b"]
+    for name in ("centre", "left", "right"):
+        group = metrics["per_orientation"][name]
+        assert group["n_images"] == 2
+        assert group["iou"] == pytest.approx(fractions[orientations == name].mean())
+    # 3 best and 3 worst frames, next to the JSON
+    assert sorted(p.name.split("_")[0] for p in result.overlays) == ["best1", "best2", "best3",
+                                                                     "worst1", "worst2", "worst3"]
+    assert all(p.parent == tmp_path for p in result.overlays)
+
+
+def test_evaluate_command_on_a_trained_checkpoint(ds, run, tmp_path):
+    result = CliRunner().invoke(app, ["evaluate", str(run / "best.pt"), "--data", str(ds), "--split", "test",
+                                      "--threshold", "0.9", "--json", str(tmp_path / "eval.json"), "--device", "cpu"])
+    assert result.exit_code == 0, result.output
+    metrics = json.loads((tmp_path / "eval.json").read_text())
+    assert list(metrics) == KEYS and metrics["n_images"] == 6
+    assert 0 <= metrics["iou"] <= 1 and 0 <= metrics["pixel_accuracy"] <= 1
+
+
+def test_predictor_outputs_probabilities_of_the_checkpoint(run):
+    predictor = load_model(run / "best.pt", "cpu")
+    assert predictor.name == "paper" and predictor.input_size == (64, 64)
+    images = torch.rand(2, 3, 64, 64)
+    probabilities = predictor.predict(images)
+    assert probabilities.shape == (2, 1, 64, 64)
+    assert probabilities.min() >= 0 and probabilities.max() <= 1
+    with pytest.raises(VinetrainError, match="N x 3 x H x W"):
+        predictor.predict(torch.rand(3, 64, 64))
+
+
+def test_checkpoint_of_another_architecture_is_refused(run, ds, tmp_path):
+    checkpoint = load_checkpoint(run / "best.pt")
+    torch.save({**checkpoint, "arch": "lraspp"}, tmp_path / "other.pt")
+    result = CliRunner().invoke(app, ["evaluate", str(tmp_path / "other.pt"), "--data", str(ds), "--device", "cpu"])
+    assert result.exit_code == 2 and "another network" in result.output
+    torch.save({"weights": torch.zeros(2)}, tmp_path / "foreign.pt")
+    result = CliRunner().invoke(app, ["evaluate", str(tmp_path / "foreign.pt"), "--data", str(ds)])
+    assert result.exit_code == 2 and "not a vinetrain checkpoint" in result.output
+
+
+def test_data_set_of_another_size_or_empty_split_is_refused(run, tmp_path):
+    small = make_dataset(tmp_path / "small", per_split={"test": 2}, size=32)
+    with pytest.raises(VinetrainError, match="images are 32x32 but the model was trained on 64x64"):
+        evaluate(run / "best.pt", small, "test", device="cpu")
+    with pytest.raises(VinetrainError, match="'val' split is empty"):
+        evaluate(run / "best.pt", small, "val", device="cpu")
+
+
+@pytest.mark.filterwarnings("ignore")  # the legacy exporter warns about its deprecation and traced sizes
+def test_onnx_file_gives_the_checkpoints_metrics(run, ds, tmp_path):
+    checkpoint = load_checkpoint(run / "best.pt")
+    model = WithSigmoid(restore_model(checkpoint, run / "best.pt")).eval()
+    torch.onnx.export(model, (torch.rand(1, 3, 64, 64),), tmp_path / "model.onnx", dynamo=False,
+                      input_names=["images"], output_names=["probabilities"],
+                      dynamic_axes={"images": {0: "n"}, "probabilities": {0: "n"}})
+    from_pt = evaluate(run / "best.pt", ds, "test", out=tmp_path / "pt", device="cpu").metrics
+    from_onnx = evaluate(tmp_path / "model.onnx", ds, "test", out=tmp_path / "onnx", device="cpu").metrics
+    assert from_onnx["iou"] == pytest.approx(from_pt["iou"], abs=1e-3)
+    assert from_onnx["pixel_accuracy"] == pytest.approx(from_pt["pixel_accuracy"], abs=1e-3)

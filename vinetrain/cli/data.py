@@ -1,0 +1,161 @@
+"""Data commands: `extract-frames`, `annotate-refine`, `build-dataset` (footage -> masks -> data set)."""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import warnings
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any, TypeVar
+
+import typer
+
+from vinetrain import paper
+from vinetrain.cli import common
+from vinetrain.config import load_config
+from vinetrain.errors import VinetrainError, VinetrainWarning
+from vinetrain.refine import COLOR_SPACES, RefineSettings
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _default(field: str) -> str:
+    return f" (default: {getattr(RefineSettings, field)})"
+
+
+def register(app: typer.Typer) -> None:
+    for name, command in (
+        ("extract-frames", extract_frames_command),
+        ("annotate-refine", annotate_refine_command),
+        ("build-dataset", build_dataset_command),
+    ):
+        app.command(name)(common.reports_errors(_plain_warnings(command)))
+
+
+@contextlib.contextmanager
+def _warnings_to_stderr() -> Iterator[None]:
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, VinetrainWarning):
+            typer.secho(f"warning: {message}", err=True, fg=typer.colors.YELLOW)
+        else:
+            original(message, category, filename, lineno, file, line)
+
+    original = warnings.showwarning
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = original
+
+
+def _plain_warnings(func: F) -> F:
+    """Show VinetrainWarnings as `warning: <message>`, without Python's file and line."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with _warnings_to_stderr():
+            return func(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
+
+
+def extract_frames_command(
+    videos: list[Path] = typer.Argument(..., help="Video files (any format OpenCV reads, e.g. MP4, AVI)."),
+    out: Path = typer.Option(..., "--out", help="Output folder for the frames."),
+    every: int = typer.Option(paper.FRAME_STRIDE, min=1, help="Keep one frame in EVERY (the paper: 25 at 30 FPS)."),
+    image_format: str = typer.Option("jpg", "--format", help="Image format of the frames: jpg or png."),
+    overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
+) -> None:
+    """Extract one frame in EVERY from each video, named <video stem>_<frame index>.<format>."""
+    from vinetrain.frames import extract_frames
+
+    written = extract_frames(videos, out, every=every, image_format=image_format, overwrite=overwrite)
+    typer.echo(f"wrote {len(written)} frames from {len(videos)} video(s) to {out}")
+
+
+def annotate_refine_command(
+    via: Path = typer.Argument(..., help="VIA file: a VIA 1/2 annotation export, a VIA 2 project or a VIA 3 project."),
+    images: Path = typer.Option(..., "--images", help="Folder the VIA file's image names are relative to."),
+    out: Path = typer.Option(..., "--out", help="Output folder: <image>.png masks, report.csv, previews/."),
+    refine: bool = typer.Option(
+        True, "--refine/--no-refine", help="Refine the rough masks with a Gaussian mixture, or keep them as drawn."
+    ),
+    components: int = typer.Option(None, min=2, help=f"Mixture components.{_default('components')}"),
+    color_space: str = typer.Option(
+        None, help=f"Colour space the mixture is fitted in: {', '.join(COLOR_SPACES)}.{_default('color_space')}"
+    ),
+    label: list[str] = typer.Option(
+        [],
+        "--label",
+        help="Keep only regions whose attribute KEY has VALUE, as KEY=VALUE (e.g. type=vine; checkboxes count "
+        "when ticked). Repeat it: values of one key are alternatives, different keys must all match.",
+    ),
+    shared: bool = typer.Option(False, help="Fit one mixture on all images (one site) instead of one per image."),
+    cleanup: int = typer.Option(
+        None, min=0, help="Morphological opening + closing with a disc of this diameter in pixels after refinement "
+        f"(0: off).{_default('cleanup')}"
+    ),
+    sample: int = typer.Option(None, min=100, help=f"Pixels each mixture is fitted on.{_default('sample')}"),
+    inits: int = typer.Option(
+        None, min=1, help=f"Initialisations of each mixture fit, the best kept (the authors: 5).{_default('n_init')}"
+    ),
+    seed: int = typer.Option(
+        None, help=f"Seed of the pixel sampling and the mixture's initialisation.{_default('seed')}"
+    ),
+    config: Path = typer.Option(
+        None, help="YAML file of refinement settings (see configs/refine.yaml); options given here override it."
+    ),
+    line_width: float = typer.Option(10.0, min=0.5, help="Width in pixels that polylines and lines are drawn with."),
+    point_radius: float = typer.Option(
+        None, min=0.5, help="Draw point regions as discs of this radius in pixels (by default points are skipped)."
+    ),
+    workers: int = typer.Option(1, min=0, help="Worker processes, one image at a time each (0: all cores)."),
+    preview: bool = typer.Option(False, help="Also write previews/<image>.jpg: refined mask over the image."),
+    overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
+) -> None:
+    """Rasterise VIA regions into one 0/255 canopy mask per annotated image, refined by a Gaussian mixture.
+
+    The mixture is fitted on the colours inside the rough mask, and its greener components are kept as canopy.
+    Masks have the size of their image; report.csv lists the rough and refined canopy area of each image.
+    Images without any region get no mask. Nothing is written unless every image succeeds.
+    """
+    from vinetrain.annotate import annotate_refine
+
+    overrides = {"components": components, "color_space": color_space, "cleanup": cleanup, "sample": sample,
+                 "n_init": inits, "seed": seed}
+    try:
+        settings = load_config(RefineSettings, config, overrides)
+    except ValueError as exc:  # RefineSettings' own checks
+        raise VinetrainError(f"{config or 'refinement settings'}: {exc}") from exc
+    rows = annotate_refine(
+        via, images, out, refine=refine, settings=settings, labels=label, line_width=line_width,
+        point_radius=point_radius, shared=shared, workers=workers, preview=preview, overwrite=overwrite,
+    )
+    rough = sum(int(r["rough_px"]) for r in rows)
+    refined = sum(int(r["refined_px"]) for r in rows)
+    kept = f"; refinement kept {refined / rough:.1%} of the rough canopy" if refine and rough else ""
+    typer.echo(f"wrote {len(rows)} mask(s) to {out}{kept}")
+
+
+def build_dataset_command(
+    sources: list[Path] = typer.Argument(
+        ..., help="Source folders, one per site (the folder name), each with images/ and masks/, optionally depth/ "
+        "and a manifest.csv with file and orientation columns."
+    ),
+    out: Path = typer.Option(..., "--out", help="Output data set folder (layout in data/README.md)."),
+    size: int = typer.Option(paper.INPUT_SIZE, min=1, help="Side of the square output images in pixels."),
+    test_site: str = typer.Option(None, help="Site held out as the test split (the paper's unseen vineyard)."),
+    val: float = typer.Option(0.1, min=0.0, max=0.99, help="Share of the other samples held out for validation."),
+    seed: int = typer.Option(0, help="Seed of the validation draw."),
+    workers: int = typer.Option(1, min=0, help="Worker processes (0: all cores)."),
+    overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
+) -> None:
+    """Resize images and masks of each site to SIZE x SIZE and split them into train, val and test."""
+    from vinetrain.dataset.build import build_dataset
+
+    samples = build_dataset(
+        sources, out, size=size, test_site=test_site, val=val, seed=seed, workers=workers, overwrite=overwrite
+    )
+    counts = ", ".join(f"{split} {sum(s.split == split for s in samples)}" for split in ("train", "val", "test"))
+    typer.echo(f"wrote {len(samples)} samples to {out} ({counts})")

@@ -1,0 +1,198 @@
+"""`vinetrain build-dataset`: image and mask folders of one or more sites -> a square data set (see layout.py).
+
+Each source folder SRC holds `images/` and `masks/` (same stems), optionally `depth/` and a `manifest.csv` with
+`file` and `orientation` columns (as `vinetrain synth` writes); the site is the folder's name. As in the paper,
+images are resized with area interpolation, and masks are resized the same way and re-thresholded at 0.5 (a
+pixel is canopy when at least half of the area it covers was). Depth is resized nearest-neighbour, since
+averaging across a depth edge invents distances. `test_site`'s samples form the test split; a seeded `val`
+share of the others forms the validation split. `sha256` in the manifest is the hash of the sample's output
+image, mask and depth files, in that order, so that a changed sample is detected.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vinetrain import paper
+from vinetrain.dataset.layout import MANIFEST_COLUMNS, SPLITS, UNKNOWN_ORIENTATION, Sample
+from vinetrain.errors import VinetrainError, VinetrainWarning
+from vinetrain.io import (
+    list_images,
+    read_csv,
+    read_depth,
+    read_mask,
+    read_rgb,
+    refuse_overlap,
+    staged_dir,
+    write_csv,
+    write_depth,
+    write_json,
+    write_mask,
+    write_rgb,
+)
+from vinetrain.parallel import map_ordered
+
+
+@dataclass(frozen=True)
+class _Item:
+    id: str
+    site: str
+    orientation: str
+    image: Path
+    mask: Path
+    depth: Path | None
+
+
+def build_dataset(
+    sources: Sequence[str | Path],
+    out: str | Path,
+    size: int = paper.INPUT_SIZE,
+    test_site: str | None = None,
+    val: float = 0.1,
+    seed: int = 0,
+    workers: int = 1,
+    overwrite: bool = False,
+) -> list[Sample]:
+    """Build the data set in `out` from `sources`; returns its samples (the manifest rows)."""
+    sources = [Path(s) for s in sources]
+    if not sources:
+        raise VinetrainError("no source folder given")
+    if size < 1:
+        raise VinetrainError(f"--size must be a positive number of pixels, got {size}")
+    if not 0.0 <= val < 1.0:
+        raise VinetrainError(f"--val must be a share in [0, 1), got {val}")
+    sites = {}
+    for source in sources:
+        if source.name in sites:
+            raise VinetrainError(f"{source} and {sites[source.name]} are both site {source.name!r}; rename one")
+        sites[source.name] = source
+    if test_site is not None and test_site not in sites:
+        raise VinetrainError(f"--test-site {test_site!r} is none of the sources' sites: {', '.join(sites)}")
+    refuse_overlap(out, sources)
+    items = [item for source in sources for item in _items(source)]
+    splits = _split(items, test_site, val, seed)
+    with staged_dir(out, overwrite) as staging:
+        tasks = [(item, staging, size) for item in items]
+        hashes = map_ordered(_convert, tasks, workers, "resizing samples")
+        samples = [
+            Sample(
+                id=item.id,
+                source=str(item.image),
+                site=item.site,
+                orientation=item.orientation,
+                split=split,
+                image=f"images/{item.id}.png",
+                mask=f"masks/{item.id}.png",
+                depth=f"depth/{item.id}.png" if item.depth else "",
+                sha256=digest,
+            )
+            for item, split, digest in zip(items, splits, hashes, strict=True)
+        ]
+        write_csv(staging / "manifest.csv", [dataclasses.asdict(s) for s in samples], MANIFEST_COLUMNS)
+        write_json(
+            staging / "dataset.json",
+            {
+                "size": size,
+                "test_site": test_site,
+                "val": val,
+                "seed": seed,
+                "sites": list(sites),
+                "sources": [str(s) for s in sources],
+                "counts": {split: splits.count(split) for split in SPLITS},
+            },
+        )
+    return samples
+
+
+def _items(source: Path) -> list[_Item]:
+    images_dir, masks_dir, depth_dir = source / "images", source / "masks", source / "depth"
+    for folder in (images_dir, masks_dir):
+        if not folder.is_dir():
+            raise VinetrainError(f"{source}: no {folder.name}/ folder (a source needs images/ and masks/)")
+    images = {p.stem: p for p in list_images(images_dir)}
+    masks = {p.stem: p for p in list_images(masks_dir)}
+    depths = {p.stem: p for p in list_images(depth_dir)} if depth_dir.is_dir() else {}
+    orphans = sorted(set(masks) - set(images))
+    if orphans:
+        raise VinetrainError(f"{masks_dir / masks[orphans[0]].name}: mask without an image in {images_dir}")
+    unmasked = sorted(set(images) - set(masks))
+    if unmasked:
+        warnings.warn(
+            f"{source}: {len(unmasked)} image(s) without a mask in {masks_dir} are left out, e.g. "
+            f"{images[unmasked[0]].name}",
+            VinetrainWarning,
+            stacklevel=3,
+        )
+    if not masks:
+        raise VinetrainError(f"{source}: no image has a mask (looked for images in {images_dir}, masks in {masks_dir})")
+    orientations = _orientations(source / "manifest.csv")
+    return [
+        _Item(
+            id=f"{source.name}__{stem}",
+            site=source.name,
+            orientation=orientations.get(stem, UNKNOWN_ORIENTATION),
+            image=images[stem],
+            mask=masks[stem],
+            depth=depths.get(stem),
+        )
+        for stem in sorted(masks)
+    ]
+
+
+def _orientations(manifest: Path) -> dict[str, str]:
+    """Image stem -> orientation from a source's manifest.csv; empty when it has no such columns."""
+    if not manifest.is_file():
+        return {}
+    rows = read_csv(manifest)
+    if not rows or not {"file", "orientation"} <= rows[0].keys():
+        return {}
+    return {Path(row["file"]).stem: row["orientation"] or UNKNOWN_ORIENTATION for row in rows}
+
+
+def _split(items: Sequence[_Item], test_site: str | None, val: float, seed: int) -> list[str]:
+    rest = [i for i, item in enumerate(items) if item.site != test_site]
+    if not rest:
+        raise VinetrainError(f"every source is the test site {test_site!r}; nothing is left to train on")
+    n_val = min(int(round(val * len(rest))), len(rest) - 1)
+    chosen = {rest[i] for i in np.random.default_rng(seed).permutation(len(rest))[:n_val]}
+    return ["test" if item.site == test_site else "val" if i in chosen else "train" for i, item in enumerate(items)]
+
+
+def _convert(task: tuple[_Item, Path, int]) -> str:
+    item, staging, size = task
+    rgb = read_rgb(item.image)
+    mask = read_mask(item.mask)
+    if mask.shape != rgb.shape[:2]:
+        raise VinetrainError(
+            f"{item.mask}: mask is {mask.shape[1]}x{mask.shape[0]} but its image {item.image.name} is "
+            f"{rgb.shape[1]}x{rgb.shape[0]}"
+        )
+    square = (size, size)
+    paths = [
+        write_rgb(staging / "images" / f"{item.id}.png", cv2.resize(rgb, square, interpolation=cv2.INTER_AREA)),
+        write_mask(
+            staging / "masks" / f"{item.id}.png",
+            cv2.resize(mask.astype(np.float32), square, interpolation=cv2.INTER_AREA) >= 0.5,
+        ),
+    ]
+    if item.depth is not None:
+        depth = read_depth(item.depth)
+        if depth.shape != rgb.shape[:2]:
+            raise VinetrainError(
+                f"{item.depth}: depth is {depth.shape[1]}x{depth.shape[0]} but its image {item.image.name} is "
+                f"{rgb.shape[1]}x{rgb.shape[0]}"
+            )
+        resized = cv2.resize(depth, square, interpolation=cv2.INTER_NEAREST)
+        paths.append(write_depth(staging / "depth" / f"{item.id}.png", resized))
+    digest = hashlib.sha256()
+    for path in paths:
+        digest.update(path.read_bytes())
+    return digest.hexdigest()

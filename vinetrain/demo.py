@@ -1,0 +1,181 @@
+"""`vinetrain demo`: the whole pipeline on the built-in synthetic vineyard, ending with our figures beside the paper's.
+
+OUT/synth/          vinetrain synth (two sites, three camera orientations)
+OUT/refined/<site>  vinetrain annotate-refine of the training site's rough VIA polygons
+OUT/rough/<site>    the same polygons unrefined (--no-refine), to measure what refinement gains
+OUT/sources/<site>  the training site's images with the refined masks (links, no copies)
+OUT/dataset/        vinetrain build-dataset, the second site held out for testing (with its true masks)
+OUT/train/          vinetrain train with configs/train_demo.yaml
+OUT/evaluate/       vinetrain evaluate on the held-out site
+OUT/results.json    the figures of the table printed at the end
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from vinetrain import paper
+from vinetrain.annotate import annotate_refine
+from vinetrain.dataset.build import build_dataset
+from vinetrain.errors import VinetrainError
+from vinetrain.evaluate import evaluate
+from vinetrain.io import is_nonempty_dir, read_mask, write_json
+from vinetrain.synth import SynthConfig, synth
+from vinetrain.train.loop import train
+
+DEFAULT_TRAIN_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "train_demo.yaml"
+PAPER_FIGURES = {
+    "iou": 0.62,
+    "pixel_accuracy": 0.927,
+    "precision_at_iou": {"0.4": 0.968, "0.5": 0.858, "0.6": 0.628, "0.7": 0.24},
+}
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    train_site: str = "grugliasco"
+    test_site: str = "baone"
+    frames: int = 40
+    seed: int = 0
+    width: int = 640
+    height: int = 480
+    workers: int = 2
+    train_config: Path = DEFAULT_TRAIN_CONFIG
+
+
+def demo(
+    out: str | Path, config: DemoConfig = DemoConfig(), overwrite: bool = False, console: Console | None = None
+) -> dict:
+    """Run every stage into `out` (one sub-folder per stage, see the module doc); returns the results."""
+    out = Path(out)
+    console = console or Console()
+    if config.train_site == config.test_site:
+        raise VinetrainError("the demo trains on one site and tests on another: give two different sites")
+    if is_nonempty_dir(out) and not overwrite:
+        raise VinetrainError(f"{out}: folder exists and is not empty (pass --overwrite to replace it)")
+    if not Path(config.train_config).is_file():
+        raise VinetrainError(f"{config.train_config}: training config not found")
+    seconds: dict[str, float] = {}
+    site_dir = out / "synth" / config.train_site
+    refined, rough = out / "refined" / config.train_site, out / "rough" / config.train_site
+
+    with _stage("synth", seconds, console):
+        synth(
+            out / "synth",
+            SynthConfig(
+                sites=[config.train_site, config.test_site],
+                frames=config.frames,
+                seed=config.seed,
+                width=config.width,
+                height=config.height,
+            ),
+            overwrite=overwrite,
+        )
+    with _stage("annotate-refine", seconds, console):
+        report = annotate_refine(
+            site_dir / "via.json", site_dir / "images", refined, workers=config.workers, overwrite=overwrite
+        )
+        # The unrefined polygons too, only to measure what refinement gains against the synthetic truth.
+        annotate_refine(site_dir / "via.json", site_dir / "images", rough, refine=False, overwrite=overwrite)
+    rough_iou, refined_iou = _annotation_quality(rough, refined, site_dir / "masks")
+    with _stage("build-dataset", seconds, console):
+        source = _link_source(out / "sources" / config.train_site, site_dir, refined)
+        build_dataset(
+            [source, out / "synth" / config.test_site],
+            out / "dataset",
+            test_site=config.test_site,
+            seed=config.seed,
+            workers=config.workers,
+            overwrite=overwrite,
+        )
+    with _stage("train", seconds, console):
+        result = train(out / "dataset", out / "train", config.train_config, overwrite=overwrite)
+    with _stage("evaluate", seconds, console):
+        evaluation = evaluate(result.best, out / "dataset", split="test", out=out / "evaluate")
+
+    results = {
+        "train_site": config.train_site,
+        "test_site": config.test_site,
+        "annotation_iou": {"rough": rough_iou, "refined": refined_iou, "images": len(report)},
+        "training": {
+            "epochs": result.epochs,
+            "best_epoch": result.best_epoch,
+            "stopped": result.stopped,
+            "seconds": seconds["train"],
+            "images_per_second": result.images_per_s,
+        },
+        "test": evaluation.metrics,
+        "paper": PAPER_FIGURES,
+        "seconds_per_stage": seconds,
+    }
+    write_json(out / "results.json", results)
+    print_results(results, console)
+    return results
+
+
+@contextlib.contextmanager
+def _stage(name: str, seconds: dict[str, float], console: Console) -> Iterator[None]:
+    console.rule(f"[bold]{name}")
+    start = time.perf_counter()
+    yield
+    seconds[name] = round(time.perf_counter() - start, 1)
+
+
+def _link_source(source: Path, synth_site: Path, masks: Path) -> Path:
+    """A build-dataset source of the synthetic images with the refined masks, by relative links (no copies)."""
+    if source.exists():
+        shutil.rmtree(source)
+    source.mkdir(parents=True)
+    for name, target in (
+        ("images", synth_site / "images"),
+        ("masks", masks),
+        ("manifest.csv", synth_site / "manifest.csv"),
+    ):
+        (source / name).symlink_to(os.path.relpath(target, source))
+    return source
+
+
+def _annotation_quality(rough: Path, refined: Path, truth: Path) -> tuple[float, float]:
+    """Mean IoU of the rough and of the refined masks against the true masks of the same images."""
+    rough_iou, refined_iou = [], []
+    for path in sorted(refined.glob("*.png")):
+        true = read_mask(truth / path.name)
+        for masks, scores in ((rough, rough_iou), (refined, refined_iou)):
+            predicted = read_mask(masks / path.name)
+            union = (predicted | true).sum()
+            scores.append((predicted & true).sum() / union if union else 1.0)
+    if not refined_iou:
+        raise VinetrainError(f"{refined}: no masks to compare with the truth")
+    return float(np.mean(rough_iou)), float(np.mean(refined_iou))
+
+
+def print_results(results: dict, console: Console) -> None:
+    test, reference = results["test"], results["paper"]
+    table = Table(
+        title=f"trained on {results['train_site']}, tested on the unseen {results['test_site']} "
+        f"(threshold {paper.SEG_THRESHOLD})"
+    )
+    table.add_column("metric")
+    table.add_column("vinetrain (synthetic)", justify="right")
+    table.add_column("paper (real vineyards)", justify="right")
+    table.add_row("IoU", f"{test['iou']:.3f}", f"{reference['iou']:.2f}")
+    table.add_row("pixel accuracy", f"{test['pixel_accuracy']:.1%}", f"{reference['pixel_accuracy']:.1%}")
+    for key, value in reference["precision_at_iou"].items():
+        table.add_row(f"precision at IoU > {key}", f"{test['precision_at_iou'][key]:.1%}", f"{value:.1%}")
+    quality = results["annotation_iou"]
+    table.add_row("annotation IoU, rough -> refined", f"{quality['rough']:.3f} -> {quality['refined']:.3f}", "")
+    training = results["training"]
+    table.add_row(
+        "training", f"{training['seconds'] / 60:.1f} min, {training['images_per_second']:.1f} img/s", "~3 min"
+    )
+    console.print(table)
