@@ -104,12 +104,6 @@ def read_rgb(path: str | Path) -> np.ndarray:
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
-def image_size(path: str | Path) -> tuple[int, int]:
-    """(width, height) of an image file."""
-    height, width = read_rgb(path).shape[:2]
-    return width, height
-
-
 def write_mask(path: str | Path, mask: np.ndarray) -> Path:
     """Write a boolean mask as a single-channel PNG of 0/255."""
     path = Path(path)
@@ -180,11 +174,6 @@ def staged_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
         shutil.rmtree(retired, ignore_errors=True)
     else:
         os.replace(staging, out)
-
-
-def iter_chunks(items: Sequence, size: int) -> Iterable[Sequence]:
-    for start in range(0, len(items), size):
-        yield items[start : start + size]
 
 
 def refuse_overlap(out: str | Path, inputs: Iterable[str | Path]) -> None:

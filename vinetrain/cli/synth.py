@@ -21,13 +21,13 @@ def synth_command(
         None,
         help="Comma-separated site names. 'grugliasco' and 'baone' are presets "
         "modelled on the paper's two vineyards; any other name is a random site drawn "
-        "from the name and --seed.  [default: grugliasco,baone]",
+        "from the name and --seed. (default: grugliasco,baone)",
     ),
     frames: int = typer.Option(
-        None, help="Frames per site and camera orientation (centre, left, right).  [default: 40]"
+        None, help="Frames per site and camera orientation (centre, left, right). (default: 40)"
     ),
-    seed: int = typer.Option(None, help="Seed of the worlds and drives: same seed, same bytes.  [default: 0]"),
-    size: str = typer.Option(None, help="Frame size WIDTHxHEIGHT.  [default: 640x480]"),
+    seed: int = typer.Option(None, help="Seed of the worlds and drives: same seed, same bytes. (default: 0)"),
+    size: str = typer.Option(None, help="Frame size WIDTHxHEIGHT. (default: 640x480)"),
     video: bool = typer.Option(None, "--video/--no-video", help="Also write one 30 FPS MP4 per site and orientation."),
     curve_radius: float = typer.Option(None, help="Curved rows of this radius in metres (> 0 bends left, < 0 right)."),
     config: Path = typer.Option(None, help="YAML file of synth settings (see configs/synth.yaml)."),

@@ -15,6 +15,7 @@ from torch import nn
 from torchvision.models import MobileNet_V3_Large_Weights
 
 from vinetrain.errors import VinetrainError
+from vinetrain.train.checkpoint import read_torch_file
 
 IMAGENET = MobileNet_V3_Large_Weights.IMAGENET1K_V1
 # Key prefixes under which a MobileNetV3-Large backbone appears in files we accept.
@@ -58,10 +59,7 @@ def file_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     path = Path(path)
     if not path.is_file():
         raise VinetrainError(f"--pretrained {path}: file not found (or use 'imagenet' or 'none')")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises several types for foreign or corrupt files
-        raise VinetrainError(f"--pretrained {path}: not a readable PyTorch state dict ({exc})") from exc
+    state = read_torch_file(path, "state dict", label=f"--pretrained {path}")
     if isinstance(state, dict) and isinstance(state.get("model"), dict):
         state = state["model"]  # a vinetrain checkpoint
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):

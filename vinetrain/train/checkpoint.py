@@ -27,14 +27,21 @@ def save_checkpoint(path: str | Path, checkpoint: dict[str, Any]) -> Path:
     return atomic_write_bytes(path, buffer.getvalue())
 
 
+def read_torch_file(path: str | Path, what: str, label: str | None = None) -> Any:
+    """torch.load with weights_only=True (no code runs from the file); `what` names the expected content."""
+    path = Path(path)
+    label = label or str(path)
+    if not path.is_file():
+        raise VinetrainError(f"{label}: file not found")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for foreign or corrupt files
+        raise VinetrainError(f"{label}: not a readable PyTorch {what} ({exc})") from exc
+
+
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
     path = Path(path)
-    if not path.is_file():
-        raise VinetrainError(f"{path}: checkpoint not found")
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises several types for foreign or corrupt files
-        raise VinetrainError(f"{path}: not a readable PyTorch checkpoint ({exc})") from exc
+    checkpoint = read_torch_file(path, "checkpoint")
     if not isinstance(checkpoint, dict) or checkpoint.get("format") != FORMAT:
         raise VinetrainError(f"{path}: not a vinetrain checkpoint (write one with `vinetrain train`)")
     if checkpoint.get("arch") not in MODELS:
