@@ -63,8 +63,15 @@ def test_polygon_fill_is_the_nonzero_winding_rule_at_pixel_centres(vertices):
     points = np.array(vertices)
     mask = rasterise([region(Polygon(points))], 40, 30)
     reference = winding_reference(points, 40, 30)
-    # Pixel centres lying exactly on an edge may go either way; random floats almost never do.
-    assert (mask != reference).sum() <= 2
+    # A pixel centre lying on an edge may go either way: compare the others only.
+    ys, xs = np.mgrid[0:30, 0:40] + 0.5
+    on_edge = np.zeros((30, 40), bool)
+    for a, b in zip(points, np.roll(points, -1, axis=0), strict=True):
+        edge = b - a
+        length2 = float(edge @ edge)
+        t = np.clip(((xs - a[0]) * edge[0] + (ys - a[1]) * edge[1]) / length2, 0, 1) if length2 else 0.0
+        on_edge |= np.hypot(xs - a[0] - t * edge[0], ys - a[1] - t * edge[1]) < 1e-6
+    assert (mask != reference)[~on_edge].sum() <= 2
 
 
 def test_overlapping_regions_are_united_not_cancelled():
