@@ -17,22 +17,10 @@ import time
 from dataclasses import fields
 from pathlib import Path
 
-import numpy as np
-
-from vinetrain.annotate import annotate_refine
-from vinetrain.io import read_mask
+from vinetrain.annotate import annotate_refine, mean_mask_iou
 from vinetrain.refine import RefineSettings
 
 MIN_GAIN, MIN_IOU = 0.10, 0.85
-
-
-def iou(a: np.ndarray, b: np.ndarray) -> float:
-    union = np.logical_or(a, b).sum()
-    return float(np.logical_and(a, b).sum() / union) if union else 1.0
-
-
-def mean_iou(masks: Path, truth: Path, rows: list[dict]) -> float:
-    return float(np.mean([iou(read_mask(masks / r["mask"]), read_mask(truth / r["mask"])) for r in rows]))
 
 
 def main() -> int:
@@ -60,8 +48,9 @@ def main() -> int:
                 site / "via.json", site / "images", refined_dir, settings=settings, shared=args.shared, **common
             )
             seconds = time.perf_counter() - start
-            rough = mean_iou(rough_dir, site / "masks", rows)
-            refined = mean_iou(refined_dir, site / "masks", rows)
+            names = [r["mask"] for r in rows]
+            rough = mean_mask_iou(rough_dir, site / "masks", names)
+            refined = mean_mask_iou(refined_dir, site / "masks", names)
             ok = refined - rough >= MIN_GAIN and refined >= MIN_IOU
             passed &= ok
             print(f"{site.name:<14}{len(rows):>7}{rough:>11.3f}{refined:>13.3f}{refined - rough:>+8.3f}  "

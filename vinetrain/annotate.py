@@ -29,7 +29,7 @@ from vinetrain.annotations.via import (
     resolve_image,
 )
 from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import read_rgb, refuse_overlap, staged_dir, write_csv, write_mask, write_rgb
+from vinetrain.io import read_mask, read_rgb, refuse_overlap, staged_dir, write_csv, write_mask, write_rgb
 from vinetrain.parallel import map_ordered
 from vinetrain.refine import (
     CanopyModel,
@@ -220,3 +220,18 @@ def overlay(rgb: np.ndarray, rough: np.ndarray, refined: np.ndarray) -> np.ndarr
     thickness = max(1, round(max(rgb.shape[:2]) / 400))
     cv2.drawContours(shown, contours, -1, (255, 255, 0), thickness)
     return shown
+
+
+def mean_mask_iou(masks: Path, truth: Path, names: Sequence[str]) -> float:
+    """Mean IoU of the masks `names` in folder `masks` against the same names in `truth` (both empty: 1).
+
+    Measures annotations against ground truth where one exists, as on the synthetic vineyard.
+    """
+    if not names:
+        raise VinetrainError(f"{masks}: no masks to compare with {truth}")
+    scores = []
+    for name in names:
+        predicted, true = read_mask(masks / name), read_mask(truth / name)
+        union = np.logical_or(predicted, true).sum()
+        scores.append(np.logical_and(predicted, true).sum() / union if union else 1.0)
+    return float(np.mean(scores))

@@ -20,16 +20,15 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from rich.console import Console
 from rich.table import Table
 
 from vinetrain import paper
-from vinetrain.annotate import annotate_refine
+from vinetrain.annotate import annotate_refine, mean_mask_iou
 from vinetrain.dataset.build import build_dataset
 from vinetrain.errors import VinetrainError
 from vinetrain.evaluate import evaluate
-from vinetrain.io import is_nonempty_dir, read_mask, write_json
+from vinetrain.io import is_nonempty_dir, write_json
 from vinetrain.synth import SynthConfig, synth
 from vinetrain.train.loop import train
 
@@ -87,7 +86,9 @@ def demo(
         )
         # The unrefined polygons too, only to measure what refinement gains against the synthetic truth.
         annotate_refine(site_dir / "via.json", site_dir / "images", rough, refine=False, overwrite=overwrite)
-    rough_iou, refined_iou = _annotation_quality(rough, refined, site_dir / "masks")
+    names = [row["mask"] for row in report]
+    rough_iou = mean_mask_iou(rough, site_dir / "masks", names)
+    refined_iou = mean_mask_iou(refined, site_dir / "masks", names)
     with _stage("build-dataset", seconds, console):
         source = _link_source(out / "sources" / config.train_site, site_dir, refined)
         build_dataset(
@@ -143,20 +144,6 @@ def _link_source(source: Path, synth_site: Path, masks: Path) -> Path:
     ):
         (source / name).symlink_to(os.path.relpath(target, source))
     return source
-
-
-def _annotation_quality(rough: Path, refined: Path, truth: Path) -> tuple[float, float]:
-    """Mean IoU of the rough and of the refined masks against the true masks of the same images."""
-    rough_iou, refined_iou = [], []
-    for path in sorted(refined.glob("*.png")):
-        true = read_mask(truth / path.name)
-        for masks, scores in ((rough, rough_iou), (refined, refined_iou)):
-            predicted = read_mask(masks / path.name)
-            union = (predicted | true).sum()
-            scores.append((predicted & true).sum() / union if union else 1.0)
-    if not refined_iou:
-        raise VinetrainError(f"{refined}: no masks to compare with the truth")
-    return float(np.mean(rough_iou)), float(np.mean(refined_iou))
 
 
 def print_results(results: dict, console: Console) -> None:
