@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from vinetrain.annotate import annotate_refine
+from vinetrain.annotations.annotate import annotate_refine
 from vinetrain.synth import SynthConfig, synth
 
 TARGET = 4.0

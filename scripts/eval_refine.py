@@ -17,8 +17,9 @@ import time
 from dataclasses import fields
 from pathlib import Path
 
-from vinetrain.annotate import annotate_refine, mean_mask_iou
-from vinetrain.refine import RefineSettings
+from vinetrain.annotations.annotate import annotate_refine
+from vinetrain.annotations.refine import RefineSettings
+from vinetrain.metrics import mean_mask_iou
 
 MIN_GAIN, MIN_IOU = 0.10, 0.85
 

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 from vinetrain.cli import app
 from vinetrain.dataset.build import build_dataset
 from vinetrain.dataset.layout import MANIFEST_COLUMNS, read_info, read_manifest
-from vinetrain.dataset.torch import SegmentationDataset
+from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.errors import VinetrainError, VinetrainWarning
 from vinetrain.io import read_csv, read_depth, read_mask, read_rgb, write_csv, write_depth, write_mask, write_rgb
 

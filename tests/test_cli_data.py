@@ -12,8 +12,8 @@ import pytest
 from typer.testing import CliRunner
 from via_files import via1_json, via2_json
 
-from vinetrain.annotate import annotate_refine
 from vinetrain.annotations import write
+from vinetrain.annotations.annotate import annotate_refine
 from vinetrain.cli import app
 from vinetrain.errors import VinetrainWarning
 from vinetrain.io import read_csv, read_mask, write_json, write_rgb
@@ -269,8 +269,8 @@ CONFIG = Path(__file__).resolve().parents[1] / "configs" / "refine.yaml"
 
 
 def test_refine_config_file_holds_the_defaults_and_options_override_it(site, tmp_path):
+    from vinetrain.annotations.refine import RefineSettings
     from vinetrain.config import load_config
-    from vinetrain.refine import RefineSettings
 
     assert load_config(RefineSettings, CONFIG) == RefineSettings()
     root, _ = site

@@ -10,7 +10,7 @@ import torch
 from dsfixture import make_dataset
 
 from vinetrain.io import read_csv
-from vinetrain.train.checkpoint import load_checkpoint
+from vinetrain.model.checkpoint import load_checkpoint
 
 
 @pytest.mark.slow

@@ -8,15 +8,15 @@ from typer.testing import CliRunner
 
 from vinetrain import evaluate as evaluate_module
 from vinetrain.cli import app
-from vinetrain.dataset.torch import SegmentationDataset
+from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.errors import VinetrainError
 from vinetrain.evaluate import evaluate
 from vinetrain.model import WithSigmoid
+from vinetrain.model.checkpoint import load_checkpoint, restore_model
 from vinetrain.runtime import load_model
-from vinetrain.train.checkpoint import load_checkpoint, restore_model
 from vinetrain.train.loop import train
 
-KEYS = ["iou", "pixel_accuracy", "precision_at_iou", "per_site", "per_orientation", "n_images"]
+KEYS = ["iou", "pixel_accuracy", "precision_at_iou", "per_site", "per_orientation", "n_images", "empty_truth"]
 
 
 @pytest.fixture(scope="module")

@@ -3,8 +3,8 @@ import math
 import pytest
 import torch
 
+from vinetrain.metrics import per_image_scores, summarize
 from vinetrain.train.loss import bce_iou_loss, soft_iou_loss
-from vinetrain.train.metrics import per_image_scores, summarize
 
 
 def logit(p: float) -> float:
@@ -58,11 +58,12 @@ def test_per_image_scores_on_hand_made_masks():
     ])
     probabilities = torch.cat([
         masks("1110", "1000", "1100", "0000") * 0.95,  # 3 found, 1 missed, 3 false -> IoU 3/7, accuracy 12/16
-        masks("0000", "0000", "0000", "0000"),  # both empty -> IoU 1, accuracy 1
+        masks("0000", "0000", "0000", "0000"),  # no canopy to find -> IoU undefined (NaN), accuracy 1
         masks("1111", "1111", "0000", "0000") * 0.9,  # exactly at the threshold is not canopy -> IoU 0
     ])
     iou, accuracy = per_image_scores(probabilities, truth, threshold=0.9)
-    assert iou.tolist() == pytest.approx([3 / 7, 1.0, 0.0])
+    assert iou[[0, 2]].tolist() == pytest.approx([3 / 7, 0.0])
+    assert iou[1].isnan()
     assert accuracy.tolist() == pytest.approx([12 / 16, 1.0, 8 / 16])
 
 
@@ -73,3 +74,17 @@ def test_summarize_means_over_images_and_precision_shares():
     # IoU > 0.4: 0.43, 1, 0.65; > 0.5 and > 0.6: 1, 0.65; > 0.7: 1
     assert summary["precision_at_iou"] == {"0.4": 0.75, "0.5": 0.5, "0.6": 0.5, "0.7": 0.25}
     assert summary["n_images"] == 4
+    assert summary["empty_truth"] == {"n_images": 0, "false_positive_rate": None}
+
+
+def test_images_without_canopy_are_counted_apart_with_their_false_positive_rate():
+    # Two images with canopy (IoU 0.5 and 0.9) and two without: one clean, one with 10% of its pixels predicted.
+    summary = summarize([0.5, float("nan"), 0.9, float("nan")], [0.8, 1.0, 0.95, 0.9])
+    assert summary["iou"] == pytest.approx(0.7)
+    assert summary["precision_at_iou"] == {"0.4": 1.0, "0.5": 0.5, "0.6": 0.5, "0.7": 0.5}
+    assert summary["pixel_accuracy"] == pytest.approx((0.8 + 1.0 + 0.95 + 0.9) / 4)
+    assert summary["n_images"] == 4
+    assert summary["empty_truth"]["n_images"] == 2
+    assert summary["empty_truth"]["false_positive_rate"] == pytest.approx(0.05)
+    nothing = summarize([float("nan")], [0.7])
+    assert nothing["iou"] is None and nothing["precision_at_iou"]["0.5"] is None

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from vinetrain.annotations.raster import rasterise, reaches_outside
 from vinetrain.annotations.via import Ellipse, Point, Polygon, Polyline, Region
+from vinetrain.errors import VinetrainError
 
 
 def region(shape) -> Region:
@@ -125,7 +126,7 @@ def test_reaches_outside_tolerates_half_a_pixel_on_the_border():
 
 
 def test_bad_sizes_are_refused():
-    with pytest.raises(ValueError, match="line_width"):
+    with pytest.raises(VinetrainError, match="line_width"):
         rasterise([], 10, 10, line_width=0)
-    with pytest.raises(ValueError, match="size"):
+    with pytest.raises(VinetrainError, match="size"):
         rasterise([], 0, 10)

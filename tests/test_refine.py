@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vinetrain.refine import (
+from vinetrain.annotations.refine import (
     RefineSettings,
     apply_model,
     clean_up,
@@ -15,6 +15,7 @@ from vinetrain.refine import (
     pixel_sample,
     refine_mask,
 )
+from vinetrain.errors import VinetrainError
 
 FOLIAGE_SUNLIT, FOLIAGE_SHADED = (70, 150, 40), (30, 80, 20)
 SKY, SOIL = (170, 200, 235), (140, 110, 80)
@@ -131,10 +132,10 @@ def test_clean_up_removes_specks_and_fills_pinholes():
     ],
 )
 def test_bad_settings_are_refused(kwargs, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(VinetrainError, match=message):
         RefineSettings(**kwargs)
 
 
 def test_size_mismatch_between_image_and_mask_is_refused():
-    with pytest.raises(ValueError, match="image is 10x10 but the mask is 12x10"):
+    with pytest.raises(VinetrainError, match="image is 10x10 but the mask is 12x10"):
         refine_mask(np.zeros((10, 10, 3), np.uint8), np.zeros((10, 12), bool))

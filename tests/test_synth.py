@@ -11,10 +11,11 @@ import pytest
 from typer.testing import CliRunner
 
 from vinetrain import paper
+from vinetrain.annotations.raster import rasterise
+from vinetrain.annotations.via import read_via
 from vinetrain.cli import app
 from vinetrain.io import read_csv, read_depth, read_json, read_mask, read_rgb
 from vinetrain.synth import WALKING_SPEED, SynthConfig, synth
-from vinetrain.world.annotator import fill_polygons
 
 runner = CliRunner()
 
@@ -78,15 +79,11 @@ def test_layout_of_the_issue_example(issue_example):
 
 
 def test_rough_polygons_cover_the_canopy_and_are_coarser(issue_example):
-    via = read_json(issue_example / "a" / "via.json")["_via_img_metadata"]
+    # Measured through the production VIA reader and rasteriser, as annotate-refine will see the polygons.
     coverage, growth, ious = [], [], []
-    for entry in via.values():
-        truth = read_mask(issue_example / "a" / "masks" / entry["filename"].replace(".jpg", ".png"))
-        polygons = [
-            np.stack([r["shape_attributes"]["all_points_x"], r["shape_attributes"]["all_points_y"]], 1)
-            for r in entry["regions"]
-        ]
-        rough = fill_polygons(polygons, truth.shape)
+    for image in read_via(issue_example / "a" / "via.json").images:
+        truth = read_mask(issue_example / "a" / "masks" / image.filename.replace(".jpg", ".png"))
+        rough = rasterise(image.regions, truth.shape[1], truth.shape[0])
         coverage.append((rough & truth).sum() / truth.sum())
         growth.append(rough.sum() / truth.sum())
         ious.append((rough & truth).sum() / (rough | truth).sum())

@@ -11,8 +11,8 @@ from vinetrain.cli import app
 from vinetrain.config import load_config
 from vinetrain.errors import VinetrainError
 from vinetrain.io import read_csv, write_csv
+from vinetrain.model.checkpoint import load_checkpoint
 from vinetrain.train import loop
-from vinetrain.train.checkpoint import load_checkpoint
 from vinetrain.train.config import TrainConfig
 
 TINY = {"pretrained": "none", "epochs": 2, "batch_size": 4, "freeze_backbone_epochs": 1, "workers": 0}

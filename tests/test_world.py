@@ -10,6 +10,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from vinetrain import paper
+from vinetrain.errors import VinetrainError
 from vinetrain.world import Camera, Pose, make_world, render
 from vinetrain.world.geometry import make_layout
 
@@ -170,5 +171,5 @@ def test_row_coordinates_round_trip(radius, a, across):
 
 
 def test_curve_tighter_than_the_vineyard_is_refused():
-    with pytest.raises(ValueError, match="too tight"):
+    with pytest.raises(VinetrainError, match="too tight"):
         make_world("grugliasco", curve_radius=5.0)

@@ -24,11 +24,12 @@ from rich.console import Console
 from rich.table import Table
 
 from vinetrain import paper
-from vinetrain.annotate import annotate_refine, mean_mask_iou
+from vinetrain.annotations.annotate import annotate_refine
 from vinetrain.dataset.build import build_dataset
 from vinetrain.errors import VinetrainError
 from vinetrain.evaluate import evaluate
 from vinetrain.io import is_nonempty_dir, write_json
+from vinetrain.metrics import mean_mask_iou
 from vinetrain.synth import SynthConfig, synth
 from vinetrain.train.loop import train
 

@@ -8,6 +8,7 @@ given overall, per site and per orientation. Overlays of the best and worst fram
 
 from __future__ import annotations
 
+import warnings
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,11 +19,12 @@ from rich.console import Console
 from rich.table import Table
 
 from vinetrain import paper
-from vinetrain.dataset.torch import SegmentationDataset
-from vinetrain.errors import VinetrainError
+from vinetrain.dataset.segmentation import SegmentationDataset
+from vinetrain.errors import VinetrainError, VinetrainWarning
 from vinetrain.io import write_json, write_rgb
+from vinetrain.metrics import per_image_scores, summarize
+from vinetrain.overlay import paint
 from vinetrain.runtime import Predictor, load_model
-from vinetrain.train.metrics import per_image_scores, summarize
 
 OVERLAY_COLOURS = {"tp": (0, 200, 0), "fp": (230, 0, 0), "fn": (0, 90, 255)}
 
@@ -52,10 +54,9 @@ def _check_sizes(dataset: SegmentationDataset, predictor: Predictor) -> None:
 
 def overlay(image: np.ndarray, predicted: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """RGB uint8: the frame beside it with true positives, false positives and misses coloured."""
-    marked = image.astype(np.float32).copy()
-    for name, region in (("tp", predicted & truth), ("fp", predicted & ~truth), ("fn", ~predicted & truth)):
-        marked[region] = 0.45 * marked[region] + 0.55 * np.array(OVERLAY_COLOURS[name], np.float32)
-    return np.concatenate([image, marked.astype(np.uint8)], axis=1)
+    regions = [(predicted & truth, OVERLAY_COLOURS["tp"]), (predicted & ~truth, OVERLAY_COLOURS["fp"]),
+               (~predicted & truth, OVERLAY_COLOURS["fn"])]
+    return np.concatenate([image, paint(image, regions, 0.55)], axis=1)
 
 
 def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold: float = paper.SEG_THRESHOLD,
@@ -87,8 +88,12 @@ def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold
         for index, sample in enumerate(dataset.samples):
             groups[getattr(sample, attribute)].append(index)
         metrics[key] = {name: summarize(ious[idx], accuracies[idx]) for name, idx in sorted(groups.items())}
-    n_images = metrics.pop("n_images")
-    metrics["n_images"] = n_images  # last, after the groups, for a readable JSON
+    for key in ("n_images", "empty_truth"):  # last, after the groups, for a readable JSON
+        metrics[key] = metrics.pop(key)
+    if metrics["iou"] is None:
+        warnings.warn(f"{data}: no image of the {split!r} split has canopy in its mask, so IoU and precision are "
+                      "undefined; only pixel accuracy and the false-positive rate are reported (were the masks "
+                      "exported empty?)", VinetrainWarning, stacklevel=2)
 
     if out is None:
         out = Path(json_path).parent if json_path is not None else Path(model).parent / f"eval-{split}"
@@ -115,16 +120,22 @@ def _write_overlays(predictor: Predictor, dataset: SegmentationDataset, ious: np
     return paths
 
 
+def _figure(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.3f}"
+
+
 def print_report(evaluation: Evaluation, console: Console | None = None) -> None:
     console = console or Console()
     levels = list(evaluation.metrics["precision_at_iou"])
     table = Table(title=f"segmentation, P>t: share of images with IoU > t ({evaluation.json})")
-    for name in ("group", "images", "IoU", "acc", *(f"P>{level}" for level in levels)):
+    for name in ("group", "images", "IoU", "acc", *(f"P>{level}" for level in levels), "no canopy (FP rate)"):
         table.add_column(name, justify="right")
 
     def add(name: str, row: dict) -> None:
-        table.add_row(name, str(row["n_images"]), f"{row['iou']:.3f}", f"{row['pixel_accuracy']:.3f}",
-                      *(f"{row['precision_at_iou'][level]:.3f}" for level in levels))
+        empty = row["empty_truth"]
+        empty_text = f"{empty['n_images']} ({_figure(empty['false_positive_rate'])})" if empty["n_images"] else "0"
+        table.add_row(name, str(row["n_images"]), _figure(row["iou"]), _figure(row["pixel_accuracy"]),
+                      *(_figure(row["precision_at_iou"][level]) for level in levels), empty_text)
 
     add("all", evaluation.metrics)
     for key in ("per_site", "per_orientation"):

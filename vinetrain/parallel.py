@@ -9,6 +9,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import TypeVar
 
+from vinetrain.errors import VinetrainError
 from vinetrain.progress import track
 
 T = TypeVar("T")
@@ -46,7 +47,7 @@ def _one_thread_per_worker() -> Iterator[None]:
 def check_workers(workers: int) -> int:
     """`workers` if it is at least 1, else the number of usable CPU cores (0 means "all")."""
     if workers < 0:
-        raise ValueError(f"workers must be 0 (all cores) or positive, got {workers}")
+        raise VinetrainError(f"workers must be 0 (all cores) or positive, got {workers}")
     if workers:
         return workers
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1

@@ -14,22 +14,10 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from vinetrain.device import resolve_device
 from vinetrain.errors import VinetrainError
 from vinetrain.model import WithSigmoid
-from vinetrain.train.checkpoint import load_checkpoint, restore_model
-
-DEVICES = ("auto", "cpu", "cuda")
-
-
-def resolve_device(choice: str) -> torch.device:
-    """'auto' picks CUDA when available; asking for CUDA without a GPU is an error rather than a silent CPU run."""
-    if choice not in DEVICES and not choice.startswith("cuda:"):
-        raise VinetrainError(f"--device {choice!r}: choose one of {', '.join(DEVICES)} (or cuda:N)")
-    if choice == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if choice.startswith("cuda") and not torch.cuda.is_available():
-        raise VinetrainError(f"--device {choice}: no CUDA GPU is available to PyTorch here; use --device cpu or auto")
-    return torch.device(choice)
+from vinetrain.model.checkpoint import load_checkpoint, restore_model
 
 
 class Predictor(Protocol):

@@ -12,6 +12,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from vinetrain.annotations.via import Ellipse, Point, Polygon, Polyline, Region, Shape
+from vinetrain.errors import VinetrainError
 
 
 def rasterise(
@@ -27,11 +28,11 @@ def rasterise(
     skipped when it is None, since a point marks a location, not an area.
     """
     if width < 1 or height < 1:
-        raise ValueError(f"image size must be positive, got {width}x{height}")
+        raise VinetrainError(f"image size must be positive, got {width}x{height}")
     if line_width <= 0:
-        raise ValueError(f"line_width must be positive, got {line_width}")
+        raise VinetrainError(f"line_width must be positive, got {line_width}")
     if point_radius is not None and point_radius <= 0:
-        raise ValueError(f"point_radius must be positive, got {point_radius}")
+        raise VinetrainError(f"point_radius must be positive, got {point_radius}")
     mask = np.zeros((height, width), dtype=np.uint8)
     for region in regions:
         _draw(mask, region.shape, line_width, point_radius)

@@ -12,10 +12,10 @@ from typing import Any, TypeVar
 import typer
 
 from vinetrain import paper
+from vinetrain.annotations.refine import COLOR_SPACES, RefineSettings
 from vinetrain.cli import common
 from vinetrain.config import load_config
 from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.refine import COLOR_SPACES, RefineSettings
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -120,7 +120,7 @@ def annotate_refine_command(
     Masks have the size of their image; report.csv lists the rough and refined canopy area of each image.
     Images without any region get no mask. Nothing is written unless every image succeeds.
     """
-    from vinetrain.annotate import annotate_refine
+    from vinetrain.annotations.annotate import annotate_refine
 
     overrides = {"components": components, "color_space": color_space, "cleanup": cleanup, "sample": sample,
                  "n_init": inits, "seed": seed}

@@ -15,7 +15,7 @@ from torch import nn
 from torchvision.models import MobileNet_V3_Large_Weights
 
 from vinetrain.errors import VinetrainError
-from vinetrain.train.checkpoint import read_torch_file
+from vinetrain.model.checkpoint import read_torch_file
 
 IMAGENET = MobileNet_V3_Large_Weights.IMAGENET1K_V1
 # Key prefixes under which a MobileNetV3-Large backbone appears in files we accept.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vinetrain.dataset.torch import SegmentationDataset
+from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.errors import VinetrainError
 
 

@@ -21,23 +21,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
 from vinetrain.config import dump_yaml, from_mapping, load_config, to_dict
+from vinetrain.device import resolve_device
 from vinetrain.errors import VinetrainError
 from vinetrain.io import atomic_write_text, is_nonempty_dir, write_csv
+from vinetrain.metrics import per_image_scores
 from vinetrain.model import build_model
+from vinetrain.model.checkpoint import load_checkpoint, restore_model, save_checkpoint
 from vinetrain.model.pretrained import init_backbone
-from vinetrain.runtime import resolve_device
 from vinetrain.train import distributed, report
-from vinetrain.train.checkpoint import load_checkpoint, restore_model, save_checkpoint
 from vinetrain.train.config import TrainConfig
 from vinetrain.train.data import training_splits
 from vinetrain.train.loss import LOSSES
-from vinetrain.train.metrics import per_image_scores
 
 METRIC_COLUMNS = ("epoch", "train_loss", "val_loss", "val_iou", "val_pixel_accuracy", "lr", "frozen",
                   "seconds", "images_per_s")
@@ -236,7 +237,7 @@ class Trainer:
                     iou, _ = per_image_scores(torch.sigmoid(logits.float()), masks, self.cfg.threshold)
                 total += loss.item() * len(images)
                 seen += len(images)
-                bar.advance(loss=total / seen, iou=iou.mean().item())
+                bar.advance(loss=total / seen, iou=iou.nanmean().item())
         return total / max(seen, 1), seen
 
     @torch.no_grad()
@@ -256,7 +257,8 @@ class Trainer:
             ious += iou.tolist()
             accuracies += accuracy.tolist()
         n = len(ious)
-        return {"val_loss": loss_sum / n, "val_iou": sum(ious) / n, "val_pixel_accuracy": sum(accuracies) / n}
+        # Images without canopy have no IoU (vinetrain.metrics); check_split guarantees some have canopy.
+        return {"val_loss": loss_sum / n, "val_iou": float(np.nanmean(ious)), "val_pixel_accuracy": sum(accuracies) / n}
 
     # --- the run ---------------------------------------------------------------------------------------------
 

@@ -35,11 +35,3 @@ def rough_polygons(mask: np.ndarray) -> list[np.ndarray]:
         if len(simplified) >= 3:
             polygons.append(simplified.astype(np.int32))
     return polygons
-
-
-def fill_polygons(polygons: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray:
-    """Rasterise polygons into a boolean mask of `shape` (height, width)."""
-    canvas = np.zeros(shape, np.uint8)
-    if polygons:
-        cv2.fillPoly(canvas, [p.reshape(-1, 1, 2) for p in polygons], 1)
-    return canvas.astype(bool)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vinetrain import paper
+from vinetrain.errors import VinetrainError
 
 
 @dataclass(frozen=True)
@@ -40,9 +41,9 @@ class Camera:
 
     def __post_init__(self) -> None:
         if not (1.0 < self.hfov_deg < 170.0 and 1.0 < self.vfov_deg < 170.0):
-            raise ValueError(f"field of view {self.hfov_deg} x {self.vfov_deg} deg is out of range (1-170)")
+            raise VinetrainError(f"field of view {self.hfov_deg} x {self.vfov_deg} deg is out of range (1-170)")
         if self.height <= 0:
-            raise ValueError(f"camera height must be positive, got {self.height}")
+            raise VinetrainError(f"camera height must be positive, got {self.height}")
 
     def intrinsics(self, width: int, height: int) -> np.ndarray:
         fx = (width / 2.0) / math.tan(math.radians(self.hfov_deg) / 2.0)

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vinetrain.errors import VinetrainError
+
 # Sub-metre plant features, in metres.
 TRUNK_HALF_WIDTH = 0.035
 POLE_HALF_WIDTH = 0.04
@@ -173,9 +175,9 @@ def make_layout(
     curve_radius: float | None = None,
 ) -> Layout:
     if n_rows < 2 or n_rows % 2:
-        raise ValueError("n_rows must be even and at least 2 (the central corridor lies between two rows)")
+        raise VinetrainError("n_rows must be even and at least 2 (the central corridor lies between two rows)")
     if curve_radius is not None and abs(curve_radius) <= spacing * n_rows / 2 + 1.0:
-        raise ValueError(f"curve radius {curve_radius} m is too tight for {n_rows} rows {spacing:.2f} m apart")
+        raise VinetrainError(f"curve radius {curve_radius} m is too tight for {n_rows} rows {spacing:.2f} m apart")
     offsets = (np.arange(n_rows) - (n_rows - 1) / 2.0) * spacing + rng.uniform(-0.03, 0.03, n_rows)
     columns: dict[str, list[np.ndarray]] = {
         k: [] for k in ("key", "row", "a", "hl", "bot", "top", "th", "den", "tint", "pres")

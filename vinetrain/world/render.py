@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vinetrain.errors import VinetrainError
 from vinetrain.world import geometry as geo
 from vinetrain.world.camera import Pose, rotation_to_level
 from vinetrain.world.noise import sample
@@ -75,7 +76,7 @@ def _render_rotated(
     )
     rays = rotation @ np.linalg.inv(k_out) @ np.vstack([border.T, np.ones(len(border))])
     if np.any(rays[2] <= 0.05):
-        raise ValueError("camera tilt plus terrain pitch is too steep for this field of view")
+        raise VinetrainError("camera tilt plus terrain pitch is too steep for this field of view")
     projected = (k_out @ (rays / rays[2]))[:2]
     low = np.floor(projected.min(axis=1)) - 2
     high = np.ceil(projected.max(axis=1)) + 2

@@ -15,10 +15,17 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-import cv2
 import numpy as np
 
 from vinetrain.annotations.raster import rasterise, reaches_outside
+from vinetrain.annotations.refine import (
+    CanopyModel,
+    RefineSettings,
+    apply_model,
+    features,
+    fit_canopy_model,
+    pixel_sample,
+)
 from vinetrain.annotations.via import (
     ImageAnnotation,
     Region,
@@ -29,19 +36,13 @@ from vinetrain.annotations.via import (
     resolve_image,
 )
 from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import read_mask, read_rgb, refuse_overlap, staged_dir, write_csv, write_mask, write_rgb
+from vinetrain.io import read_rgb, refuse_overlap, staged_dir, write_csv, write_mask, write_rgb
+from vinetrain.overlay import paint
 from vinetrain.parallel import map_ordered
-from vinetrain.refine import (
-    CanopyModel,
-    RefineSettings,
-    apply_model,
-    features,
-    fit_canopy_model,
-    pixel_sample,
-)
 
 REPORT = "report.csv"
 PREVIEWS = "previews"
+MAGENTA, YELLOW = (255, 0, 255), (255, 255, 0)  # previews: refined mask, rough outline
 REPORT_COLUMNS = ("image", "mask", "width", "height", "regions", "clipped_regions", "rough_px", "refined_px")
 
 
@@ -197,7 +198,8 @@ def _process(task: tuple[_Job, _Options, Path, CanopyModel | None]) -> tuple[dic
         refined = apply_model(feats, rough, model, settings.cleanup)
     write_mask(staging / job.mask, refined)
     if options.preview:
-        write_rgb((staging / PREVIEWS / job.mask).with_suffix(".jpg"), overlay(rgb, rough, refined))
+        preview = paint(rgb, [(refined, MAGENTA)], 0.5, outlines=[(rough, YELLOW)])
+        write_rgb((staging / PREVIEWS / job.mask).with_suffix(".jpg"), preview)
     height, width = rough.shape
     row = {
         "image": job.filename,
@@ -210,28 +212,3 @@ def _process(task: tuple[_Job, _Options, Path, CanopyModel | None]) -> tuple[dic
         "refined_px": int(refined.sum()),
     }
     return row, clipped
-
-
-def overlay(rgb: np.ndarray, rough: np.ndarray, refined: np.ndarray) -> np.ndarray:
-    """The refined mask tinted magenta over the image, and the rough mask's outline in yellow."""
-    shown = rgb.copy()
-    shown[refined] = (0.5 * shown[refined] + 0.5 * np.array([255, 0, 255])).astype(np.uint8)
-    contours, _ = cv2.findContours(rough.astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
-    thickness = max(1, round(max(rgb.shape[:2]) / 400))
-    cv2.drawContours(shown, contours, -1, (255, 255, 0), thickness)
-    return shown
-
-
-def mean_mask_iou(masks: Path, truth: Path, names: Sequence[str]) -> float:
-    """Mean IoU of the masks `names` in folder `masks` against the same names in `truth` (both empty: 1).
-
-    Measures annotations against ground truth where one exists, as on the synthetic vineyard.
-    """
-    if not names:
-        raise VinetrainError(f"{masks}: no masks to compare with {truth}")
-    scores = []
-    for name in names:
-        predicted, true = read_mask(masks / name), read_mask(truth / name)
-        union = np.logical_or(predicted, true).sum()
-        scores.append(np.logical_and(predicted, true).sum() / union if union else 1.0)
-    return float(np.mean(scores))

@@ -33,6 +33,8 @@ from typing import TYPE_CHECKING, Literal
 import cv2
 import numpy as np
 
+from vinetrain.errors import VinetrainError
+
 if TYPE_CHECKING:
     from sklearn.mixture import GaussianMixture
 
@@ -59,13 +61,13 @@ class RefineSettings:
 
     def __post_init__(self) -> None:
         if self.components < 2:
-            raise ValueError(f"components must be at least 2 (canopy and background), got {self.components}")
+            raise VinetrainError(f"components must be at least 2 (canopy and background), got {self.components}")
         if self.color_space not in COLOR_SPACES:
-            raise ValueError(f"color_space must be one of {', '.join(COLOR_SPACES)}, got {self.color_space!r}")
+            raise VinetrainError(f"color_space must be one of {', '.join(COLOR_SPACES)}, got {self.color_space!r}")
         if self.n_init < 1 or self.sample < 10 * self.components:
-            raise ValueError(f"n_init must be >= 1 and sample >= {10 * self.components}")
+            raise VinetrainError(f"n_init must be >= 1 and sample >= {10 * self.components}")
         if self.cleanup < 0:
-            raise ValueError(f"cleanup must be >= 0, got {self.cleanup}")
+            raise VinetrainError(f"cleanup must be >= 0, got {self.cleanup}")
 
 
 @dataclass(frozen=True)
@@ -95,7 +97,7 @@ class CanopyModel:
 def features(rgb: np.ndarray, color_space: ColorSpace) -> np.ndarray:
     """(H, W, 3) uint8 pixel features in the chosen colour space (OpenCV's 8-bit scales)."""
     if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {rgb.dtype} of shape {rgb.shape}")
+        raise VinetrainError(f"expected an (H, W, 3) uint8 RGB image, got {rgb.dtype} of shape {rgb.shape}")
     return rgb if color_space == "rgb" else cv2.cvtColor(rgb, _CONVERSIONS[color_space])
 
 
@@ -183,7 +185,9 @@ def refine_mask(
 ) -> np.ndarray:
     """Refine one image's rough mask with a mixture fitted on that image alone (the authors' way)."""
     if rgb.shape[:2] != rough.shape:
-        raise ValueError(f"image is {rgb.shape[1]}x{rgb.shape[0]} but the mask is {rough.shape[1]}x{rough.shape[0]}")
+        raise VinetrainError(
+            f"image is {rgb.shape[1]}x{rgb.shape[0]} but the mask is {rough.shape[1]}x{rough.shape[0]}"
+        )
     rng = rng if rng is not None else np.random.default_rng(settings.seed)
     feats = features(rgb, settings.color_space)
     model = fit_canopy_model(*pixel_sample(rgb, feats, rough, settings.sample, rng), settings)

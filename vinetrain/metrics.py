@@ -1,0 +1,89 @@
+"""The paper's segmentation metrics on thresholded masks: the one place IoU and pixel accuracy are computed.
+
+IoU and pixel accuracy are computed per image and averaged over images, as the paper reports them; precision at
+IoU > t is the share of images whose IoU exceeds t. Training, evaluation, annotation quality and the demo all
+score masks through `per_image_scores`.
+
+Images without canopy in the truth. IoU is undefined for them when nothing is predicted (0 / 0), and any
+prediction scores 0 however small it is, so their IoU is NaN here: they are left out of the mean IoU and of the
+precision figures (every frame of the paper shows vines, so its figures mean the same), counted apart, and
+scored by their false-positive rate (the share of their pixels predicted as canopy). Pixel accuracy covers
+every image.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from vinetrain import paper
+from vinetrain.errors import VinetrainError
+from vinetrain.io import read_mask
+
+
+def per_image_scores(probabilities: torch.Tensor, target: torch.Tensor,
+                     threshold: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """(IoU, pixel accuracy) of each image: probabilities and target N x 1 x H x W, target in {0, 1}.
+
+    IoU is NaN for an image whose truth has no canopy (see the module doc).
+    """
+    predicted = (probabilities > threshold).flatten(1)
+    truth = (target > 0.5).flatten(1)
+    intersection = (predicted & truth).sum(1).float()
+    union = (predicted | truth).sum(1).float()
+    has_canopy = truth.any(1)
+    iou = torch.where(has_canopy, intersection / union.clamp(min=1), torch.full_like(union, float("nan")))
+    accuracy = (predicted == truth).float().mean(1)
+    return iou, accuracy
+
+
+def mask_scores(predicted: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    """(IoU, pixel accuracy) of one boolean mask against the truth (IoU NaN when the truth is empty)."""
+    if predicted.shape != truth.shape:
+        raise VinetrainError(f"masks of different sizes: {predicted.shape} and {truth.shape}")
+    as_batch = [torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32))[None, None] for m in (predicted, truth)]
+    iou, accuracy = per_image_scores(as_batch[0], as_batch[1], 0.5)
+    return float(iou[0]), float(accuracy[0])
+
+
+def summarize(iou: Sequence[float], accuracy: Sequence[float],
+              levels: Sequence[float] = paper.PRECISION_IOU_LEVELS) -> dict:
+    """Mean IoU, mean pixel accuracy and precision at IoU > each level, over the given images.
+
+    `iou` is NaN for images without canopy in the truth: they count in `empty_truth` instead (None values in
+    the other figures when no image has canopy).
+    """
+    iou_a = np.asarray(iou, dtype=np.float64)
+    accuracy_a = np.asarray(accuracy, dtype=np.float64)
+    if iou_a.size == 0:
+        raise VinetrainError("no images to summarize")
+    canopy = ~np.isnan(iou_a)
+    scored = iou_a[canopy]
+    return {
+        "iou": float(scored.mean()) if scored.size else None,
+        "pixel_accuracy": float(accuracy_a.mean()),
+        "precision_at_iou": {f"{level:g}": float((scored > level).mean()) if scored.size else None
+                             for level in levels},
+        "n_images": int(iou_a.size),
+        "empty_truth": {
+            "n_images": int((~canopy).sum()),
+            "false_positive_rate": float(1.0 - accuracy_a[~canopy].mean()) if (~canopy).any() else None,
+        },
+    }
+
+
+def mean_mask_iou(masks: Path, truth: Path, names: Sequence[str]) -> float:
+    """Mean IoU of the masks `names` in folder `masks` against the same names in `truth`.
+
+    Measures annotations against ground truth where one exists, as on the synthetic vineyard; images whose
+    truth is empty are left out, as everywhere.
+    """
+    if not names:
+        raise VinetrainError(f"{masks}: no masks to compare with {truth}")
+    scores = [mask_scores(read_mask(masks / name), read_mask(truth / name))[0] for name in names]
+    if np.isnan(scores).all():
+        raise VinetrainError(f"{truth}: no true mask has canopy; IoU is undefined")
+    return float(np.nanmean(scores))

@@ -1,0 +1,144 @@
+"""Checkpoints: plain dicts of tensors and Python values, so `torch.load(..., weights_only=True)` reads them.
+
+    format, arch, model (state dict), config (TrainConfig as a dict), data (data-set path), input_size [H, W],
+    epoch (epochs completed), metrics (one row per epoch), early_stopping, stopped (why training ended, or ""),
+    optimizer, scheduler, scaler (their state dicts; scheduler and scaler may be None)
+    channels (optional): the layer widths of a pruned network, from `channel_spec`; absent for a full one
+    val_metrics (optional): validation IoU / pixel accuracy of these weights, e.g. measured after pruning
+
+Every later stage (evaluate, prune, export, bench, control) reads checkpoints through `load_checkpoint` and
+`restore_model`, so a pruned checkpoint is taken everywhere a trained one is.
+"""
+
+from __future__ import annotations
+
+import io
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from vinetrain.errors import VinetrainError
+from vinetrain.io import atomic_write_bytes
+from vinetrain.model import MODELS, build_model
+
+FORMAT = "vinetrain-checkpoint-1"
+_ONNX_MAGIC = b"\x08"  # a protobuf ModelProto starts with field 1 (ir_version), varint
+_LEGACY_TORCH_MAGIC = b"\x80\x02"  # torch.save before the zip format: a pickle, protocol 2
+
+
+def save_checkpoint(path: str | Path, checkpoint: dict[str, Any]) -> Path:
+    buffer = io.BytesIO()
+    torch.save({"format": FORMAT, **checkpoint}, buffer)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def _head(path: Path, size: int = 512) -> bytes:
+    with path.open("rb") as handle:
+        return handle.read(size)
+
+
+def _describe_foreign(path: Path) -> str:
+    """What a file that torch cannot read looks like, in words a user can act on."""
+    size = path.stat().st_size
+    if size == 0:
+        return "the file is empty (0 bytes): an interrupted copy or download?"
+    head = _head(path)
+    if path.suffix.lower() == ".onnx" or (head[:1] == _ONNX_MAGIC and b"pytorch" in head.lower()):
+        return "it looks like an ONNX model; commands that take a model accept .onnx files by that suffix"
+    if zipfile.is_zipfile(path):
+        return "it is a zip archive but not a PyTorch file (no data.pkl inside)"
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:
+        return f"it is a binary file of {size} bytes that PyTorch does not recognise"
+    first = text.strip().splitlines()[0][:60] if text.strip() else ""
+    return f"it is a text file (starts with {first!r}), not a PyTorch checkpoint"
+
+
+def read_torch_file(path: str | Path, what: str, label: str | None = None) -> Any:
+    """torch.load with weights_only=True (no code runs from the file); `what` names the expected content.
+
+    The messages never suggest `weights_only=False`: a file that needs it holds pickled code, which vinetrain
+    neither writes nor runs.
+    """
+    path = Path(path)
+    label = label or str(path)
+    if not path.is_file():
+        raise VinetrainError(f"{label}: file not found")
+    if path.stat().st_size == 0 or not (zipfile.is_zipfile(path) or _head(path, 2) == _LEGACY_TORCH_MAGIC):
+        raise VinetrainError(f"{label}: not a PyTorch {what}: {_describe_foreign(path)}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise VinetrainError(
+            f"{label}: not a plain PyTorch {what}: it holds pickled Python objects, which vinetrain does not load "
+            "(it reads tensors and plain values only, so a file cannot run code); save a state dict instead"
+        ) from exc
+    except Exception as exc:  # torch raises several types for damaged files
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise VinetrainError(f"{label}: a damaged PyTorch {what} ({reason[:200]})") from exc
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    checkpoint = read_torch_file(path, "checkpoint")
+    if not isinstance(checkpoint, dict) or checkpoint.get("format") != FORMAT:
+        raise VinetrainError(f"{path}: not a vinetrain checkpoint (write one with `vinetrain train`)")
+    if checkpoint.get("arch") not in MODELS:
+        raise VinetrainError(f"{path}: unknown architecture {checkpoint.get('arch')!r}; known: {', '.join(MODELS)}")
+    return checkpoint
+
+
+# --- pruned networks: the widths of every layer, so the network can be rebuilt without pickled modules ---------
+
+def channel_spec(model: nn.Module) -> dict[str, list[int]]:
+    """{module name: [in, out, groups]} of every conv and [features] of every BatchNorm in `model`."""
+    spec: dict[str, list[int]] = {}
+    for name, module in model.named_modules():
+        if isinstance(module, nn.Conv2d):
+            spec[name] = [module.in_channels, module.out_channels, module.groups]
+        elif isinstance(module, nn.BatchNorm2d):
+            spec[name] = [module.num_features]
+    return spec
+
+
+def _resized(module: nn.Module, widths: list[int]) -> nn.Module:
+    if isinstance(module, nn.Conv2d):
+        in_channels, out_channels, groups = widths
+        return nn.Conv2d(in_channels, out_channels, module.kernel_size, module.stride, module.padding,
+                         module.dilation, groups, module.bias is not None, module.padding_mode)
+    return nn.BatchNorm2d(widths[0], module.eps, module.momentum, module.affine, module.track_running_stats)
+
+
+def apply_channel_spec(model: nn.Module, spec: dict[str, list[int]]) -> nn.Module:
+    """Resize `model`'s convs and BatchNorms in place to the widths of `spec` (a pruned network's shape)."""
+    modules = dict(model.named_modules())
+    for name, widths in spec.items():
+        module = modules.get(name)
+        expected = 3 if isinstance(module, nn.Conv2d) else 1
+        if not isinstance(module, nn.Conv2d | nn.BatchNorm2d) or len(widths) != expected:
+            raise VinetrainError(f"channel spec names {name!r}, which is no conv or BatchNorm of this network")
+        parent_name, _, child = name.rpartition(".")
+        setattr(modules[parent_name] if parent_name else model, child, _resized(module, widths))
+    return model
+
+
+def restore_model(checkpoint: dict[str, Any], path: str | Path, model: nn.Module | None = None) -> nn.Module:
+    """The checkpoint's network with its weights; refuses weights that do not fit the stated architecture."""
+    if model is None:
+        model = build_model(checkpoint["arch"])
+        if checkpoint.get("channels"):
+            apply_channel_spec(model, checkpoint["channels"])
+    try:
+        model.load_state_dict(checkpoint["model"])
+    except RuntimeError as exc:
+        first = str(exc).splitlines()[1].strip() if "\n" in str(exc) else str(exc)
+        raise VinetrainError(
+            f"{path}: its weights do not fit the {checkpoint['arch']!r} architecture "
+            f"(a checkpoint of another network?): {first}"
+        ) from exc
+    return model
