@@ -145,7 +145,8 @@ def test_choose_later_frame_follows_the_previous_abscissa() -> None:
     # 2% of 224 = 4.48 pixels.
     assert choose_cluster(cs, W, 95.1) == 1  # 4.4 from the extent
     assert choose_cluster(cs, W, 95.0) is None  # 4.5
-    assert choose_cluster(cs, W, 134.0) == 1
+    assert choose_cluster(cs, W, 133.9) == 1
+    assert choose_cluster(cs, W, 134.0) is None
     assert choose_cluster(cs, W, 70.0) is None
     near = clusters((10, 40), (46, 60))  # extents end at 39.5 and start at 45.5
     assert choose_cluster(near, W, 42.0) == 0  # 2.5 vs 3.5: the nearest
@@ -172,9 +173,8 @@ def test_stray_pixels_in_a_sky_row_do_not_split_the_corridor() -> None:
     mask[:2] = False  # sky
     mask[0, 110] = True  # one false positive in the middle of the corridor
     assert SPCController().step(mask).abscissa == 109.5
-    split = SPCController(SPCConfig(noise_factor=0.0)).step(mask)
-    assert split.fault  # two inner clusters [80, 110) and [111, 140) of equal... no: 30 vs 29 columns
-    # (30 and 29 columns, both inner: the first frame takes the larger one; see the next line)
+    # Without the rule the pixel splits it into [80, 110) and [111, 140); the first frame takes the larger.
+    assert SPCController(SPCConfig(noise_factor=0.0)).step(mask).abscissa == 94.5
 
 
 def test_depth_cut_hand_values_and_no_data() -> None:
@@ -206,7 +206,8 @@ def test_far_vines_are_cut_near_and_no_data_vines_stay() -> None:
     assert cmd.abscissa == 49.5 and cmd.w_z_raw > 0
     depth[:, 40:60] = 0.0  # no reading: these vines are kept as obstacles
     cmd = SPCController().step(mask, depth)
-    assert cmd.abscissa == 19.5  # one cluster [0, 40): [60, 100) is 40 columns too but touches no side... see below
+    # Free [0, 40) and [60, 100): the first touches the left side, so the first frame takes the second.
+    assert cmd.abscissa == 79.5
     assert SPCController().step(mask, np.zeros((10, W))).fault  # no depth data: no cut, no free column
 
 
@@ -223,9 +224,8 @@ def test_fuse_unions_the_given_masks() -> None:
 
 
 def test_fusion_window_of_three_forgets_the_fourth_frame_back() -> None:
-    blob = corridor_mask((0, 150))  # vines on columns 150..223 only
-    blob[:, :] = False
-    blob[:, 150:] = True
+    blob = np.zeros((8, W), dtype=bool)
+    blob[:, 150:] = True  # free [0, 150): x_c = 74.5
     empty = np.zeros_like(blob)
     controller = SPCController()
     abscissae = [controller.step(m).abscissa for m in (blob, empty, empty, empty, empty)]
@@ -280,10 +280,10 @@ def test_previous_abscissa_survives_a_fault_and_picks_the_corridor() -> None:
     controller.step(A56)
     assert controller.step(BLOCKED).fault
     two = np.ones((8, W), dtype=bool)
-    two[:, 40:70] = False  # contains 56
-    two[:, 100:200] = False  # larger, and what a first frame would take
-    assert controller.step(two).abscissa == 54.5
-    assert SPCController(ONE).step(two).abscissa == 149.5
+    two[:, 50:70] = False  # contains 56
+    two[:, 100:170] = False  # larger, and what a first frame would take
+    assert controller.step(two).abscissa == 59.5
+    assert SPCController(ONE).step(two).abscissa == 134.5
 
 
 def test_reset_forgets_the_state_and_allows_another_size() -> None:

@@ -142,7 +142,7 @@ def test_refuses_non_empty_output_without_overwrite(tmp_path):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--frames", "0"], "--frames"),
+        (["--frames", "0"], "frames = 0 is out of range (at least 1)"),
         (["--size", "64by48"], "WIDTHxHEIGHT"),
         (["--sites", "a,a"], "twice"),
         (["--sites", "../x"], "folder name"),

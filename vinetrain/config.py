@@ -1,16 +1,20 @@
 """Job settings as dataclasses, loaded from YAML with command-line overrides.
 
-Each job declares its own dataclass next to the code that uses it; this module only knows how to fill one
-from a YAML file and a dict of overrides, refusing unknown keys and wrongly typed values with a message that
-names the file and the key.
+Each job declares its own dataclass next to the code that uses it, with every field made by `setting(default,
+help)`: the default and the help text are written once, and the CLI generates one option per field from them
+(vinetrain.cli.common.config_options). Each dataclass checks its ranges on construction (`at_least`,
+`in_range`), naming the parameter, the value and the allowed range. This module fills one from a YAML file and
+a dict of overrides, refusing unknown keys and wrongly typed values with a message that names the file and
+the key.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.resources
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -19,6 +23,36 @@ import yaml
 from vinetrain.errors import VinetrainError
 
 C = TypeVar("C")
+HELP = "help"  # dataclass field metadata key of a setting's one-line description
+
+
+def setting(default: Any = dataclasses.MISSING, help: str = "", *, factory: Any = dataclasses.MISSING) -> Any:
+    """A dataclass field with its help text (shown by `--help` and the config reference)."""
+    return dataclasses.field(default=default, default_factory=factory, metadata={HELP: help})
+
+
+def field_help(field: dataclasses.Field) -> str:
+    return field.metadata.get(HELP, "")
+
+
+def at_least(source: str, name: str, value: float, minimum: float) -> None:
+    if value < minimum:
+        raise VinetrainError(f"{source}: {name} = {value!r} is out of range (at least {minimum})")
+
+
+def in_range(source: str, name: str, value: float, low: float, high: float, *, low_open: bool = False,
+             high_open: bool = False) -> None:
+    """Refuse `value` outside [low, high]; `low_open` / `high_open` exclude the end points."""
+    too_low = value <= low if low_open else value < low
+    too_high = value >= high if high_open else value > high
+    if too_low or too_high or value != value:  # value != value: NaN
+        interval = f"{'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
+        raise VinetrainError(f"{source}: {name} = {value!r} is out of range {interval}")
+
+
+def one_of(source: str, name: str, value: Any, choices: Sequence[Any]) -> None:
+    if value not in choices:
+        raise VinetrainError(f"{source}: {name} = {value!r} is not one of {', '.join(map(str, choices))}")
 
 
 def _coerce(value: Any, annotation: Any, where: str) -> Any:
@@ -76,12 +110,33 @@ def from_mapping(cls: type[C], values: Mapping[str, Any], source: str = "config"
     return cls(**kwargs)
 
 
+BUNDLED = "vinetrain.configs"
+
+
+def bundled_configs() -> list[str]:
+    """Names of the configs shipped with vinetrain (the checkout's configs/ folder)."""
+    return sorted(p.name for p in importlib.resources.files(BUNDLED).iterdir() if p.name.endswith(".yaml"))
+
+
+def find_config(value: str | Path) -> Path:
+    """`value` when it is an existing file, else the bundled config of that name ('train_demo' or
+    'train_demo.yaml'), so an installed vinetrain finds its configs wherever it runs."""
+    path = Path(value)
+    if path.is_file():
+        return path
+    name = path.name if path.suffix == ".yaml" else f"{path.name}.yaml"
+    bundled = importlib.resources.files(BUNDLED) / name
+    if len(path.parts) <= 2 and bundled.is_file():  # 'train_demo' or 'configs/train_demo.yaml'
+        return Path(str(bundled))
+    raise VinetrainError(f"{value}: config file not found (bundled configs: {', '.join(bundled_configs())})")
+
+
 def load_config(cls: type[C], path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> C:
     """Defaults of `cls`, updated by the YAML file at `path`, updated by `overrides` (None values ignored)."""
     values: dict[str, Any] = {}
     source = "config"
     if path is not None:
-        path = Path(path)
+        path = find_config(path)
         source = str(path)
         try:
             loaded = yaml.safe_load(path.read_text(encoding="utf-8"))

@@ -25,15 +25,16 @@ from rich.table import Table
 
 from vinetrain import paper
 from vinetrain.annotations.annotate import annotate_refine
+from vinetrain.config import at_least, find_config, setting
 from vinetrain.dataset.build import build_dataset
 from vinetrain.errors import VinetrainError
 from vinetrain.evaluate import evaluate
 from vinetrain.io import is_nonempty_dir, write_json
 from vinetrain.metrics import mean_mask_iou
+from vinetrain.progress import console as shared_console
 from vinetrain.synth import SynthConfig, synth
 from vinetrain.train.loop import train
 
-DEFAULT_TRAIN_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "train_demo.yaml"
 PAPER_FIGURES = {
     "iou": 0.62,
     "pixel_accuracy": 0.927,
@@ -43,14 +44,28 @@ PAPER_FIGURES = {
 
 @dataclass(frozen=True)
 class DemoConfig:
-    train_site: str = "grugliasco"
-    test_site: str = "baone"
-    frames: int = 40
-    seed: int = 0
-    width: int = 640
-    height: int = 480
-    workers: int = 2
-    train_config: Path = DEFAULT_TRAIN_CONFIG
+    train_site: str = setting("grugliasco", "Synthetic site to annotate, refine and train on.")
+    test_site: str = setting("baone", "Synthetic site held out for testing (with its true masks).")
+    frames: int = setting(SynthConfig.frames, "Frames per site and camera orientation.")
+    seed: int = setting(SynthConfig.seed, "Seed of the synthetic worlds and of the data split.")
+    width: int = setting(SynthConfig.width, "Frame width of the synthetic footage.")
+    height: int = setting(SynthConfig.height, "Frame height of the synthetic footage.")
+    workers: int = setting(2, "Processes for refinement and data-set building.")
+    train_config: str = setting("train_demo", "Training config: a YAML file or a bundled config's name.")
+    epochs: int | None = setting(None, "Maximum training epochs (unset: the training config's).")
+
+    def __post_init__(self) -> None:
+        if self.train_site == self.test_site:
+            raise VinetrainError("demo: the demo trains on one site and tests on another: give two different sites")
+        # The sizes and the seed are checked by SynthConfig when the demo builds it.
+        at_least("demo", "workers", self.workers, 0)
+        if self.epochs is not None:
+            at_least("demo", "epochs", self.epochs, 1)
+
+    @classmethod
+    def quick(cls, **changes: object) -> DemoConfig:
+        """Tiny sizes that still run every stage (a test, or a first look): well under 3 minutes on 2 cores."""
+        return cls(**{"frames": 2, "width": 160, "height": 120, "workers": 1, "epochs": 1, **changes})
 
 
 def demo(
@@ -58,13 +73,10 @@ def demo(
 ) -> dict:
     """Run every stage into `out` (one sub-folder per stage, see the module doc); returns the results."""
     out = Path(out)
-    console = console or Console()
-    if config.train_site == config.test_site:
-        raise VinetrainError("the demo trains on one site and tests on another: give two different sites")
+    console = console or shared_console
     if is_nonempty_dir(out) and not overwrite:
         raise VinetrainError(f"{out}: folder exists and is not empty (pass --overwrite to replace it)")
-    if not Path(config.train_config).is_file():
-        raise VinetrainError(f"{config.train_config}: training config not found")
+    train_config = find_config(config.train_config)
     seconds: dict[str, float] = {}
     site_dir = out / "synth" / config.train_site
     refined, rough = out / "refined" / config.train_site, out / "rough" / config.train_site
@@ -101,7 +113,7 @@ def demo(
             overwrite=overwrite,
         )
     with _stage("train", seconds, console):
-        result = train(out / "dataset", out / "train", config.train_config, overwrite=overwrite)
+        result = train(out / "dataset", out / "train", train_config, {"epochs": config.epochs}, overwrite=overwrite)
     with _stage("evaluate", seconds, console):
         evaluation = evaluate(result.best, out / "dataset", split="test", out=out / "evaluate")
 

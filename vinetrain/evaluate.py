@@ -24,6 +24,7 @@ from vinetrain.errors import VinetrainError, VinetrainWarning
 from vinetrain.io import write_json, write_rgb
 from vinetrain.metrics import per_image_scores, summarize
 from vinetrain.overlay import paint
+from vinetrain.progress import console as shared_console
 from vinetrain.runtime import Predictor, load_model
 
 OVERLAY_COLOURS = {"tp": (0, 200, 0), "fp": (230, 0, 0), "fn": (0, 90, 255)}
@@ -125,7 +126,7 @@ def _figure(value: float | None) -> str:
 
 
 def print_report(evaluation: Evaluation, console: Console | None = None) -> None:
-    console = console or Console()
+    console = console or shared_console
     levels = list(evaluation.metrics["precision_at_iou"])
     table = Table(title=f"segmentation, P>t: share of images with IoU > t ({evaluation.json})")
     for name in ("group", "images", "IoU", "acc", *(f"P>{level}" for level in levels), "no canopy (FP rate)"):

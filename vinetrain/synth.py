@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -17,6 +17,7 @@ import numpy as np
 
 from vinetrain import __version__, paper
 from vinetrain.annotations.write import AnnotatedImage, via2_project
+from vinetrain.config import at_least, in_range, setting
 from vinetrain.errors import VinetrainError
 from vinetrain.io import staged_dir, write_csv, write_depth, write_json, write_mask, write_rgb
 from vinetrain.progress import track
@@ -31,31 +32,41 @@ RUN_UP_M = 8.0  # drives start at least this far into the rows, so the first fra
 
 @dataclass(frozen=True)
 class SynthConfig:
-    sites: list[str] = field(default_factory=lambda: ["grugliasco", "baone"])
-    frames: int = 40  # per site and orientation
-    seed: int = 0
-    width: int = 640
-    height: int = 480
-    video: bool = False
-    curve_radius: float | None = None  # None: straight rows; > 0 bends left, < 0 right
-    side_yaw_deg: float = 23.5  # camera yaw of the `left`/`right` drives; puts the corridor near x = 44 / 180 of 224
-    lateral_amplitude: float = 0.08  # metres
-    heading_amplitude_deg: float = 2.0
-    bump_amplitude_deg: float = 1.0
-    jpeg_quality: int = 92
+    sites: list[str] = setting(help="Comma-separated site names. 'grugliasco' and 'baone' are presets modelled on "
+                               "the paper's two vineyards; any other name is a random site drawn from the name and "
+                               "the seed.", factory=lambda: ["grugliasco", "baone"])
+    frames: int = setting(40, "Frames per site and camera orientation (centre, left, right).")
+    seed: int = setting(0, "Seed of the worlds and drives: same seed, same bytes.")
+    width: int = setting(640, "Frame width in pixels.")
+    height: int = setting(480, "Frame height in pixels.")
+    video: bool = setting(False, "Also write one 30 FPS MP4 per site and orientation.")
+    curve_radius: float | None = setting(None, "Curved rows of this radius in metres (> 0 bends left, < 0 right; "
+                                         "unset: straight rows).")
+    side_yaw_deg: float = setting(23.5, "Camera yaw of the left/right drives (puts the corridor near x = 44 / 180 "
+                                  "of 224, as in Table II).")
+    lateral_amplitude: float = setting(0.08, "Lateral wander along a drive, metres.")
+    heading_amplitude_deg: float = setting(2.0, "Heading noise along a drive, degrees.")
+    bump_amplitude_deg: float = setting(1.0, "Terrain pitch and roll of the camera, degrees.")
+    jpeg_quality: int = setting(92, "JPEG quality of the RGB frames.")
 
     def __post_init__(self) -> None:
+        source = "synth settings"
         if not self.sites:
-            raise VinetrainError("no sites given: pass --sites, e.g. --sites grugliasco,baone")
+            raise VinetrainError(f"{source}: no sites given: pass --sites, e.g. --sites grugliasco,baone")
         if len(set(self.sites)) != len(self.sites):
-            raise VinetrainError(f"--sites lists a site twice: {','.join(self.sites)}")
+            raise VinetrainError(f"{source}: sites lists a site twice: {','.join(self.sites)}")
         for site in self.sites:
             if not site or any(c in site for c in "/\\") or site.startswith("."):
-                raise VinetrainError(f"site name {site!r} cannot be used as a folder name")
-        if self.frames < 1:
-            raise VinetrainError(f"--frames must be at least 1, got {self.frames}")
-        if self.width < 16 or self.height < 16:
-            raise VinetrainError(f"image size {self.width}x{self.height} is too small (16x16 at least)")
+                raise VinetrainError(f"{source}: site name {site!r} cannot be used as a folder name")
+        at_least(source, "frames", self.frames, 1)
+        at_least(source, "width", self.width, 16)
+        at_least(source, "height", self.height, 16)
+        # Beyond these the drive leaves its corridor or the camera looks at the sky or into the ground.
+        in_range(source, "side_yaw_deg", self.side_yaw_deg, 0.0, 45.0)
+        in_range(source, "lateral_amplitude", self.lateral_amplitude, 0.0, 0.4)
+        in_range(source, "heading_amplitude_deg", self.heading_amplitude_deg, 0.0, 15.0)
+        in_range(source, "bump_amplitude_deg", self.bump_amplitude_deg, 0.0, 10.0)
+        in_range(source, "jpeg_quality", self.jpeg_quality, 1, 100)
 
 
 @dataclass(frozen=True)
@@ -143,7 +154,7 @@ def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path
             )
             for site in config.sites
         }
-    except ValueError as exc:
+    except VinetrainError as exc:
         raise VinetrainError(f"cannot build the vineyard: {exc}") from exc
     size = (config.width, config.height)
     with staged_dir(out, overwrite) as stage:

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Literal
 import cv2
 import numpy as np
 
+from vinetrain.config import at_least, one_of, setting
 from vinetrain.errors import VinetrainError
 
 if TYPE_CHECKING:
@@ -51,23 +52,23 @@ class RefineSettings:
     # Defaults measured on the synthetic vineyard (scripts/eval_refine.py). The authors used 2 components and
     # 5 initialisations; with a colour rule, 5 components let sunlit, shaded and hazy leaves, sky, soil and wood
     # each have their own, and more initialisations cost time for little gain.
-    components: int = 5
-    color_space: ColorSpace = "rgb"
-    covariance: Literal["full", "tied", "diag", "spherical"] = "full"  # authors: full
-    n_init: int = 1
-    sample: int = 10_000  # pixels the mixture is fitted on (per image, or in all with a shared model)
-    cleanup: int = 0  # side of the morphological opening + closing kernel in pixels; 0 turns it off
-    seed: int = 0
+    components: int = setting(5, "Mixture components (the authors: 2).")
+    color_space: ColorSpace = setting("rgb", f"Colour space the mixture is fitted in: {', '.join(COLOR_SPACES)}.")
+    covariance: Literal["full", "tied", "diag", "spherical"] = setting("full", "Covariance type (the authors: full).")
+    n_init: int = setting(1, "Initialisations of each mixture fit, the best kept (the authors: 5).")
+    sample: int = setting(10_000, "Pixels each mixture is fitted on (per image, or in all with --shared).")
+    cleanup: int = setting(0, "Disc diameter in pixels of a morphological opening + closing after refinement "
+                           "(0: off).")
+    seed: int = setting(0, "Seed of the pixel sampling and the mixture's initialisation.")
 
     def __post_init__(self) -> None:
-        if self.components < 2:
-            raise VinetrainError(f"components must be at least 2 (canopy and background), got {self.components}")
-        if self.color_space not in COLOR_SPACES:
-            raise VinetrainError(f"color_space must be one of {', '.join(COLOR_SPACES)}, got {self.color_space!r}")
-        if self.n_init < 1 or self.sample < 10 * self.components:
-            raise VinetrainError(f"n_init must be >= 1 and sample >= {10 * self.components}")
-        if self.cleanup < 0:
-            raise VinetrainError(f"cleanup must be >= 0, got {self.cleanup}")
+        source = "refinement settings"
+        at_least(source, "components", self.components, 2)
+        one_of(source, "color_space", self.color_space, COLOR_SPACES)
+        one_of(source, "covariance", self.covariance, ("full", "tied", "diag", "spherical"))
+        at_least(source, "n_init", self.n_init, 1)
+        at_least(source, "sample", self.sample, 10 * self.components)
+        at_least(source, "cleanup", self.cleanup, 0)
 
 
 @dataclass(frozen=True)

@@ -13,8 +13,10 @@ from vinetrain.cli import common
 
 app = typer.Typer(
     name="vinetrain",
-    help="Train, compress, export and benchmark the vineyard-row segmenter of Aghi et al. (2021), "
-    "and run its segmentation-to-proportional-control (SPC) navigation.",
+    cls=common.OneLineErrors,
+    help="The pipeline of Aghi et al. (2021) for vineyard-row canopy segmentation: synthetic RGB-D vineyard, "
+    "VIA import and GMM mask refinement, 224x224 data sets, IoU-loss training and the paper's evaluation. "
+    "Run `vinetrain demo` for all of it on the built-in synthetic vineyard.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,

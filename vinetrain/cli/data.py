@@ -2,62 +2,21 @@
 
 from __future__ import annotations
 
-import contextlib
-import functools
-import warnings
-from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import typer
 
 from vinetrain import paper
-from vinetrain.annotations.refine import COLOR_SPACES, RefineSettings
+from vinetrain.annotations.refine import RefineSettings
 from vinetrain.cli import common
 from vinetrain.config import load_config
-from vinetrain.errors import VinetrainError, VinetrainWarning
-
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-def _default(field: str) -> str:
-    return f" (default: {getattr(RefineSettings, field)})"
 
 
 def register(app: typer.Typer) -> None:
-    for name, command in (
-        ("extract-frames", extract_frames_command),
-        ("annotate-refine", annotate_refine_command),
-        ("build-dataset", build_dataset_command),
-    ):
-        app.command(name)(common.reports_errors(_plain_warnings(command)))
-
-
-@contextlib.contextmanager
-def _warnings_to_stderr() -> Iterator[None]:
-    def show(message, category, filename, lineno, file=None, line=None) -> None:
-        if issubclass(category, VinetrainWarning):
-            typer.secho(f"warning: {message}", err=True, fg=typer.colors.YELLOW)
-        else:
-            original(message, category, filename, lineno, file, line)
-
-    original = warnings.showwarning
-    warnings.showwarning = show
-    try:
-        yield
-    finally:
-        warnings.showwarning = original
-
-
-def _plain_warnings(func: F) -> F:
-    """Show VinetrainWarnings as `warning: <message>`, without Python's file and line."""
-
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        with _warnings_to_stderr():
-            return func(*args, **kwargs)
-
-    return wrapper  # type: ignore[return-value]
+    common.command(app, "extract-frames", extract_frames_command)
+    common.command(app, "annotate-refine", annotate_refine_command)
+    common.command(app, "build-dataset", build_dataset_command)
 
 
 def extract_frames_command(
@@ -74,16 +33,13 @@ def extract_frames_command(
     typer.echo(f"wrote {len(written)} frames from {len(videos)} video(s) to {out}")
 
 
+@common.config_options(RefineSettings, rename={"n_init": "--inits"}, panel="Refinement")
 def annotate_refine_command(
     via: Path = typer.Argument(..., help="VIA file: a VIA 1/2 annotation export, a VIA 2 project or a VIA 3 project."),
     images: Path = typer.Option(..., "--images", help="Folder the VIA file's image names are relative to."),
     out: Path = typer.Option(..., "--out", help="Output folder: <image>.png masks, report.csv, previews/."),
     refine: bool = typer.Option(
         True, "--refine/--no-refine", help="Refine the rough masks with a Gaussian mixture, or keep them as drawn."
-    ),
-    components: int = typer.Option(None, min=2, help=f"Mixture components.{_default('components')}"),
-    color_space: str = typer.Option(
-        None, help=f"Colour space the mixture is fitted in: {', '.join(COLOR_SPACES)}.{_default('color_space')}"
     ),
     label: list[str] = typer.Option(
         [],
@@ -92,17 +48,6 @@ def annotate_refine_command(
         "when ticked). Repeat it: values of one key are alternatives, different keys must all match.",
     ),
     shared: bool = typer.Option(False, help="Fit one mixture on all images (one site) instead of one per image."),
-    cleanup: int = typer.Option(
-        None, min=0, help="Morphological opening + closing with a disc of this diameter in pixels after refinement "
-        f"(0: off).{_default('cleanup')}"
-    ),
-    sample: int = typer.Option(None, min=100, help=f"Pixels each mixture is fitted on.{_default('sample')}"),
-    inits: int = typer.Option(
-        None, min=1, help=f"Initialisations of each mixture fit, the best kept (the authors: 5).{_default('n_init')}"
-    ),
-    seed: int = typer.Option(
-        None, help=f"Seed of the pixel sampling and the mixture's initialisation.{_default('seed')}"
-    ),
     config: Path = typer.Option(
         None, help="YAML file of refinement settings (see configs/refine.yaml); options given here override it."
     ),
@@ -113,6 +58,7 @@ def annotate_refine_command(
     workers: int = typer.Option(1, min=0, help="Worker processes, one image at a time each (0: all cores)."),
     preview: bool = typer.Option(False, help="Also write previews/<image>.jpg: refined mask over the image."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
+    overrides: dict[str, Any] | None = None,
 ) -> None:
     """Rasterise VIA regions into one 0/255 canopy mask per annotated image, refined by a Gaussian mixture.
 
@@ -122,12 +68,7 @@ def annotate_refine_command(
     """
     from vinetrain.annotations.annotate import annotate_refine
 
-    overrides = {"components": components, "color_space": color_space, "cleanup": cleanup, "sample": sample,
-                 "n_init": inits, "seed": seed}
-    try:
-        settings = load_config(RefineSettings, config, overrides)
-    except ValueError as exc:  # RefineSettings' own checks
-        raise VinetrainError(f"{config or 'refinement settings'}: {exc}") from exc
+    settings = load_config(RefineSettings, config, overrides)
     rows = annotate_refine(
         via, images, out, refine=refine, settings=settings, labels=label, line_width=line_width,
         point_radius=point_radius, shared=shared, workers=workers, preview=preview, overwrite=overwrite,

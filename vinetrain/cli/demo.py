@@ -2,31 +2,29 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+from typing import Any
 
 import typer
 
 from vinetrain.cli import common
-from vinetrain.demo import DEFAULT_TRAIN_CONFIG, DemoConfig, demo
+from vinetrain.demo import DemoConfig, demo
 
 
 def register(app: typer.Typer) -> None:
-    app.command("demo")(common.reports_errors(demo_command))
+    common.command(app, "demo", demo_command)
 
 
+@common.config_options(DemoConfig, panel="Demo settings")
 def demo_command(
     out: Path = typer.Option(Path("runs/demo"), help="Folder for every stage's output."),
-    train_site: str = typer.Option("grugliasco", help="Synthetic site to annotate, refine and train on."),
-    test_site: str = typer.Option("baone", help="Synthetic site held out for testing (with its true masks)."),
-    frames: int = typer.Option(40, help="Frames per site and camera orientation."),
-    seed: int = typer.Option(0, help="Seed of the synthetic worlds and of the data split."),
-    workers: int = typer.Option(2, help="Processes for refinement and data-set building."),
-    train_config: Path = typer.Option(DEFAULT_TRAIN_CONFIG, help="Training config (YAML)."),
+    quick: bool = typer.Option(False, help="Tiny sizes (2 frames per drive at 160x120, 1 epoch): every stage in "
+                               "well under 3 minutes; options given here still apply."),
     overwrite: bool = typer.Option(False, help="Replace the outputs of an earlier demo in OUT."),
+    overrides: dict[str, Any] | None = None,
 ) -> None:
     """Synthesise two vineyards, refine rough annotations, build the data set, train, evaluate: then print
     our figures beside the paper's."""
-    config = DemoConfig(
-        train_site=train_site, test_site=test_site, frames=frames, seed=seed, workers=workers, train_config=train_config
-    )
-    demo(out, config, overwrite=overwrite)
+    base = DemoConfig.quick() if quick else DemoConfig()
+    demo(out, dataclasses.replace(base, **(overrides or {})), overwrite=overwrite)

@@ -1,4 +1,4 @@
-"""Settings of a training job (`vinetrain train --config FILE`); defaults are the paper's."""
+"""Settings of a training job (`vinetrain train --config FILE` or `--KEY VALUE`); defaults are the paper's."""
 
 from __future__ import annotations
 
@@ -6,32 +6,52 @@ from dataclasses import dataclass
 from typing import Literal
 
 from vinetrain import paper
-from vinetrain.model import DEFAULT_MODEL
+from vinetrain.config import at_least, in_range, one_of, setting
+from vinetrain.model import DEFAULT_MODEL, MODELS
+
+SOURCE = "train config"
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    model: str = DEFAULT_MODEL  # a name of vinetrain.model.MODELS
-    pretrained: str = "imagenet"  # 'imagenet', 'none' or a path to a state-dict file
-    freeze_backbone_epochs: int = paper.EPOCHS  # the paper trains the head only; lower it to fine-tune all
-    epochs: int = paper.EPOCHS
-    batch_size: int = paper.BATCH_SIZE  # global: split across processes under torchrun
-    optimizer: Literal["rmsprop", "adam"] = "rmsprop"
-    lr: float = paper.LEARNING_RATE
-    weight_decay: float = 0.0
-    scheduler: Literal["none", "cosine"] = "none"
-    loss: Literal["iou", "bce_iou"] = "iou"
-    patience: int = paper.PATIENCE  # epochs without a lower validation loss before stopping
-    threshold: float = paper.SEG_THRESHOLD  # for the validation IoU and pixel accuracy
+    model: str = setting(DEFAULT_MODEL, f"Network: {', '.join(MODELS)} (paper: the paper's Lite R-ASPP head).")
+    pretrained: str = setting("imagenet", "Backbone weights: imagenet (torchvision's, downloaded once), none, or "
+                              "a state-dict file.")
+    freeze_backbone_epochs: int = setting(paper.EPOCHS, "Epochs that train the head only before all layers "
+                                          "train (the paper trains the head only).")
+    epochs: int = setting(paper.EPOCHS, "Maximum epochs.")
+    batch_size: int = setting(paper.BATCH_SIZE, "Global batch size (split across processes under torchrun).")
+    optimizer: Literal["rmsprop", "adam"] = setting("rmsprop", "rmsprop (the paper's) or adam.")
+    lr: float = setting(paper.LEARNING_RATE, "Learning rate.")
+    weight_decay: float = setting(0.0, "Weight decay of the optimizer.")
+    scheduler: Literal["none", "cosine"] = setting("none", "Learning-rate schedule: none or cosine (over epochs).")
+    loss: Literal["iou", "bce_iou"] = setting("iou", "iou (the paper's soft IoU) or bce_iou (BCE + soft IoU).")
+    patience: int = setting(paper.PATIENCE, "Epochs without a lower validation loss before early stopping.")
+    threshold: float = setting(paper.SEG_THRESHOLD, "Threshold on the sigmoid output for validation IoU.")
     # MobileNetV3's BatchNorm momentum is 0.01 (Keras' 0.99): fine for fine-tuning, but from scratch with few
     # steps its running statistics lag far behind the weights and validation sees a different network.
-    bn_momentum: float | None = None  # None keeps the model's own
-    augment: bool = True
-    seed: int = 0
-    workers: int = 0  # DataLoader worker processes
-    # PyTorch CPU threads for this process (None: its default, one per core). On a shared machine one thread
-    # per process is far faster than two fighting for a busy core.
-    threads: int | None = None
-    max_minutes: float | None = None  # wall-clock budget: no epoch starts that would end past it
-    amp: bool = True  # mixed precision, CUDA only
-    channels_last: bool = True  # NHWC tensors: faster convs on CUDA and, for this network, ~2x on CPU too
+    bn_momentum: float | None = setting(None, "BatchNorm momentum (unset: the model's own, 0.01).")
+    augment: bool = setting(True, "Flips and photometric jitter on training images.")
+    seed: int = setting(0, "Seed of the initial weights, shuffling, dropout and augmentation.")
+    workers: int = setting(0, "DataLoader worker processes (0: load in the training process).")
+    threads: int | None = setting(None, "PyTorch CPU threads (unset: PyTorch's default, one per usable core).")
+    max_minutes: float | None = setting(None, "Wall-clock budget of one invocation: no epoch starts that would "
+                                        "end past it.")
+    amp: bool = setting(True, "Mixed precision on CUDA (ignored on the CPU).")
+    channels_last: bool = setting(True, "NHWC tensors: faster convs on CUDA and, for this network, ~2x on CPU.")
+
+    def __post_init__(self) -> None:
+        one_of(SOURCE, "model", self.model, list(MODELS))
+        for name in ("epochs", "batch_size", "patience"):
+            at_least(SOURCE, name, getattr(self, name), 1)
+        for name in ("freeze_backbone_epochs", "workers"):
+            at_least(SOURCE, name, getattr(self, name), 0)
+        in_range(SOURCE, "lr", self.lr, 0.0, 10.0, low_open=True)
+        at_least(SOURCE, "weight_decay", self.weight_decay, 0.0)
+        in_range(SOURCE, "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
+        if self.bn_momentum is not None:
+            in_range(SOURCE, "bn_momentum", self.bn_momentum, 0.0, 1.0, low_open=True)
+        if self.threads is not None:
+            at_least(SOURCE, "threads", self.threads, 1)
+        if self.max_minutes is not None:
+            in_range(SOURCE, "max_minutes", self.max_minutes, 0.0, float("inf"), low_open=True)

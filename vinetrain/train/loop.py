@@ -104,9 +104,6 @@ class Trainer:
                  context: distributed.Context, checkpoint: dict[str, Any] | None, overwrite: bool) -> None:
         if cfg.batch_size % context.world_size:
             raise VinetrainError(f"batch_size {cfg.batch_size} does not split over {context.world_size} processes")
-        for name in ("epochs", "batch_size", "patience"):
-            if getattr(cfg, name) < 1:
-                raise VinetrainError(f"{name} must be at least 1, got {getattr(cfg, name)}")
         self.data, self.out, self.cfg, self.device, self.context = data, out, cfg, device, context
         self.train_set, self.val_set, self.input_size = training_splits(data, cfg.augment, cfg.seed)
         self.cuda = device.type == "cuda"

@@ -8,14 +8,11 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from vinetrain.io import atomic_write_bytes
-from vinetrain.progress import progress_enabled
-
-console = Console()
+from vinetrain.progress import console, progress_enabled
 
 
 class _Bar:

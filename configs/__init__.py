@@ -1,0 +1,1 @@
+"""The job configs, shipped in the wheel as `vinetrain.configs` (read with importlib.resources)."""
