@@ -124,7 +124,7 @@ def test_bad_sources_and_options_are_refused(tmp_path):
     refused([a], tmp_path / "ds", r"--val must be a share in \[0, 1\)", val=1.0)
     other = make_site(tmp_path / "elsewhere", "a", 1, depth=False)
     refused([a, other], tmp_path / "ds", "are both site 'a'")
-    with pytest.raises(VinetrainError, match="would contain the input"):
+    with pytest.raises(VinetrainError, match="contains the input"):
         build_dataset([a], tmp_path, size=8, overwrite=True)
     assert (a / "images").is_dir()
 

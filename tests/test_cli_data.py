@@ -236,7 +236,7 @@ def test_existing_output_folder_is_kept_unless_overwrite(site, tmp_path):
 def test_output_folder_holding_the_inputs_is_refused(site):
     root, _ = site
     result = run("annotate-refine", root / "via.json", "--images", root / "images", "--out", root, "--overwrite")
-    assert result.exit_code == 2 and "would contain the input" in result.output
+    assert result.exit_code == 2 and "contains the input" in result.output
     assert (root / "images" / "f0.jpg").is_file()
 
 
@@ -285,3 +285,13 @@ def test_refine_config_file_holds_the_defaults_and_options_override_it(site, tmp
     config.write_text("color_space: xyz\n")
     check_refused([root / "via.json", "--images", root / "images", "--config", config], tmp_path / "o2",
                   "r.yaml: ", "color_space")
+
+
+def test_parallel_refinement_gives_the_serial_masks_byte_for_byte(site, tmp_path):
+    root, _ = site
+    serial = annotate_refine(root / "via.json", root / "images", tmp_path / "serial", workers=1)
+    parallel = annotate_refine(root / "via.json", root / "images", tmp_path / "parallel", workers=2)
+    assert serial == parallel
+    assert any(r["refined_px"] < r["rough_px"] for r in serial)  # refinement did remove background
+    for row in serial:
+        assert (tmp_path / "serial" / row["mask"]).read_bytes() == (tmp_path / "parallel" / row["mask"]).read_bytes()

@@ -79,7 +79,11 @@ def test_predictor_outputs_probabilities_of_the_checkpoint(run):
     images = torch.rand(2, 3, 64, 64)
     probabilities = predictor.predict(images)
     assert probabilities.shape == (2, 1, 64, 64)
-    assert probabilities.min() >= 0 and probabilities.max() <= 1
+    # An independent forward pass of the stored weights: the predictor adds exactly the sigmoid, nothing else.
+    checkpoint = load_checkpoint(run / "best.pt")
+    with torch.no_grad():
+        expected = torch.sigmoid(restore_model(checkpoint, run / "best.pt").eval()(images)).numpy()
+    np.testing.assert_allclose(probabilities, expected, atol=1e-5)
     with pytest.raises(VinetrainError, match="N x 3 x H x W"):
         predictor.predict(torch.rand(3, 64, 64))
 

@@ -74,5 +74,5 @@ def test_bad_options_are_refused(tmp_path):
         extract_frames([video], tmp_path / "out", every=0)
     with pytest.raises(VinetrainError, match="--format must be one of jpg, png"):
         extract_frames([video], tmp_path / "out", image_format="gif")
-    with pytest.raises(VinetrainError, match="would contain the input"):
+    with pytest.raises(VinetrainError, match="contains the input"):
         extract_frames([video], tmp_path, overwrite=True)

@@ -169,3 +169,21 @@ def test_shipped_configs_load():
     assert (paper_cfg.optimizer, paper_cfg.loss) == ("rmsprop", "iou")
     demo = load_config(TrainConfig, configs / "train_demo.yaml")
     assert demo.pretrained == "none" and demo.max_minutes is not None and demo.max_minutes < 10
+
+
+def test_every_config_key_can_be_overridden_on_the_command_line(ds, tmp_path):
+    config = tmp_path / "base.yaml"
+    config.write_text(yaml.safe_dump({**TINY, "epochs": 1, "lr": 0.01, "augment": True}))
+    result = cli("train", "--data", ds, "--out", tmp_path / "run", "--config", config, "--device", "cpu",
+                 "--lr", "0.0005", "--optimizer", "adam", "--no-augment", "--bn-momentum", "0.2", "--batch-size", "2",
+                 "--scheduler", "cosine", "--threads", "1", "--weight-decay", "0.001")
+    assert result.exit_code == 0, result.output
+    stored = yaml.safe_load((tmp_path / "run" / "config.yaml").read_text())
+    expected = {"lr": 0.0005, "optimizer": "adam", "augment": False, "bn_momentum": 0.2, "batch_size": 2,
+                "scheduler": "cosine", "threads": 1, "weight_decay": 0.001, "epochs": 1}
+    assert {key: stored[key] for key in expected} == expected
+    checkpoint = load_checkpoint(tmp_path / "run" / "last.pt")
+    assert checkpoint["config"]["lr"] == 0.0005 and checkpoint["optimizer"]["param_groups"][0]["weight_decay"] == 0.001
+    generated = CliRunner().invoke(app, ["train", "--help"], env={"COLUMNS": "250"}).output
+    for field in TrainConfig.__dataclass_fields__:
+        assert "--" + field.replace("_", "-") in generated, field

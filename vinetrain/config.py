@@ -143,7 +143,10 @@ def load_config(cls: type[C], path: str | Path | None = None, overrides: Mapping
         except OSError as exc:
             raise VinetrainError(f"{path}: cannot read config ({exc.strerror or exc})") from exc
         except yaml.YAMLError as exc:
-            raise VinetrainError(f"{path}: not valid YAML ({exc})") from exc
+            mark = getattr(exc, "problem_mark", None)
+            where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            raise VinetrainError(f"{path}: not valid YAML ({where}{problem})") from exc
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):

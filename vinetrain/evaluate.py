@@ -21,7 +21,7 @@ from rich.table import Table
 from vinetrain import paper
 from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import write_json, write_rgb
+from vinetrain.io import refuse_overlap, write_json, write_rgb
 from vinetrain.metrics import per_image_scores, summarize
 from vinetrain.overlay import paint
 from vinetrain.progress import console as shared_console
@@ -72,6 +72,12 @@ def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold
         raise VinetrainError(f"--threshold {threshold}: must be between 0 and 1")
     if batch_size < 1:
         raise VinetrainError(f"batch size must be at least 1, got {batch_size}")
+    if out is None:
+        out = Path(json_path).parent if json_path is not None else Path(model).parent / f"eval-{split}"
+    out = Path(out)
+    json_path = Path(json_path) if json_path is not None else out / "metrics.json"
+    for target in (out, json_path):
+        refuse_overlap(target, [data, model], replaces_out=False)
     predictor = load_model(model, device)
     dataset = SegmentationDataset(data, split)
     if len(dataset) == 0:
@@ -96,10 +102,6 @@ def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold
                       "undefined; only pixel accuracy and the false-positive rate are reported (were the masks "
                       "exported empty?)", VinetrainWarning, stacklevel=2)
 
-    if out is None:
-        out = Path(json_path).parent if json_path is not None else Path(model).parent / f"eval-{split}"
-    out = Path(out)
-    json_path = Path(json_path) if json_path is not None else out / "metrics.json"
     write_json(json_path, metrics)
     overlays = _write_overlays(predictor, dataset, ious, threshold, out, n_overlays, batch_size)
     return Evaluation(metrics=metrics, json=json_path, overlays=overlays)

@@ -176,10 +176,20 @@ def staged_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
         os.replace(staging, out)
 
 
-def refuse_overlap(out: str | Path, inputs: Iterable[str | Path]) -> None:
-    """Refuse an output folder that is, or holds, one of the inputs: `--overwrite` replaces it whole."""
+def refuse_overlap(out: str | Path, inputs: Iterable[str | Path], replaces_out: bool = True) -> None:
+    """Refuse an output that would touch an input, before anything is written.
+
+    Refused: `out` equal to an input, `out` inside an input folder (writing there modifies the input), and, when
+    the command replaces `out` whole (`replaces_out`, as `--overwrite` does), an input inside `out`.
+    """
     target = Path(out).resolve()
     for path in inputs:
         resolved = Path(path).resolve()
-        if resolved == target or target in resolved.parents:
-            raise VinetrainError(f"{out}: the output folder would contain the input {path}; choose another output")
+        if resolved == target:
+            raise VinetrainError(f"{out}: the output is the input {path}; choose another output")
+        if resolved.is_dir() and resolved in target.parents:
+            raise VinetrainError(f"{out}: the output lies inside the input folder {path}, which would be "
+                                 "modified; choose an output outside it")
+        if replaces_out and target in resolved.parents:
+            raise VinetrainError(f"{out}: the output folder contains the input {path}, which replacing it would "
+                                 "delete; choose another output")

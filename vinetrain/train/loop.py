@@ -30,7 +30,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 from vinetrain.config import dump_yaml, from_mapping, load_config, to_dict
 from vinetrain.device import resolve_device
 from vinetrain.errors import VinetrainError
-from vinetrain.io import atomic_write_text, is_nonempty_dir, write_csv
+from vinetrain.io import atomic_write_text, is_nonempty_dir, refuse_overlap, write_csv
 from vinetrain.metrics import per_image_scores
 from vinetrain.model import build_model
 from vinetrain.model.checkpoint import load_checkpoint, restore_model, save_checkpoint
@@ -58,6 +58,15 @@ class TrainResult:
 
 class NonFiniteLoss(Exception):
     pass
+
+
+RUN_FILES = ("config.yaml", "metrics.csv", "curves.png")
+
+
+def _is_unstarted_run(folder: Path) -> bool:
+    """A run folder holding only what a run writes before its first checkpoint (a failed start)."""
+    names = {p.name for p in folder.iterdir()}
+    return "last.pt" not in names and names <= set(RUN_FILES)
 
 
 def resolve_config(config: str | Path | None, overrides: dict[str, Any] | None,
@@ -104,32 +113,17 @@ class Trainer:
                  context: distributed.Context, checkpoint: dict[str, Any] | None, overwrite: bool) -> None:
         if cfg.batch_size % context.world_size:
             raise VinetrainError(f"batch_size {cfg.batch_size} does not split over {context.world_size} processes")
+        refuse_overlap(out, [data], replaces_out=overwrite)
         self.data, self.out, self.cfg, self.device, self.context = data, out, cfg, device, context
         self.train_set, self.val_set, self.input_size = training_splits(data, cfg.augment, cfg.seed)
-        self.cuda = device.type == "cuda"
-        self.amp = cfg.amp and self.cuda
-        self.memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
-        self.loss_fn = LOSSES[cfg.loss]
-        if cfg.threads is not None:
-            torch.set_num_threads(cfg.threads)
-
-        torch.manual_seed(cfg.seed)  # the initial weights, for runs without pretrained ones
-        self.model = build_model(cfg.model)
-        if cfg.bn_momentum is not None:
-            for module in self.model.modules():
-                if isinstance(module, nn.modules.batchnorm._BatchNorm):
-                    module.momentum = cfg.bn_momentum
+        self._set_up_compute()
+        self.model = self._initial_model(fresh=checkpoint is None)
         if checkpoint is None:
+            # After the weights loaded: a run that cannot start leaves no folder that blocks the retry.
             self._start_run_folder(overwrite)
-            loaded = init_backbone(self.model, cfg.pretrained)
-            if loaded is not None:
-                self.say(loaded.summary())
         # On the device before the optimizer exists, so that restored optimizer state lands there too.
         self.model.to(self.device, memory_format=self.memory_format)
-        self.optimizer = self._optimizer()
-        self.scheduler = (torch.optim.lr_scheduler.CosineAnnealingLR(self.optimizer, T_max=cfg.epochs)
-                          if cfg.scheduler == "cosine" else None)
-        self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp)
+        self._set_up_optimisation()
         self.rows: list[dict[str, Any]] = []
         self.early = {"best_loss": math.inf, "best_epoch": 0, "bad_epochs": 0}
         self.epoch = 0
@@ -140,25 +134,54 @@ class Trainer:
         self._frozen: bool | None = None
         self.net: nn.Module = self.model
 
+    def _set_up_compute(self) -> None:
+        self.cuda = self.device.type == "cuda"
+        self.amp = self.cfg.amp and self.cuda
+        self.memory_format = torch.channels_last if self.cfg.channels_last else torch.contiguous_format
+        self.loss_fn = LOSSES[self.cfg.loss]
+        if self.cfg.threads is not None:
+            torch.set_num_threads(self.cfg.threads)
+
+    def _initial_model(self, fresh: bool) -> nn.Module:
+        """The network, seeded; for a new run with its pretrained backbone (a resumed one gets its weights later)."""
+        torch.manual_seed(self.cfg.seed)  # the initial weights, for runs without pretrained ones
+        model = build_model(self.cfg.model)
+        if self.cfg.bn_momentum is not None:
+            for module in model.modules():
+                if isinstance(module, nn.modules.batchnorm._BatchNorm):
+                    module.momentum = self.cfg.bn_momentum
+        if fresh:
+            loaded = init_backbone(model, self.cfg.pretrained)
+            if loaded is not None:
+                self.say(loaded.summary())
+        return model
+
+    def _set_up_optimisation(self) -> None:
+        params, cfg = self.model.parameters(), self.cfg
+        if cfg.optimizer == "rmsprop":
+            self.optimizer = torch.optim.RMSprop(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+        else:
+            self.optimizer = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.scheduler = (torch.optim.lr_scheduler.CosineAnnealingLR(self.optimizer, T_max=cfg.epochs)
+                          if cfg.scheduler == "cosine" else None)
+        self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp)
+
     def say(self, text: str) -> None:
         if self.context.is_main:
             report.console.print(text)
-
-    def _optimizer(self) -> torch.optim.Optimizer:
-        params, cfg = self.model.parameters(), self.cfg
-        if cfg.optimizer == "rmsprop":
-            return torch.optim.RMSprop(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-        return torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
 
     def _start_run_folder(self, overwrite: bool) -> None:
         if self.context.is_main:
             if self.out.exists() and not self.out.is_dir():
                 raise VinetrainError(f"{self.out}: exists and is not a folder")
-            if is_nonempty_dir(self.out):
+            if is_nonempty_dir(self.out) and not _is_unstarted_run(self.out):
                 if not overwrite:
                     raise VinetrainError(f"{self.out}: run folder exists and is not empty "
                                          f"(pass --overwrite to replace it, or --resume {self.out} to continue it)")
                 shutil.rmtree(self.out)
+            elif self.out.exists():
+                for name in RUN_FILES:  # a run that failed before its first epoch: nothing worth keeping
+                    (self.out / name).unlink(missing_ok=True)
             self.out.mkdir(parents=True, exist_ok=True)
             atomic_write_text(self.out / "config.yaml", dump_yaml(self.cfg))
         distributed.barrier(self.context)

@@ -105,9 +105,35 @@ def _ray_norms(k: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.sqrt(1.0 + xc[None, :] ** 2 + yc[:, None] ** 2).astype(np.float32)
 
 
+@dataclass(frozen=True)
+class _Rays:
+    """One horizontal ray per image column of a level camera."""
+
+    xc: np.ndarray  # normalised image x of each column
+    yc: np.ndarray  # normalised image y of each pixel row
+    n_u: np.ndarray  # horizontal length of each column's camera ray (z = 1)
+    directions: np.ndarray  # (width, 2) unit ray directions on the ground plane
+
+
 def _render_level(world: World, pose: Pose, k: np.ndarray, width: int, height: int) -> Frame:
-    layout, look, tex = world.layout, world.appearance, world.textures
-    cam_h = world.camera.height
+    rays = _column_rays(pose, k, width, height)
+    layers = _row_layers(world, pose, rays)
+    layer, v, z = _candidates(world, layers, rays, k, height)
+    pixel, winner_layer, kind = _nearest_hits(world, layers, layer, v, z, width, height)
+    rgb = np.empty((height * width, 3), np.float32)
+    z_depth = np.zeros(height * width, np.float32)
+    mask = np.zeros(height * width, bool)
+    winner_z = z[winner_layer[1]]
+    rgb[pixel] = _shade_plants(world, layers, winner_layer[0], kind, winner_z, pose)
+    z_depth[pixel] = layers.t[winner_layer[0]] * layers.inv_norm[winner_layer[0]]
+    mask[pixel] = kind == CANOPY
+    _fill_ground_and_sky(world, pose, rays, pixel, rgb, z_depth, width, height)
+    return Frame(
+        rgb=rgb.reshape(height, width, 3), z_depth=z_depth.reshape(height, width), mask=mask.reshape(height, width)
+    )
+
+
+def _column_rays(pose: Pose, k: np.ndarray, width: int, height: int) -> _Rays:
     fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
     xc = (np.arange(width) + 0.5 - cx) / fx
     yc = ((np.arange(height) + 0.5 - cy) / fy).astype(np.float32)
@@ -115,38 +141,62 @@ def _render_level(world: World, pose: Pose, k: np.ndarray, width: int, height: i
     forward = np.array([math.cos(pose.yaw), math.sin(pose.yaw)])
     right = np.array([math.sin(pose.yaw), -math.cos(pose.yaw)])
     directions = (forward[None, :] + xc[:, None] * right[None, :]) / n_u[:, None]
+    return _Rays(xc=xc, yc=yc, n_u=n_u, directions=directions)
 
-    hits = layout.intersect((pose.x, pose.y), directions, FAR_DISTANCE)
+
+def _row_layers(world: World, pose: Pose, rays: _Rays) -> _Layers:
+    """Where each column's ray meets each row's canopy face, nearest first."""
+    layout = world.layout
+    hits = layout.intersect((pose.x, pose.y), rays.directions, FAR_DISTANCE)
     plants = layout.plants
     key = hits.row * geo.ROW_KEY_STRIDE + hits.a
     plant = _nearest(plants.key, key)
     # The rays meet the near face of the canopy, half its thickness before the centre line.
     distance = hits.distance - np.minimum(plants.thickness[plant] / 2 / hits.sin_incidence, MAX_FACE_OFFSET_M)
     distance = np.where(np.isfinite(hits.distance), np.maximum(distance, 0.05), np.inf)
-    layers = _Layers(
+    return _Layers(
         t=distance.ravel().astype(np.float32),
         a=hits.a.ravel().astype(np.float32),
         row=hits.row.ravel(),
         plant=plant.ravel(),
         pole_gap=np.abs(key - plants.pole_key[_nearest(plants.pole_key, key)]).ravel().astype(np.float32),
-        inv_norm=np.repeat(1.0 / n_u, distance.shape[1]).astype(np.float32),
+        inv_norm=np.repeat(1.0 / rays.n_u, distance.shape[1]).astype(np.float32),
+        per_column=distance.shape[1],
     )
 
-    # Candidate (pixel row, layer) pairs: the pixels of each column whose ray is between the ground and the top
-    # of the plants where it meets that layer. Far layers span few pixels, so this stays a few times H x W.
-    n_layers = distance.shape[1]
+
+def _candidates(world: World, layers: _Layers, rays: _Rays, k: np.ndarray,
+                height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Candidate (layer, pixel row) pairs and the world height z each pixel's ray has at that layer.
+
+    The pixels of each column whose ray is between the ground and the top of the plants where it meets that
+    layer. Far layers span few pixels, so this stays a few times H x W.
+    """
+    cam_h = world.camera.height
+    fy, cy = k[1, 1], k[1, 2]
+    width, n_layers = len(rays.n_u), layers.per_column
+    distance = layers.t.reshape(width, n_layers)
     finite = np.isfinite(distance)
     safe = np.where(finite, distance, 1.0)
-    v_top = np.ceil(cy + fy * (cam_h - geo.MAX_PLANT_HEIGHT) * n_u[:, None] / safe - 0.5)
-    v_bottom = np.floor(cy + fy * cam_h * n_u[:, None] / safe - 0.5)
+    v_top = np.ceil(cy + fy * (cam_h - geo.MAX_PLANT_HEIGHT) * rays.n_u[:, None] / safe - 0.5)
+    v_bottom = np.floor(cy + fy * cam_h * rays.n_u[:, None] / safe - 0.5)
     v0 = np.clip(v_top, 0, height).astype(np.int32)
     v1 = np.clip(v_bottom, -1, height - 1).astype(np.int32)
     counts = np.where(finite, np.maximum(v1 - v0 + 1, 0), 0).ravel()
     layer = np.repeat(np.arange(width * n_layers, dtype=np.int32), counts)
     starts = np.repeat((np.cumsum(counts) - counts).astype(np.int32), counts)
     v = v0.ravel()[layer] + (np.arange(len(layer), dtype=np.int32) - starts)
-    z = cam_h - yc[v] * layers.t[layer] * layers.inv_norm[layer]
+    z = cam_h - rays.yc[v] * layers.t[layer] * layers.inv_norm[layer]
+    return layer, v, z
 
+
+def _nearest_hits(world: World, layers: _Layers, layer: np.ndarray, v: np.ndarray, z: np.ndarray, width: int,
+                  height: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """The depth test: per pixel, the nearest candidate that hits a plant, wire or pole.
+
+    Returns the flat pixel indices, (their layer, their candidate index) and what they hit.
+    """
+    n_layers = layers.per_column
     kind = _classify(world, layers, layer, z)
     hit = np.flatnonzero(kind)
     column, depth_rank = np.divmod(layer[hit], n_layers)
@@ -155,31 +205,25 @@ def _render_level(world: World, pose: Pose, k: np.ndarray, width: int, height: i
     np.minimum.at(nearest_rank, pixel, depth_rank)
     first = depth_rank == nearest_rank[pixel]
     winner, pixel = hit[first], pixel[first]
-    winner_layer = layer[winner]
+    return pixel, (layer[winner], winner), kind[winner]
 
-    rgb = np.empty((height * width, 3), np.float32)
-    z_depth = np.zeros(height * width, np.float32)
-    mask = np.zeros(height * width, bool)
-    kind_w = kind[winner]
-    rgb[pixel] = _shade_plants(world, layers, winner_layer, kind_w, z[winner], pose)
-    z_depth[pixel] = layers.t[winner_layer] * layers.inv_norm[winner_layer]
-    mask[pixel] = kind_w == CANOPY
 
-    # Everything else is ground (rays going down) or sky.
+def _fill_ground_and_sky(world: World, pose: Pose, rays: _Rays, covered: np.ndarray, rgb: np.ndarray,
+                         z_depth: np.ndarray, width: int, height: int) -> None:
+    """Every pixel no plant covers is ground (rays going down) or sky."""
+    layout, look, tex, cam_h = world.layout, world.appearance, world.textures, world.camera.height
     open_sky = np.ones((height, width), bool)
-    open_sky.ravel()[pixel] = False
-    below_horizon = (yc > 1e-6)[:, None]
+    open_sky.ravel()[covered] = False
+    below_horizon = (rays.yc > 1e-6)[:, None]
     gv, gu = np.nonzero(open_sky & below_horizon)
-    ground_t = cam_h * n_u[gu] / yc[gv]
+    ground_t = cam_h * rays.n_u[gu] / rays.yc[gv]
+    directions = rays.directions
     ga, gl = layout.to_rows(pose.x + ground_t * directions[gu, 0], pose.y + ground_t * directions[gu, 1])
     ground_pixel = gv * width + gu
     rgb[ground_pixel] = _shade_ground(world, ga, gl, ground_t)
-    z_depth[ground_pixel] = ground_t / n_u[gu]
+    z_depth[ground_pixel] = ground_t / rays.n_u[gu]
     sv, su = np.nonzero(open_sky & ~below_horizon)
-    rgb[sv * width + su] = _shade_sky(look, tex, directions[su], -yc[sv] / n_u[su])
-    return Frame(
-        rgb=rgb.reshape(height, width, 3), z_depth=z_depth.reshape(height, width), mask=mask.reshape(height, width)
-    )
+    rgb[sv * width + su] = _shade_sky(look, tex, directions[su], -rays.yc[sv] / rays.n_u[su])
 
 
 @dataclass(frozen=True)
@@ -192,6 +236,7 @@ class _Layers:
     plant: np.ndarray  # nearest plant
     pole_gap: np.ndarray  # along-row distance to the nearest trellis pole
     inv_norm: np.ndarray  # 1 / horizontal length of the column's camera ray (turns distance into z-depth)
+    per_column: int  # layers per column
 
 
 def _nearest(sorted_keys: np.ndarray, key: np.ndarray) -> np.ndarray:
