@@ -46,3 +46,17 @@ def make_dataset(root: Path, per_split: dict[str, int] | None = None, size: int 
     write_csv(root / "manifest.csv", rows, MANIFEST_COLUMNS)
     write_json(root / "dataset.json", {"size": size, "test_site": "vineyard_b", "counts": per_split})
     return root
+
+
+def train_small(ds: Path, run: Path) -> Path:
+    """best.pt of a briefly trained paper network whose masks at its threshold (0.5) are not empty.
+
+    Fast BatchNorm statistics (momentum 0.5): with a few steps, the default's running statistics lag behind the
+    weights and the network in eval mode predicts nothing.
+    """
+    from vinetrain.train.loop import train
+
+    train(ds, run, overrides={"pretrained": "none", "epochs": 8, "batch_size": 4, "freeze_backbone_epochs": 0,
+                              "optimizer": "adam", "lr": 0.005, "threshold": 0.5, "bn_momentum": 0.5,
+                              "patience": 8}, device="cpu", overwrite=True)
+    return run / "best.pt"

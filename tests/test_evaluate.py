@@ -11,7 +11,6 @@ from vinetrain.cli import app
 from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.errors import VinetrainError
 from vinetrain.evaluate import evaluate
-from vinetrain.model import WithSigmoid
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
 from vinetrain.runtime import load_model
 from vinetrain.train.loop import train
@@ -34,7 +33,7 @@ def run(ds, tmp_path_factory):
 class AllCanopy:
     """Predicts canopy everywhere: then each image's IoU and pixel accuracy are its true canopy fraction."""
 
-    name, input_size = "all-canopy", (64, 64)
+    name, input_size, threshold = "all-canopy", (64, 64), 0.9
 
     def predict(self, images):
         return np.ones((len(images), 1, *images.shape[2:]), np.float32)
@@ -104,16 +103,3 @@ def test_data_set_of_another_size_or_empty_split_is_refused(run, tmp_path):
         evaluate(run / "best.pt", small, "test", device="cpu")
     with pytest.raises(VinetrainError, match="'val' split is empty"):
         evaluate(run / "best.pt", small, "val", device="cpu")
-
-
-@pytest.mark.filterwarnings("ignore")  # the legacy exporter warns about its deprecation and traced sizes
-def test_onnx_file_gives_the_checkpoints_metrics(run, ds, tmp_path):
-    checkpoint = load_checkpoint(run / "best.pt")
-    model = WithSigmoid(restore_model(checkpoint, run / "best.pt")).eval()
-    torch.onnx.export(model, (torch.rand(1, 3, 64, 64),), tmp_path / "model.onnx", dynamo=False,
-                      input_names=["images"], output_names=["probabilities"],
-                      dynamic_axes={"images": {0: "n"}, "probabilities": {0: "n"}})
-    from_pt = evaluate(run / "best.pt", ds, "test", out=tmp_path / "pt", device="cpu").metrics
-    from_onnx = evaluate(tmp_path / "model.onnx", ds, "test", out=tmp_path / "onnx", device="cpu").metrics
-    assert from_onnx["iou"] == pytest.approx(from_pt["iou"], abs=1e-3)
-    assert from_onnx["pixel_accuracy"] == pytest.approx(from_pt["pixel_accuracy"], abs=1e-3)

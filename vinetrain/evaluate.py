@@ -18,7 +18,6 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from vinetrain import paper
 from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.errors import VinetrainError, VinetrainWarning
 from vinetrain.io import refuse_overlap, write_json, write_rgb
@@ -60,15 +59,28 @@ def overlay(image: np.ndarray, predicted: np.ndarray, truth: np.ndarray) -> np.n
     return np.concatenate([image, paint(image, regions, 0.55)], axis=1)
 
 
-def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold: float = paper.SEG_THRESHOLD,
+def score_images(predictor: Predictor, dataset: SegmentationDataset, threshold: float,
+                 batch_size: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """Per-image IoU (NaN without true canopy) and pixel accuracy of `predictor` on every image of `dataset`."""
+    ious, accuracies = np.zeros(len(dataset)), np.zeros(len(dataset))
+    for chunk, images, masks in _batches(dataset, list(range(len(dataset))), batch_size):
+        iou, accuracy = per_image_scores(torch.from_numpy(predictor.predict(images)), masks, threshold)
+        ious[chunk], accuracies[chunk] = iou.numpy(), accuracy.numpy()
+    return ious, accuracies
+
+
+def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold: float | None = None,
              json_path: str | Path | None = None, out: str | Path | None = None, device: str = "auto",
              batch_size: int = 16, n_overlays: int = 3) -> Evaluation:
     """Score checkpoint (or ONNX file) `model` on `split` of DS `data`; write the JSON and the overlays.
 
+    `threshold` defaults to the model's own (its training config's, or an exported file's metadata; the paper's
+    0.9 unless changed).
+
     Files go to `out` (default: MODEL's folder / eval-SPLIT); the JSON to `json_path` (default out/metrics.json),
     and when only `json_path` is given the overlays go next to it.
     """
-    if not 0.0 < threshold < 1.0:
+    if threshold is not None and not 0.0 < threshold < 1.0:
         raise VinetrainError(f"--threshold {threshold}: must be between 0 and 1")
     if batch_size < 1:
         raise VinetrainError(f"batch size must be at least 1, got {batch_size}")
@@ -79,16 +91,13 @@ def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold
     for target in (out, json_path):
         refuse_overlap(target, [data, model], replaces_out=False)
     predictor = load_model(model, device)
+    threshold = predictor.threshold if threshold is None else threshold
     dataset = SegmentationDataset(data, split)
     if len(dataset) == 0:
         raise VinetrainError(f"{data}: the {split!r} split is empty; nothing to evaluate")
     _check_sizes(dataset, predictor)
 
-    ious, accuracies = np.zeros(len(dataset)), np.zeros(len(dataset))
-    for chunk, images, masks in _batches(dataset, list(range(len(dataset))), batch_size):
-        iou, accuracy = per_image_scores(torch.from_numpy(predictor.predict(images)), masks, threshold)
-        ious[chunk], accuracies[chunk] = iou.numpy(), accuracy.numpy()
-
+    ious, accuracies = score_images(predictor, dataset, threshold, batch_size)
     metrics = summarize(ious, accuracies)
     for key, attribute in (("per_site", "site"), ("per_orientation", "orientation")):
         groups: dict[str, list[int]] = defaultdict(list)

@@ -8,21 +8,26 @@ Evaluation, control, simulation and benchmarks use only this, so a new backend j
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 import torch
 
+from vinetrain import paper
 from vinetrain.device import resolve_device
 from vinetrain.errors import VinetrainError
 from vinetrain.model import WithSigmoid
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
 
+ONNX_METADATA_KEY = "vinetrain"  # metadata_props key of the JSON that `vinetrain export` writes
+
 
 class Predictor(Protocol):
     name: str  # architecture or backend description
     input_size: tuple[int, int]  # (height, width) the model was trained at
+    threshold: float  # on the probabilities, from training (or the file's metadata)
 
     def predict(self, images: np.ndarray | torch.Tensor) -> np.ndarray: ...
 
@@ -35,12 +40,14 @@ def _as_batch(images: np.ndarray | torch.Tensor) -> np.ndarray:
 
 
 class TorchPredictor:
-    def __init__(self, model: torch.nn.Module, name: str, input_size: tuple[int, int], device: torch.device) -> None:
+    def __init__(self, model: torch.nn.Module, name: str, input_size: tuple[int, int], device: torch.device,
+                 threshold: float = paper.SEG_THRESHOLD) -> None:
         # NHWC runs this network's depthwise convs about twice as fast on CPU as well as on CUDA.
         self.model = WithSigmoid(model).to(device, memory_format=torch.channels_last).eval()
         self.name = name
         self.input_size = input_size
         self.device = device
+        self.threshold = threshold
 
     @torch.inference_mode()
     def predict(self, images: np.ndarray | torch.Tensor) -> np.ndarray:
@@ -49,23 +56,50 @@ class TorchPredictor:
 
 
 class OnnxPredictor:
-    def __init__(self, path: Path, device: torch.device) -> None:
+    """An ONNX file in ONNX Runtime. Files of `vinetrain export` carry their input size and threshold in their
+    metadata; other files are taken at the sizes their input declares and the paper's threshold."""
+
+    def __init__(self, path: Path, device: torch.device, threads: int | None = None) -> None:
         import onnxruntime
 
         providers = ["CUDAExecutionProvider"] if device.type == "cuda" else []
+        options = onnxruntime.SessionOptions()
+        if threads is not None:
+            options.intra_op_num_threads = threads
         try:
-            self.session = onnxruntime.InferenceSession(str(path), providers=providers + ["CPUExecutionProvider"])
+            self.session = onnxruntime.InferenceSession(str(path), options,
+                                                        providers=providers + ["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own untyped errors for bad files
-            raise VinetrainError(f"{path}: not a loadable ONNX model ({exc})") from exc
+            raise VinetrainError(f"{path}: not a loadable ONNX model ({str(exc).strip()[:200]})") from exc
+        self.metadata = onnx_metadata(self.session)
         model_input = self.session.get_inputs()[0]
         self.input_name = model_input.name
-        height, width = model_input.shape[2:4]
-        self.input_size = (height, width) if isinstance(height, int) and isinstance(width, int) else (0, 0)
+        batch, _, height, width = model_input.shape
+        self.single_batch = batch == 1
+        declared = (height, width) if isinstance(height, int) and isinstance(width, int) else (0, 0)
+        self.input_size = tuple(self.metadata.get("input_size", declared))
+        self.threshold = float(self.metadata.get("threshold", paper.SEG_THRESHOLD))
+        self.precision = self.metadata.get("precision", "fp32")
         self.name = f"onnx:{path.name}"
 
     def predict(self, images: np.ndarray | torch.Tensor) -> np.ndarray:
         # The exported graph ends in the sigmoid (vinetrain.model.WithSigmoid), so outputs are probabilities.
-        return self.session.run(None, {self.input_name: _as_batch(images)})[0]
+        batch = _as_batch(images)
+        if self.single_batch and len(batch) != 1:  # exported at batch 1 (no --dynamic-batch)
+            return np.concatenate([self.session.run(None, {self.input_name: frame[None]})[0] for frame in batch])
+        return self.session.run(None, {self.input_name: batch})[0]
+
+
+def onnx_metadata(session) -> dict:  # noqa: ANN001 (an onnxruntime.InferenceSession)
+    """The JSON metadata `vinetrain export` stores in a file ({} for files of other tools)."""
+    text = session.get_modelmeta().custom_metadata_map.get(ONNX_METADATA_KEY)
+    if text is None:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        return {}
+    return value if isinstance(value, dict) else {}
 
 
 def load_model(path: str | Path, device: str = "auto") -> Predictor:
@@ -78,4 +112,5 @@ def load_model(path: str | Path, device: str = "auto") -> Predictor:
         return OnnxPredictor(path, torch_device)
     checkpoint = load_checkpoint(path)
     model = restore_model(checkpoint, path)
-    return TorchPredictor(model, checkpoint["arch"], tuple(checkpoint["input_size"]), torch_device)
+    threshold = float(checkpoint.get("config", {}).get("threshold", paper.SEG_THRESHOLD))
+    return TorchPredictor(model, checkpoint["arch"], tuple(checkpoint["input_size"]), torch_device, threshold)

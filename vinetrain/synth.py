@@ -67,6 +67,9 @@ class SynthConfig:
         in_range(source, "heading_amplitude_deg", self.heading_amplitude_deg, 0.0, 15.0)
         in_range(source, "bump_amplitude_deg", self.bump_amplitude_deg, 0.0, 10.0)
         in_range(source, "jpeg_quality", self.jpeg_quality, 1, 100)
+        if self.curve_radius is not None and not (math.isfinite(self.curve_radius) and self.curve_radius != 0):
+            raise VinetrainError(f"{source}: curve_radius = {self.curve_radius!r} is not a radius in metres (leave "
+                                 "it unset for straight rows)")
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,8 @@ def evaluate_command(
     model: Path = typer.Argument(..., help="Checkpoint (.pt from `vinetrain train`) or ONNX file."),
     data: Path = typer.Option(..., "--data", help="Data set folder."),
     split: str = typer.Option("test", help="train, val or test (test: the held-out site)."),
-    threshold: float = typer.Option(paper.SEG_THRESHOLD, help="Threshold on the sigmoid output."),
+    threshold: float = typer.Option(None, help="Threshold on the sigmoid output (default: the model's own, from "
+                                    f"training or the ONNX file's metadata; the paper's {paper.SEG_THRESHOLD})."),
     json_path: Path = typer.Option(None, "--json", help="Where to write the metrics JSON."),
     out: Path = typer.Option(None, "--out", help="Folder for the overlays (default: next to --json, or "
                              "MODEL's folder/eval-SPLIT)."),

@@ -93,6 +93,17 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return checkpoint
 
 
+def validation_metrics(checkpoint: dict[str, Any]) -> dict[str, float]:
+    """Validation scores of these weights: measured after pruning when given, else the last epoch's row (for
+    best.pt, the best epoch)."""
+    if checkpoint.get("val_metrics"):
+        return dict(checkpoint["val_metrics"])
+    rows = checkpoint.get("metrics") or []
+    if not rows:
+        return {}
+    return {key: rows[-1][key] for key in ("val_loss", "val_iou", "val_pixel_accuracy") if key in rows[-1]}
+
+
 # --- pruned networks: the widths of every layer, so the network can be rebuilt without pickled modules ---------
 
 def channel_spec(model: nn.Module) -> dict[str, list[int]]:

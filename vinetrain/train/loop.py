@@ -33,7 +33,7 @@ from vinetrain.errors import VinetrainError
 from vinetrain.io import atomic_write_text, is_nonempty_dir, refuse_overlap, write_csv
 from vinetrain.metrics import per_image_scores
 from vinetrain.model import build_model
-from vinetrain.model.checkpoint import load_checkpoint, restore_model, save_checkpoint
+from vinetrain.model.checkpoint import apply_channel_spec, load_checkpoint, restore_model, save_checkpoint
 from vinetrain.model.pretrained import init_backbone
 from vinetrain.train import distributed, report
 from vinetrain.train.config import TrainConfig
@@ -86,13 +86,17 @@ def resolve_config(config: str | Path | None, overrides: dict[str, Any] | None,
 
 def train(data: str | Path | None, out: str | Path | None = None, config: str | Path | None = None,
           overrides: dict[str, Any] | None = None, device: str = "auto", resume: str | Path | None = None,
-          overwrite: bool = False) -> TrainResult:
+          overwrite: bool = False, start_from: str | Path | None = None) -> TrainResult:
     """Train a segmenter on DS `data` into the run folder `out` (or continue the run folder `resume`).
 
     `config` is a YAML file of TrainConfig keys and `overrides` a dict of keys that replace it (None values are
-    ignored). Under torchrun each process calls this; only the first writes files.
+    ignored). `start_from` is a checkpoint whose weights (and pruned shape) the run starts from instead of
+    `pretrained`: how pruning fine-tunes. Under torchrun each process calls this; only the first writes files.
     """
     cfg, checkpoint = resolve_config(config, overrides, resume)
+    initial = load_checkpoint(start_from) if start_from is not None and resume is None else None
+    if initial is not None and initial["arch"] != cfg.model:
+        raise VinetrainError(f"{start_from}: a {initial['arch']!r} checkpoint cannot start a {cfg.model!r} run")
     if resume is not None:
         out = Path(out) if out is not None else Path(resume)
         data = data if data is not None else checkpoint["data"]
@@ -103,21 +107,23 @@ def train(data: str | Path | None, out: str | Path | None = None, config: str | 
     try:
         if context.distributed and torch_device.type == "cuda":
             torch_device = torch.device("cuda", context.local_rank)
-        return Trainer(Path(data), Path(out), cfg, torch_device, context, checkpoint, overwrite).run()
+        return Trainer(Path(data), Path(out), cfg, torch_device, context, checkpoint, overwrite, initial).run()
     finally:
         distributed.cleanup(context)
 
 
 class Trainer:
     def __init__(self, data: Path, out: Path, cfg: TrainConfig, device: torch.device,
-                 context: distributed.Context, checkpoint: dict[str, Any] | None, overwrite: bool) -> None:
+                 context: distributed.Context, checkpoint: dict[str, Any] | None, overwrite: bool,
+                 initial: dict[str, Any] | None = None) -> None:
         if cfg.batch_size % context.world_size:
             raise VinetrainError(f"batch_size {cfg.batch_size} does not split over {context.world_size} processes")
         refuse_overlap(out, [data], replaces_out=overwrite)
         self.data, self.out, self.cfg, self.device, self.context = data, out, cfg, device, context
         self.train_set, self.val_set, self.input_size = training_splits(data, cfg.augment, cfg.seed)
         self._set_up_compute()
-        self.model = self._initial_model(fresh=checkpoint is None)
+        self.channels = (checkpoint or initial or {}).get("channels")  # a pruned network's widths
+        self.model = self._initial_model(fresh=checkpoint is None, initial=initial)
         if checkpoint is None:
             # After the weights loaded: a run that cannot start leaves no folder that blocks the retry.
             self._start_run_folder(overwrite)
@@ -142,15 +148,20 @@ class Trainer:
         if self.cfg.threads is not None:
             torch.set_num_threads(self.cfg.threads)
 
-    def _initial_model(self, fresh: bool) -> nn.Module:
-        """The network, seeded; for a new run with its pretrained backbone (a resumed one gets its weights later)."""
+    def _initial_model(self, fresh: bool, initial: dict[str, Any] | None) -> nn.Module:
+        """The network, seeded; for a new run with its pretrained backbone or the weights of `initial` (a resumed
+        one gets its weights later)."""
         torch.manual_seed(self.cfg.seed)  # the initial weights, for runs without pretrained ones
         model = build_model(self.cfg.model)
+        if self.channels:
+            apply_channel_spec(model, self.channels)
         if self.cfg.bn_momentum is not None:
             for module in model.modules():
                 if isinstance(module, nn.modules.batchnorm._BatchNorm):
                     module.momentum = self.cfg.bn_momentum
-        if fresh:
+        if fresh and initial is not None:
+            restore_model(initial, "the starting checkpoint", model)
+        elif fresh:
             loaded = init_backbone(model, self.cfg.pretrained)
             if loaded is not None:
                 self.say(loaded.summary())
@@ -289,6 +300,7 @@ class Trainer:
             "config": to_dict(self.cfg),
             "data": str(self.data),
             "input_size": list(self.input_size),
+            **({"channels": self.channels} if self.channels else {}),
             "epoch": self.epoch,
             "metrics": list(self.rows),
         }

@@ -1,0 +1,108 @@
+"""`vinetrain prune`: structured and unstructured pruning, the checkpoint it writes, fine-tuning, the report."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from dsfixture import make_dataset, train_small
+from torch import nn
+from typer.testing import CliRunner
+
+from vinetrain.cli import app
+from vinetrain.evaluate import evaluate
+from vinetrain.export import parity
+from vinetrain.export.exporter import ExportSettings, export
+from vinetrain.io import read_json
+from vinetrain.model.checkpoint import load_checkpoint, restore_model
+from vinetrain.model.info import count_macs, count_parameters
+from vinetrain.prune import PruneSettings, prune
+from vinetrain.runtime import load_model
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def ds(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("ds"))
+
+
+@pytest.fixture(scope="module")
+def checkpoint(ds, tmp_path_factory):
+    return train_small(ds, tmp_path_factory.mktemp("run"))
+
+
+@pytest.fixture(scope="module")
+def structured(checkpoint, ds, tmp_path_factory):
+    out = tmp_path_factory.mktemp("pruned") / "pruned.pt"
+    return prune(checkpoint, out, PruneSettings(ratio=0.3, latency_runs=5), data=ds, device="cpu")
+
+
+def test_structured_pruning_writes_a_checkpoint_every_command_takes(structured, checkpoint, ds, tmp_path):
+    stored = torch.load(structured.path, weights_only=True)  # plain tensors and values, no pickled modules
+    assert stored["channels"] and stored["arch"] == "paper"
+    model = restore_model(load_checkpoint(structured.path), structured.path).eval()
+    original = restore_model(load_checkpoint(checkpoint), checkpoint).eval()
+    assert model(torch.rand(2, 3, 64, 64)).shape == (2, 1, 64, 64)
+    # Measured independently of the report: the network is really smaller.
+    assert count_parameters(model) < 0.75 * count_parameters(original)
+    assert count_macs(model, 64, 64) <= 0.75 * count_macs(original, 64, 64)
+    # Depthwise convs stay depthwise: groups equal to the channels.
+    depthwise = [m for m in model.modules() if isinstance(m, nn.Conv2d) and m.groups > 1]
+    assert depthwise and all(m.groups == m.in_channels == m.out_channels for m in depthwise)
+    assert load_model(structured.path, "cpu").predict(torch.rand(1, 3, 64, 64)).shape == (1, 1, 64, 64)
+    metrics = evaluate(structured.path, ds, "test", out=tmp_path / "eval", device="cpu").metrics
+    assert metrics["n_images"] == 6
+    exported = export(structured.path, tmp_path / "pruned.onnx", ds, ExportSettings(frames=8))
+    assert exported.parity.passed and exported.metadata["pruned"]
+
+
+def test_the_report_states_before_and_after(structured, checkpoint):
+    report = read_json(structured.report_path)
+    assert report == structured.report
+    before, after = report["before"], report["after"]
+    original = restore_model(load_checkpoint(checkpoint), checkpoint)
+    assert before["parameters"] == count_parameters(original) and before["macs"] == count_macs(original, 64, 64)
+    assert after["macs"] < before["macs"] and after["file_mb"] < before["file_mb"]
+    assert before["sparsity"] == after["sparsity"] == 0.0
+    assert 0.0 <= after["val_iou"] <= 1.0 and after["ort_latency_ms"] > 0
+    assert load_checkpoint(structured.path)["val_metrics"]["val_iou"] == after["val_iou"]
+
+
+def test_unstructured_pruning_zeroes_the_share_asked_and_keeps_the_shape(checkpoint, ds, tmp_path):
+    result = prune(checkpoint, tmp_path / "sparse.pt", PruneSettings(method="unstructured", ratio=0.5,
+                                                                     finetune_epochs=1, latency_runs=0),
+                   data=ds, device="cpu")
+    model = restore_model(load_checkpoint(result.path), result.path)
+    original = restore_model(load_checkpoint(checkpoint), checkpoint)
+    assert count_parameters(model) == count_parameters(original)
+    weights = torch.cat([m.weight.flatten() for m in model.modules() if isinstance(m, nn.Conv2d)])
+    # Fine-tuning regrows pruned weights; the same mask is applied again afterwards.
+    assert (weights == 0).float().mean().item() == pytest.approx(0.5, abs=0.01)
+    assert result.report["after"]["sparsity"] == pytest.approx(0.5, abs=0.01)
+    assert (tmp_path / "sparse.finetune" / "metrics.csv").is_file()
+    assert len(load_checkpoint(result.path)["metrics"]) == 1
+
+
+def test_fine_tuning_a_structured_network_keeps_its_shape(checkpoint, ds, tmp_path):
+    result = prune(checkpoint, tmp_path / "tuned.pt", PruneSettings(ratio=0.3, finetune_epochs=1, latency_runs=0),
+                   data=ds, device="cpu")
+    tuned = load_checkpoint(result.path)
+    pruned_again = load_checkpoint(tmp_path / "tuned.finetune" / "best.pt")
+    assert tuned["channels"] == pruned_again["channels"]
+    frames = parity.sample_frames(ds, (64, 64), 4)
+    np.testing.assert_allclose(parity.torch_probabilities(restore_model(tuned, result.path), frames),
+                               parity.torch_probabilities(restore_model(pruned_again, "best.pt"), frames), atol=1e-6)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--ratio", "1.5"], "ratio = 1.5 is out of range (0.0, 1.0)"),
+    (["--ratio", "0"], "ratio = 0.0 is out of range"),
+    (["--method", "random"], "method = 'random' is not one of structured, unstructured"),
+    (["--finetune-epochs", "2"], "--finetune-epochs needs --data"),
+])
+def test_bad_options_are_refused(checkpoint, tmp_path, args, message):
+    out = tmp_path / "p.pt"
+    result = runner.invoke(app, ["prune", str(checkpoint), "-o", str(out), *args])
+    assert result.exit_code == 2 and message in result.output, result.output
+    assert not out.exists()

@@ -1,0 +1,136 @@
+"""`vinetrain export`: a checkpoint -> one ONNX file (FP32, FP16 or INT8), checked against PyTorch.
+
+    export(CKPT, MODEL.onnx) -> the graph (graph.py), optimised unless told not to, at the precision asked
+    (precision.py), with its metadata (metadata.py), written only when it passes the parity check (parity.py);
+    a file over the limits is kept as MODEL.rejected.onnx for inspection and the export fails.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import onnx
+
+from vinetrain import __version__, paper
+from vinetrain.config import one_of, setting
+from vinetrain.errors import VinetrainError
+from vinetrain.export import graph, parity, precision
+from vinetrain.export.metadata import set_metadata, sha256_of
+from vinetrain.io import atomic_write_bytes, refuse_overlap
+from vinetrain.model.checkpoint import load_checkpoint, restore_model, validation_metrics
+
+SOURCE = "export settings"
+
+
+@dataclass(frozen=True)
+class ExportSettings:
+    fp16: bool = setting(False, "Store the weights in float16 (see --fp16-mode).")
+    fp16_mode: Literal["weights", "full", "auto"] = setting(
+        "auto", "weights: float16 storage, float32 compute (a CPU runs at FP32 speed, the file halves); full: "
+        "float16 compute for GPUs; auto: weights for --target cpu, full for cuda.")
+    int8: bool = setting(False, "Static INT8 quantization calibrated on --data frames (beyond the paper).")
+    opset: int = setting(17, f"ONNX opset ({graph.MIN_OPSET}-{graph.MAX_OPSET}).")
+    dynamic_batch: bool = setting(False, "A variable batch dimension instead of batch 1.")
+    optimize: bool = setting(True, "Save ONNX Runtime's portable (basic) graph optimisations in the file.")
+    simplify: bool = setting(False, "Simplify the graph with onnxslim.")
+    target: Literal["cpu", "cuda"] = setting("cpu", "Device the file is for (chooses the FP16 mode under auto).")
+    frames: int = setting(32, "Frames for the parity check and the INT8 calibration.")
+
+    def __post_init__(self) -> None:
+        if self.fp16 and self.int8:
+            raise VinetrainError(f"{SOURCE}: choose --fp16 or --int8, not both")
+        one_of(SOURCE, "fp16_mode", self.fp16_mode, precision.FP16_MODES)
+        one_of(SOURCE, "target", self.target, ("cpu", "cuda"))
+        graph.check_opset(self.opset)
+        if self.frames < 1:
+            raise VinetrainError(f"{SOURCE}: frames = {self.frames} is out of range (at least 1)")
+
+    @property
+    def precision(self) -> str:
+        return "int8" if self.int8 else "fp16" if self.fp16 else "fp32"
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    path: Path
+    metadata: dict[str, Any]
+    parity: parity.Parity
+    size_mb: float
+
+
+def rejected_path(out: Path) -> Path:
+    return out.with_name(f"{out.stem}.rejected.onnx")
+
+
+def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = None,
+           settings: ExportSettings = ExportSettings(), overwrite: bool = False) -> ExportResult:
+    """Export checkpoint `checkpoint` to the ONNX file `out`; `data` (a DS) gives parity and calibration frames."""
+    checkpoint, out = Path(checkpoint), Path(out)
+    _check_paths(checkpoint, out, data, settings, overwrite)
+    state = load_checkpoint(checkpoint)
+    model = restore_model(state, checkpoint).eval()
+    input_size = tuple(state["input_size"])
+    threshold = float(state.get("config", {}).get("threshold", paper.SEG_THRESHOLD))
+    frames = parity.sample_frames(data, input_size, settings.frames)
+
+    exported = graph.to_onnx(model, input_size, settings.opset, settings.dynamic_batch)
+    if settings.optimize:
+        exported = graph.optimize(exported)
+    if settings.simplify:
+        exported = graph.simplify(exported)
+    fp16_mode = precision.resolve_fp16_mode(settings.fp16_mode, settings.target) if settings.fp16 else None
+    if fp16_mode == "weights":
+        exported = precision.fp16_weights(exported)
+    elif fp16_mode == "full":
+        exported = precision.fp16_full(exported)
+    elif settings.int8:
+        exported = precision.quantize_int8(exported, frames)
+
+    metadata = {
+        "vinetrain": __version__,
+        "model": state["arch"],
+        "input_size": list(input_size),
+        "input": "RGB float32 N x 3 x H x W in [0, 1]",
+        "normalization": {"mean": list(paper.IMAGENET_MEAN), "std": list(paper.IMAGENET_STD),
+                          "where": "inside the graph"},
+        "output": "canopy probability N x 1 x H x W (sigmoid)",
+        "threshold": threshold,
+        "precision": settings.precision,
+        "fp16_mode": fp16_mode,
+        "opset": settings.opset,
+        "dynamic_batch": settings.dynamic_batch,
+        "optimized": settings.optimize,
+        "simplified": settings.simplify,
+        "pruned": bool(state.get("channels")),
+        "source": {"path": str(checkpoint), "sha256": sha256_of(checkpoint),
+                   "val_metrics": validation_metrics(state)},
+    }
+    candidate = set_metadata(exported, metadata).SerializeToString()
+    check = parity.check_parity(parity.torch_probabilities(model, frames),
+                                parity.onnx_probabilities(candidate, frames), settings.precision, threshold,
+                                str(data) if data is not None else "random")
+    metadata["parity"] = check.as_dict()
+    final = set_metadata(onnx.load_from_string(candidate), metadata).SerializeToString()
+    if not check.passed:
+        kept = atomic_write_bytes(rejected_path(out), final)
+        raise VinetrainError(f"{out}: {check.summary()}; the file is kept as {kept} for inspection")
+    atomic_write_bytes(out, final)
+    return ExportResult(path=out, metadata=metadata, parity=check, size_mb=len(final) / 1e6)
+
+
+def _check_paths(checkpoint: Path, out: Path, data: str | Path | None, settings: ExportSettings,
+                 overwrite: bool) -> None:
+    if out.suffix.lower() != ".onnx":
+        raise VinetrainError(f"-o {out}: the output must be an .onnx file")
+    if out.exists() and not overwrite:
+        raise VinetrainError(f"{out}: exists (pass --overwrite to replace it)")
+    if out.exists() and out.is_dir():
+        raise VinetrainError(f"{out}: is a folder")
+    refuse_overlap(out, [checkpoint] + ([data] if data is not None else []), replaces_out=False)
+    if settings.int8 and data is None:
+        raise VinetrainError("--int8 needs --data: INT8 quantization is calibrated on real frames (a data set "
+                             "from `vinetrain build-dataset` at the model's size)")
+    if data is not None and not Path(data).is_dir():
+        raise VinetrainError(f"--data {data}: data set folder not found")

@@ -1,0 +1,61 @@
+"""What an exported file says about itself, stored as JSON under one key of the ONNX metadata_props.
+
+    format, vinetrain (version), model (architecture), input_size [H, W], input, normalization, output,
+    threshold, precision (fp32 | fp16 | int8), fp16_mode (weights | full | null), opset, dynamic_batch,
+    optimized, simplified, source {path, sha256, val_metrics}, parity {max_abs_diff, mask_iou, frames, ...}
+
+`vinetrain.runtime` reads it back for the input size and the threshold, `vinetrain bench` for the precision.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import onnx
+
+from vinetrain.errors import VinetrainError
+from vinetrain.runtime import ONNX_METADATA_KEY as KEY
+
+FORMAT = "vinetrain-onnx-1"
+
+
+def set_metadata(model: onnx.ModelProto, metadata: dict[str, Any]) -> onnx.ModelProto:
+    kept = [p for p in model.metadata_props if p.key != KEY]
+    del model.metadata_props[:]
+    model.metadata_props.extend(kept)
+    entry = model.metadata_props.add()
+    entry.key, entry.value = KEY, json.dumps({"format": FORMAT, **metadata}, sort_keys=False)
+    return model
+
+
+def get_metadata(model: onnx.ModelProto) -> dict[str, Any]:
+    """The vinetrain metadata of a model, or {} for an ONNX file written by another tool."""
+    for prop in model.metadata_props:
+        if prop.key == KEY:
+            try:
+                value = json.loads(prop.value)
+            except json.JSONDecodeError as exc:
+                raise VinetrainError(f"the model's {KEY!r} metadata is not valid JSON ({exc.msg})") from exc
+            return value if isinstance(value, dict) else {}
+    return {}
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    """The vinetrain metadata of an ONNX file, read without its weights."""
+    path = Path(path)
+    try:
+        model = onnx.load(str(path), load_external_data=False)
+    except Exception as exc:  # onnx raises DecodeError and others for files that are not ONNX
+        raise VinetrainError(f"{path}: not an ONNX model ({type(exc).__name__})") from exc
+    return get_metadata(model)
+
+
+def sha256_of(path: str | Path) -> str:
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()

@@ -1,0 +1,257 @@
+"""`vinetrain prune`: a smaller network from a trained checkpoint, optionally fine-tuned, as a vinetrain checkpoint.
+
+structured    channel pruning with torch-pruning's dependency graph: L1-magnitude importance per channel group,
+              the same share `ratio` of channels removed from every prunable layer (rounded to multiples of
+              `round_to`, which SIMD kernels prefer). The graph ties together what must shrink together:
+              depthwise convs and their expansions, the squeeze-excitation convs, both head taps (the 1/8
+              expansion feeds the backbone and the head's 1/8 classifier). The 1-channel classifiers are kept,
+              so the output stays N x 1 x H x W. The result is fewer MACs and a faster dense runtime.
+unstructured  L1-magnitude pruning of the share `ratio` of all conv weights (torch.nn.utils.prune, global), made
+              permanent. The shape is unchanged: a dense runtime (ONNX Runtime, TensorRT, TFLite) gets no faster
+              from zeros; only a sparse kernel or a compressing file format would gain.
+
+The output checkpoint holds a channel spec and a state dict (read with weights_only=True, no pickled modules), so
+every command that takes a checkpoint takes it. Fine-tuning (`finetune_epochs` on `data`) runs the training loop
+from the pruned weights, with the source run's config (lr divided by 10 unless `finetune_lr` is given); its run
+folder is kept beside the output. A report of parameters, MACs, file size, sparsity, validation IoU and ONNX
+Runtime latency, before and after, is printed and written as OUT.report.json.
+"""
+
+from __future__ import annotations
+
+import io
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from rich.table import Table
+from torch import nn
+
+from vinetrain.config import in_range, one_of, setting
+from vinetrain.dataset.segmentation import SegmentationDataset
+from vinetrain.device import resolve_device
+from vinetrain.errors import VinetrainError
+from vinetrain.evaluate import score_images
+from vinetrain.export import graph
+from vinetrain.export.metadata import sha256_of
+from vinetrain.export.timing import ort_latency
+from vinetrain.io import refuse_overlap, write_json
+from vinetrain.model.checkpoint import channel_spec, load_checkpoint, restore_model, save_checkpoint
+from vinetrain.model.info import count_macs, count_parameters
+from vinetrain.progress import console
+from vinetrain.runtime import TorchPredictor
+
+SOURCE = "prune settings"
+METHODS = ("structured", "unstructured")
+
+
+@dataclass(frozen=True)
+class PruneSettings:
+    method: Literal["structured", "unstructured"] = setting("structured", "structured (channels, faster) or "
+                                                            "unstructured (zeros, same speed on dense runtimes).")
+    ratio: float = setting(0.3, "Share of channels (structured) or of conv weights (unstructured) to remove.")
+    finetune_epochs: int = setting(0, "Epochs of fine-tuning on --data after pruning (0: none).")
+    finetune_lr: float | None = setting(None, "Fine-tuning learning rate (unset: the source run's lr / 10).")
+    round_to: int = setting(8, "Structured: keep channel counts multiples of this.")
+    latency_runs: int = setting(100, "ONNX Runtime runs timed for the report's latency (0: skip).")
+
+    def __post_init__(self) -> None:
+        one_of(SOURCE, "method", self.method, METHODS)
+        in_range(SOURCE, "ratio", self.ratio, 0.0, 1.0, low_open=True, high_open=True)
+        if self.finetune_epochs < 0 or self.round_to < 1 or self.latency_runs < 0:
+            raise VinetrainError(f"{SOURCE}: finetune_epochs and latency_runs must be >= 0 and round_to >= 1 "
+                                 f"(got {self.finetune_epochs}, {self.latency_runs}, {self.round_to})")
+        if self.finetune_lr is not None:
+            in_range(SOURCE, "finetune_lr", self.finetune_lr, 0.0, 10.0, low_open=True)
+
+
+@dataclass(frozen=True)
+class PruneResult:
+    path: Path
+    report: dict[str, Any]  # {"before": {...}, "after": {...}, "method", "ratio", ...}
+    report_path: Path
+
+
+def prune(checkpoint: str | Path, out: str | Path, settings: PruneSettings = PruneSettings(),
+          data: str | Path | None = None, overwrite: bool = False, device: str = "auto") -> PruneResult:
+    """Prune checkpoint `checkpoint` into `out` (a .pt checkpoint); `data` (a DS) for fine-tuning and val IoU."""
+    checkpoint, out = Path(checkpoint), Path(out)
+    _check_paths(checkpoint, out, data, settings, overwrite)
+    state = load_checkpoint(checkpoint)
+    model = restore_model(state, checkpoint).eval()
+    input_size = tuple(state["input_size"])
+    threshold = float(state.get("config", {}).get("threshold", 0.9))
+    before = _measure(model, state, data, threshold, settings)
+
+    zeros: dict[str, torch.Tensor] = {}
+    if settings.method == "structured":
+        _prune_channels(model, input_size, settings)
+    else:
+        zeros = _prune_weights(model, settings.ratio)
+    pruned = _as_checkpoint(model, state, settings, checkpoint)
+    rows: list[dict] = []
+    if settings.finetune_epochs:
+        model, rows = _finetune(pruned, state, data, out, settings, device)
+        if settings.method == "unstructured":
+            _reapply_zeros(model, zeros)
+        pruned = _as_checkpoint(model, state, settings, checkpoint, rows)
+    model.eval()
+    after = _measure(model, pruned, data, threshold, settings)
+    pruned["val_metrics"] = {"val_iou": after["val_iou"], "val_pixel_accuracy": after["val_pixel_accuracy"]} \
+        if after["val_iou"] is not None else {}
+    report = {"source": str(checkpoint), "method": settings.method, "ratio": settings.ratio,
+              "finetune_epochs": settings.finetune_epochs, "before": before, "after": after}
+    pruned["pruning"] = report
+    save_checkpoint(out, pruned)
+    report_path = write_json(out.with_name(f"{out.stem}.report.json"), report)
+    return PruneResult(path=out, report=report, report_path=report_path)
+
+
+def _check_paths(checkpoint: Path, out: Path, data: str | Path | None, settings: PruneSettings,
+                 overwrite: bool) -> None:
+    if out.suffix != ".pt":
+        raise VinetrainError(f"--out {out}: the pruned checkpoint must be a .pt file")
+    if out.exists() and not overwrite:
+        raise VinetrainError(f"{out}: exists (pass --overwrite to replace it)")
+    refuse_overlap(out, [checkpoint] + ([data] if data is not None else []), replaces_out=False)
+    if settings.finetune_epochs and data is None:
+        raise VinetrainError("--finetune-epochs needs --data: fine-tuning trains on a data set")
+    if data is not None and not Path(data).is_dir():
+        raise VinetrainError(f"--data {data}: data set folder not found")
+
+
+# --- pruning -----------------------------------------------------------------------------------------------
+
+def _output_layers(model: nn.Module) -> list[nn.Module]:
+    """The 1-channel classifiers: pruning them would change the output."""
+    return [m for m in model.modules() if isinstance(m, nn.Conv2d) and m.out_channels == 1]
+
+
+def _prune_channels(model: nn.Module, input_size: tuple[int, int], settings: PruneSettings) -> None:
+    import torch_pruning
+
+    pruner = torch_pruning.pruner.MetaPruner(
+        model, torch.rand(1, 3, *input_size), importance=torch_pruning.importance.MagnitudeImportance(p=1),
+        pruning_ratio=settings.ratio, ignored_layers=_output_layers(model), round_to=settings.round_to)
+    pruner.step()
+
+
+def _convs(model: nn.Module) -> dict[str, nn.Conv2d]:
+    return {name: m for name, m in model.named_modules() if isinstance(m, nn.Conv2d)}
+
+
+def _prune_weights(model: nn.Module, ratio: float) -> dict[str, torch.Tensor]:
+    """Global L1 pruning of conv weights, made permanent; returns the kept-weight masks by module name."""
+    from torch.nn.utils import prune as torch_prune
+
+    convs = _convs(model)
+    torch_prune.global_unstructured([(m, "weight") for m in convs.values()],
+                                    pruning_method=torch_prune.L1Unstructured, amount=ratio)
+    masks = {}
+    for name, module in convs.items():
+        masks[name] = module.weight_mask.detach().clone()
+        torch_prune.remove(module, "weight")
+    return masks
+
+
+def _reapply_zeros(model: nn.Module, masks: dict[str, torch.Tensor]) -> None:
+    """Fine-tuning regrows pruned weights; zero them again (prune, fine-tune, prune once more with the same mask)."""
+    with torch.no_grad():
+        for name, module in _convs(model).items():
+            module.weight.mul_(masks[name].to(module.weight.device))
+
+
+def _sparsity(model: nn.Module) -> float:
+    weights = [m.weight for m in model.modules() if isinstance(m, nn.Conv2d)]
+    total = sum(w.numel() for w in weights)
+    return float(sum((w == 0).sum().item() for w in weights) / total)
+
+
+def _as_checkpoint(model: nn.Module, source: dict[str, Any], settings: PruneSettings, path: Path,
+                   rows: list[dict] | None = None) -> dict[str, Any]:
+    state = {
+        "arch": source["arch"],
+        "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "config": source.get("config", {}),
+        "data": source.get("data", ""),
+        "input_size": list(source["input_size"]),
+        "epoch": len(rows) if rows else source.get("epoch", 0),
+        "metrics": rows if rows else list(source.get("metrics", [])),
+        "source_sha256": sha256_of(path),
+    }
+    if settings.method == "structured":
+        state["channels"] = channel_spec(model)
+    return state
+
+
+def _finetune(pruned: dict[str, Any], source: dict[str, Any], data: str | Path, out: Path,
+              settings: PruneSettings, device: str) -> tuple[nn.Module, list[dict]]:
+    from vinetrain.train.loop import train
+
+    config = dict(source.get("config", {}))
+    lr = settings.finetune_lr if settings.finetune_lr is not None else config.get("lr", 1e-3) / 10
+    overrides = {**config, "epochs": settings.finetune_epochs, "lr": lr, "pretrained": "none",
+                 "freeze_backbone_epochs": 0, "max_minutes": None, "patience": settings.finetune_epochs + 1}
+    run = out.with_name(f"{out.stem}.finetune")
+    with tempfile.TemporaryDirectory(prefix="vinetrain-prune-") as folder:
+        start = save_checkpoint(Path(folder) / "pruned.pt", pruned)
+        result = train(data, run, overrides={k: v for k, v in overrides.items() if v is not None}, device=device,
+                       overwrite=True, start_from=start)
+    best = load_checkpoint(result.best)
+    return restore_model(best, result.best), list(best["metrics"])
+
+
+# --- the report --------------------------------------------------------------------------------------------
+
+def _measure(model: nn.Module, state: dict[str, Any], data: str | Path | None, threshold: float,
+             settings: PruneSettings) -> dict[str, Any]:
+    input_size = tuple(state["input_size"])
+    buffer = io.BytesIO()
+    torch.save(model.state_dict(), buffer)
+    figures: dict[str, Any] = {
+        "parameters": count_parameters(model),
+        "macs": count_macs(model, *input_size),
+        "file_mb": len(buffer.getvalue()) / 1e6,  # weights only, as `vinetrain prune` writes them
+        "sparsity": _sparsity(model),
+        "val_iou": None,
+        "val_pixel_accuracy": None,
+        "ort_latency_ms": None,
+    }
+    if data is not None:
+        dataset = SegmentationDataset(data, "val")
+        if len(dataset):
+            predictor = TorchPredictor(model, state["arch"], input_size, resolve_device("cpu"))
+            ious, accuracies = score_images(predictor, dataset, threshold)
+            figures["val_iou"] = float(np.nanmean(ious)) if not np.isnan(ious).all() else None
+            figures["val_pixel_accuracy"] = float(accuracies.mean())
+    if settings.latency_runs:
+        exported = graph.optimize(graph.to_onnx(model, input_size, 17, False)).SerializeToString()
+        figures["ort_latency_ms"] = ort_latency(exported, input_size, runs=settings.latency_runs).p50_ms
+    model.eval().to(memory_format=torch.contiguous_format)  # the predictor made it NHWC; pruning views weights flat
+    return figures
+
+
+def print_report(result: PruneResult) -> None:
+    before, after = result.report["before"], result.report["after"]
+    table = Table(title=f"{result.report['method']} pruning, ratio {result.report['ratio']} "
+                        f"({result.report['finetune_epochs']} fine-tuning epochs): {result.path}")
+    for name in ("", "before", "after", "after / before"):
+        table.add_column(name, justify="right")
+
+    def row(label: str, key: str, fmt: str) -> None:
+        a, b = before[key], after[key]
+        ratio = f"{b / a:.3f}" if isinstance(a, int | float) and isinstance(b, int | float) and a else ""
+        table.add_row(label, "n/a" if a is None else format(a, fmt), "n/a" if b is None else format(b, fmt), ratio)
+
+    row("parameters", "parameters", ",")
+    row("MACs", "macs", ",")
+    row("file (MB)", "file_mb", ".2f")
+    row("sparsity", "sparsity", ".3f")
+    row("val IoU", "val_iou", ".3f")
+    row("val pixel accuracy", "val_pixel_accuracy", ".3f")
+    row("ORT latency p50 (ms)", "ort_latency_ms", ".2f")
+    console.print(table)
+    console.print(f"report: {result.report_path}")
