@@ -64,7 +64,7 @@ def test_info_command_prints_parameters_macs_and_taps():
     result = CliRunner().invoke(app, ["info", "paper"])
     assert result.exit_code == 0, result.output
     assert "1,042,010" in result.output
-    assert "184.1 M" in result.output
+    assert "184.0 M" in result.output  # PAPER.md: 184 M (classifying before the x2 upsampling saves 75 k)
     assert "features[7].block[0]" in result.output and "features[13].block[0]" in result.output
 
 

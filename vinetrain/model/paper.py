@@ -83,10 +83,15 @@ class PaperHead(nn.Module):
         # Whole pixels: an exported graph (ONNX tracing) then holds the pooling of its fixed input size.
         kernel, stride = pool_geometry(int(high.shape[-2]), int(high.shape[-1]))
         gate = torch.sigmoid(self.scale(F.avg_pool2d(high, kernel, stride)))
-        gate = F.interpolate(gate, size=high.shape[-2:], mode="bilinear", align_corners=False)
-        x = self.cbr(high) * gate
-        x = F.interpolate(x, size=low.shape[-2:], mode="bilinear", align_corners=False)
-        x = self.high_classifier(self.dropout(x)) + self.low_classifier(low)
+        # At 224 x 224 the pooled gate is 1 x 1, and bilinear upsampling of a single value is that value
+        # everywhere: broadcasting it is the same and spares the exported graph a Resize.
+        if gate.shape[-2:] != (1, 1):
+            gate = F.interpolate(gate, size=high.shape[-2:], mode="bilinear", align_corners=False)
+        # The paper upsamples the gated features x2, then applies the 1-class 1x1 conv. Both are linear and the
+        # interpolation weights sum to 1, so classifying first and upsampling the 1-channel map computes the same
+        # function (to float rounding) with a 128x smaller upsampling.
+        x = self.high_classifier(self.dropout(self.cbr(high) * gate))
+        x = F.interpolate(x, size=low.shape[-2:], mode="bilinear", align_corners=False) + self.low_classifier(low)
         return F.interpolate(x, size=size, mode="bilinear", align_corners=False)
 
 
