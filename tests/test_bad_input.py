@@ -85,8 +85,10 @@ def test_bad_input_fails_cleanly(case, files, tmp_path):
 
 
 @settings(max_examples=25, suppress_health_check=[HealthCheck.function_scoped_fixture], deadline=None)
-@given(option=st.sampled_from(["--frames", "--seed", "--curve-radius", "--size", "--side-yaw-deg", "--jpeg-quality",
-                               "--bump-amplitude-deg"]),
+# Options whose valid values cost no more work than the default (a valid --frames or --size could render for
+# minutes), so a value that happens to be valid is cheap to try.
+@given(option=st.sampled_from(["--seed", "--curve-radius", "--side-yaw-deg", "--jpeg-quality", "--bump-amplitude-deg",
+                               "--lateral-amplitude", "--heading-amplitude-deg"]),
        value=st.one_of(st.text(min_size=1, max_size=8), st.integers(-10**6, -1).map(str),
                        st.floats(allow_nan=True).map(str)))
 def test_synth_refuses_any_bad_value_in_one_line(option, value, files, tmp_path):

@@ -51,3 +51,22 @@ PRECISION_IOU_LEVELS = (0.4, 0.5, 0.6, 0.7)  # precision at IoU > level: share o
 # (the paper's input) and normalise inside, as the authors' Keras MobileNetV3 rescales inside its graph.
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
+
+# Table I (device table): latency mean and std in ms, E_net in mJ per inference, file size in MB.
+# GO: graph optimisation; WP: weight precision.
+TABLE1 = (
+    {"device": "RTX 2080", "go": "N", "wp": "FP32", "latency_ms": 28.0, "latency_std_ms": 109.0, "energy_mj": 819.0,
+     "size_mb": 9.3},
+    {"device": "RTX 2080", "go": "Y", "wp": "FP32", "latency_ms": 0.1, "latency_std_ms": 0.3, "energy_mj": 52.0,
+     "size_mb": 7.4},
+    {"device": "RTX 2080", "go": "Y", "wp": "FP16", "latency_ms": 0.1, "latency_std_ms": 0.2, "energy_mj": 39.0,
+     "size_mb": 4.9},
+    {"device": "Cortex-A57", "go": "Y", "wp": "FP32", "latency_ms": 111.0, "latency_std_ms": 0.9, "energy_mj": 166.0,
+     "size_mb": 4.2},
+    {"device": "Cortex-A57", "go": "Y", "wp": "FP16", "latency_ms": 111.0, "latency_std_ms": 2.3, "energy_mj": 165.0,
+     "size_mb": 2.2},
+    {"device": "Cortex-A76", "go": "Y", "wp": "FP32", "latency_ms": 55.4, "latency_std_ms": 10.6, "energy_mj": 210.0,
+     "size_mb": 4.2},
+    {"device": "Cortex-A76", "go": "Y", "wp": "FP16", "latency_ms": 65.3, "latency_std_ms": 9.5, "energy_mj": 248.0,
+     "size_mb": 2.2},
+)

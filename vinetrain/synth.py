@@ -59,8 +59,8 @@ class SynthConfig:
             if not site or any(c in site for c in "/\\") or site.startswith("."):
                 raise VinetrainError(f"{source}: site name {site!r} cannot be used as a folder name")
         at_least(source, "frames", self.frames, 1)
-        at_least(source, "width", self.width, 16)
-        at_least(source, "height", self.height, 16)
+        in_range(source, "width", self.width, 16, 4096)
+        in_range(source, "height", self.height, 16, 4096)
         # Beyond these the drive leaves its corridor or the camera looks at the sky or into the ground.
         in_range(source, "side_yaw_deg", self.side_yaw_deg, 0.0, 45.0)
         in_range(source, "lateral_amplitude", self.lateral_amplitude, 0.0, 0.4)

@@ -601,20 +601,26 @@ def _window(meter: EnergyMeter, work: Callable[[], Any]) -> tuple[Any, EnergyRea
     return result, meter.stop()
 
 
-def measure_energy(meter: EnergyMeter, run_for: Callable[[float], int], min_seconds: float, idle_seconds: float,
-                   sleep: Callable[[float], None] = time.sleep) -> EnergyResult:
-    """Idle window first (sleep idle_seconds with the meter running), then the busy window: run_for(min_seconds)
-    runs inferences for at least that long and returns how many it ran."""
-    if idle_seconds <= 0 or min_seconds <= 0:
-        raise ValueError(f"idle_seconds and min_seconds must be positive, got {idle_seconds} and {min_seconds}")
+def measure_idle(meter: EnergyMeter, idle_seconds: float, sleep: Callable[[float], None] = time.sleep) -> float:
+    """Idle power in watts of the setup, the meter running while nothing is computed."""
+    if idle_seconds <= 0:
+        raise VinetrainError(f"the idle window must be positive, got {idle_seconds} s")
     _, idle = _window(meter, lambda: sleep(idle_seconds))
+    if idle.seconds <= 0:
+        raise VinetrainError(f"{meter.source}: an idle window of zero length; the meter's clock did not advance")
+    return idle.joules / idle.seconds
+
+
+def measure_busy(meter: EnergyMeter, run_for: Callable[[float], int], min_seconds: float,
+                 idle_watts: float) -> EnergyResult:
+    """The busy window: run_for(min_seconds) runs inferences for at least that long and returns how many."""
+    if min_seconds <= 0:
+        raise VinetrainError(f"the measurement window must be positive, got {min_seconds} s")
     inferences, busy = _window(meter, lambda: run_for(min_seconds))
     if inferences <= 0:
-        raise ValueError(f"run_for returned {inferences} inferences; expected at least 1")
-    if idle.seconds <= 0 or busy.seconds <= 0:
-        raise VinetrainError(f"{meter.source}: a measurement window of zero length (idle {idle.seconds} s, busy "
-                             f"{busy.seconds} s); the meter's clock did not advance")
-    idle_watts = idle.joules / idle.seconds
+        raise VinetrainError(f"{meter.source}: the window ran {inferences} inferences; expected at least 1")
+    if busy.seconds <= 0:
+        raise VinetrainError(f"{meter.source}: a measurement window of zero length; the meter's clock did not advance")
     return EnergyResult(
         source=meter.source,
         inferences=inferences,
@@ -624,3 +630,9 @@ def measure_energy(meter: EnergyMeter, run_for: Callable[[float], int], min_seco
         total_mj=busy.joules / inferences * 1000,
         net_mj=(busy.joules - idle_watts * busy.seconds) / inferences * 1000,
     )
+
+
+def measure_energy(meter: EnergyMeter, run_for: Callable[[float], int], min_seconds: float, idle_seconds: float,
+                   sleep: Callable[[float], None] = time.sleep) -> EnergyResult:
+    """Idle window first (sleep idle_seconds with the meter running), then the busy window (`measure_busy`)."""
+    return measure_busy(meter, run_for, min_seconds, measure_idle(meter, idle_seconds, sleep))

@@ -1,0 +1,270 @@
+"""`vinetrain bench`: latency, throughput, energy, size and memory of models on this device (the paper's Table I).
+
+One row per (device, provider, graph optimisation, weight precision, model). Each row warms up, then runs at
+least `runs` inferences and for at least `min_seconds`, timing every call; when an energy meter is available
+the same window is metered, after the idle power of the setup was measured once. E_net is the energy above idle
+per frame; energy_total_mj the total per frame. Without a sensor the energy is null and the row says why: never
+an estimate shown as a measurement.
+
+Peak resident memory is the process's high-water mark while the row ran (Linux resets it per row through
+/proc/self/clear_refs), so it includes the Python interpreter and the libraries loaded for the row.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from vinetrain.bench import energy, runners
+from vinetrain.bench.device_info import device_name
+from vinetrain.config import at_least, setting
+from vinetrain.errors import VinetrainError
+from vinetrain.export.exporter import ExportSettings, export
+from vinetrain.export.metadata import read_metadata
+from vinetrain.export.timing import Latency
+from vinetrain.progress import console
+
+SOURCE = "bench settings"
+JSON_KEYS = ("device", "provider", "graph_optimization", "precision", "model", "latency_ms_mean", "latency_ms_std",
+             "latency_ms_p50", "latency_ms_p90", "throughput_fps", "energy_mj", "energy_source", "size_mb",
+             "peak_rss_mb")
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    providers: str = setting("auto", f"auto (the CPU and every accelerator found) or a comma-separated list of "
+                             f"{', '.join(runners.PROVIDERS)}.")
+    threads: int | None = setting(None, "CPU threads of each runtime (unset: each runtime's default).")
+    batch: int = setting(1, "Frames per inference.")
+    runs: int = setting(300, "Timed inferences per row, at least.")
+    warmup: int = setting(30, "Untimed inferences before each row.")
+    min_seconds: float = setting(5.0, "Each row runs at least this long (energy counters need a long window).")
+    energy: str = setting("auto", "Energy meter: auto, nvml, rapl, jetson, csv:PATH (an external meter's log of "
+                          "timestamp, watts) or none.")
+    device_name: str | None = setting(None, "Name for this device in the table (default: the board, CPU or GPU).")
+
+    def __post_init__(self) -> None:
+        runners.parse_providers(self.providers)
+        for name in ("batch", "runs"):
+            at_least(SOURCE, name, getattr(self, name), 1)
+        at_least(SOURCE, "warmup", self.warmup, 0)
+        at_least(SOURCE, "min_seconds", self.min_seconds, 0.0)
+        if self.threads is not None:
+            at_least(SOURCE, "threads", self.threads, 1)
+
+
+@dataclass(frozen=True)
+class Row:
+    device: str
+    provider: str
+    graph_optimization: str
+    precision: str
+    model: str
+    latency_ms_mean: float | None
+    latency_ms_std: float | None
+    latency_ms_p50: float | None
+    latency_ms_p90: float | None
+    throughput_fps: float | None
+    energy_mj: float | None  # above idle, per frame
+    energy_source: str  # the meter, or "n/a: <why>"
+    size_mb: float
+    peak_rss_mb: float | None
+    energy_total_mj: float | None = None
+    batch: int = 1
+    runs: int = 0
+    note: str = ""  # why a row did not run, or what to know about it
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class _Model:
+    label: str  # the name shown in the table
+    onnx: Path
+    precision: str
+    size_mb: float
+    input_size: tuple[int, int]
+
+
+def bench(models: Sequence[str | Path], settings: BenchSettings = BenchSettings(), torch_checkpoint: str | Path | None
+          = None, device: str = "auto", root: Path = Path("/")) -> list[Row]:
+    """Benchmark ONNX files (or checkpoints, exported to a temporary FP32 file first) and optionally a checkpoint in
+    PyTorch eager; returns the rows (see the module doc). `root` lets tests point at a fake /proc and /sys."""
+    if not models and torch_checkpoint is None:
+        raise VinetrainError("bench: give at least one model (an ONNX file or a checkpoint), or --torch CKPT")
+    providers = runners.parse_providers(settings.providers)
+    with tempfile.TemporaryDirectory(prefix="vinetrain-bench-") as folder:
+        prepared = [_prepare(Path(m), Path(folder)) for m in models]
+        meters = _Meters(settings, root)
+        rows = []
+        if torch_checkpoint is not None:
+            rows.append(_torch_row(Path(torch_checkpoint), settings, device, meters, root))
+        for model in prepared:
+            for provider, optimize in [("cpu", False)] + [(p, True) for p in providers]:
+                rows.append(_onnx_row(model, provider, optimize, settings, meters, root))
+    return rows
+
+
+def _prepare(path: Path, folder: Path) -> _Model:
+    if not path.is_file():
+        raise VinetrainError(f"{path}: model file not found")
+    if path.suffix.lower() == ".pt":
+        exported = export(path, folder / f"{path.stem}.onnx", settings=ExportSettings(frames=4)).path
+        metadata = read_metadata(exported)
+        return _Model(f"{path.name} (exported)", exported, "fp32", exported.stat().st_size / 1e6,
+                      tuple(metadata["input_size"]))
+    metadata = read_metadata(path)  # refuses a file that is not ONNX
+    input_size = tuple(metadata.get("input_size") or _declared_size(path))
+    return _Model(path.name, path, metadata.get("precision", "fp32"), path.stat().st_size / 1e6, input_size)
+
+
+def _declared_size(path: Path) -> tuple[int, int]:
+    import onnx
+
+    dims = onnx.load(str(path), load_external_data=False).graph.input[0].type.tensor_type.shape.dim
+    height, width = (d.dim_value for d in dims[2:4])
+    if not (height and width):
+        raise VinetrainError(f"{path}: the input has no fixed size and no vinetrain metadata; export it with "
+                             "`vinetrain export`")
+    return height, width
+
+
+class _Meters:
+    """One energy meter per device kind, opened lazily, with the idle power measured once per meter."""
+
+    def __init__(self, settings: BenchSettings, root: Path) -> None:
+        self.settings, self.root = settings, root
+        self.opened: dict[str, tuple[energy.EnergyMeter | None, str, float | None]] = {}
+
+    def get(self, kind: str) -> tuple[energy.EnergyMeter | None, str, float | None]:
+        if kind not in self.opened:
+            meter, reason = energy.open_meter(self.settings.energy, self.root, gpu=kind == "cuda")
+            idle = None
+            if meter is not None:
+                idle_seconds = max(1.0, min(self.settings.min_seconds, 5.0))
+                console.print(f"measuring idle power with {meter.source} for {idle_seconds:.0f} s")
+                idle = energy.measure_idle(meter, idle_seconds)
+            self.opened[kind] = (meter, reason, idle)
+        return self.opened[kind]
+
+
+def _onnx_row(model: _Model, provider: str, optimize: bool, settings: BenchSettings, meters: _Meters,
+              root: Path) -> Row:
+    base = dict(device=_device(settings, "cuda" if provider in ("cuda", "tensorrt") else "cpu", root),
+                provider=f"onnxruntime-{provider}" if provider != "openvino" else "openvino-cpu",
+                graph_optimization="Y" if optimize else "N", precision=model.precision, model=model.label,
+                size_mb=model.size_mb, batch=settings.batch)
+    try:
+        if provider == "openvino":
+            runner = runners.openvino_runner(model.onnx, settings.threads, settings.batch, model.input_size)
+        else:
+            runner = runners.onnxruntime_runner(model.onnx, provider, optimize, settings.threads, settings.batch,
+                                                model.input_size)
+    except runners.Unavailable as exc:
+        return _failed(base, str(exc))
+    return _measure(runner, base, settings, meters)
+
+
+def _torch_row(checkpoint: Path, settings: BenchSettings, device: str, meters: _Meters, root: Path) -> Row:
+    runner, _ = runners.torch_runner(checkpoint, settings.threads, settings.batch, device)
+    base = dict(device=_device(settings, runner.device_kind, root), provider="pytorch", graph_optimization="N",
+                precision="fp32", model=checkpoint.name, size_mb=_state_dict_mb(checkpoint), batch=settings.batch)
+    return _measure(runner, base, settings, meters)
+
+
+def _state_dict_mb(checkpoint: Path) -> float:
+    """Size of the weights alone: a training checkpoint also holds optimizer state and history."""
+    import io
+
+    import torch
+
+    from vinetrain.model.checkpoint import load_checkpoint
+
+    buffer = io.BytesIO()
+    torch.save(load_checkpoint(checkpoint)["model"], buffer)
+    return len(buffer.getvalue()) / 1e6
+
+
+def _device(settings: BenchSettings, kind: str, root: Path) -> str:
+    if settings.device_name:
+        return settings.device_name
+    if kind == "cuda":
+        import torch
+
+        if torch.cuda.is_available():
+            return device_name(root, gpu_name=torch.cuda.get_device_name(0))
+    return device_name(root)
+
+
+def _failed(base: dict[str, Any], note: str) -> Row:
+    return Row(**base, latency_ms_mean=None, latency_ms_std=None, latency_ms_p50=None, latency_ms_p90=None,
+               throughput_fps=None, energy_mj=None, energy_source="n/a: the row did not run", peak_rss_mb=None,
+               note=note)
+
+
+def _measure(runner: runners.Runner, base: dict[str, Any], settings: BenchSettings, meters: _Meters) -> Row:
+    console.print(f"{base['model']}: {runner.provider}, GO {runner.graph_optimization} ...")
+    try:
+        for _ in range(settings.warmup):
+            runner.call()
+    except Exception as exc:  # a provider that loads a graph but fails to run it
+        return _failed(base, f"{runner.provider} failed to run: {str(exc).strip().splitlines()[0][:160]}")
+    meter, reason, idle_watts = meters.get(runner.device_kind)
+    durations: list[float] = []
+    _reset_peak_rss()
+
+    def run_for(seconds: float) -> int:
+        start = time.perf_counter()
+        while len(durations) < settings.runs or time.perf_counter() - start < seconds:
+            before = time.perf_counter()
+            runner.call()
+            durations.append(time.perf_counter() - before)
+        return len(durations)
+
+    measured = None
+    if meter is not None:
+        measured = energy.measure_busy(meter, run_for, max(settings.min_seconds, 1e-3), idle_watts)
+    else:
+        run_for(settings.min_seconds)
+    latency = _latency(durations)
+    per_frame = 1.0 / settings.batch
+    return Row(**base, latency_ms_mean=latency.mean_ms, latency_ms_std=latency.std_ms,
+               latency_ms_p50=latency.p50_ms, latency_ms_p90=latency.p90_ms,
+               throughput_fps=settings.batch * 1000.0 / latency.mean_ms,
+               energy_mj=measured.net_mj * per_frame if measured else None,
+               energy_total_mj=measured.total_mj * per_frame if measured else None,
+               energy_source=measured.source if measured else f"n/a: {reason}", peak_rss_mb=_peak_rss_mb(),
+               runs=latency.runs, note=runner.note)
+
+
+def _latency(durations: list[float]) -> Latency:
+    import numpy as np
+
+    ms = np.asarray(durations) * 1e3
+    return Latency(float(ms.mean()), float(ms.std()), float(np.percentile(ms, 50)), float(np.percentile(ms, 90)),
+                   len(ms))
+
+
+def _reset_peak_rss() -> None:
+    try:
+        Path("/proc/self/clear_refs").write_text("5")  # Linux: resets VmHWM to the current resident size
+    except OSError:
+        pass  # elsewhere the peak is the process's since it started
+
+
+def _peak_rss_mb() -> float | None:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -1,0 +1,132 @@
+"""Rows of `vinetrain bench` as JSON, as the paper's Table I in Markdown (optionally beside the paper's rows), as a
+bar chart, and merged from several devices (`vinetrain bench-table`)."""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from vinetrain import paper
+from vinetrain.errors import VinetrainError
+from vinetrain.io import atomic_write_bytes, atomic_write_text, read_json, write_json
+
+ORDER = ("device", "provider", "graph_optimization", "precision", "model")
+
+
+def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
+    return write_json(path, list(rows))
+
+
+def read_rows(path: str | Path) -> list[dict[str, Any]]:
+    from vinetrain.bench.run import JSON_KEYS
+
+    rows = read_json(path)
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise VinetrainError(f"{path}: expected a list of rows, as `vinetrain bench --json` writes")
+    for index, row in enumerate(rows):
+        missing = [key for key in JSON_KEYS if key not in row]
+        if missing:
+            raise VinetrainError(f"{path}: row {index + 1} lacks {', '.join(missing)}; not a `vinetrain bench` file")
+    return rows
+
+
+def merge(files: Sequence[str | Path]) -> list[dict[str, Any]]:
+    """The rows of several bench files in one list, sorted by device, then provider, GO, WP and model."""
+    if not files:
+        raise VinetrainError("bench-table: give at least one JSON file from `vinetrain bench --json`")
+    rows = [row for path in files for row in read_rows(path)]
+    return sorted(rows, key=lambda r: tuple(str(r[key]) for key in ORDER))
+
+
+def _number(value: float | None, digits: int) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
+def _latency(row: dict[str, Any]) -> str:
+    if row["latency_ms_mean"] is None:
+        return "n/a"
+    digits = 1 if row["latency_ms_mean"] >= 10 else 2
+    return f"{row['latency_ms_mean']:.{digits}f} +- {row['latency_ms_std']:.{digits}f}"
+
+
+COLUMNS = ("Device", "Provider", "GO", "WP", "Latency [ms]", "p50 / p90 [ms]", "FPS", "E_net [mJ]", "Energy source",
+           "Size [MB]", "Peak RSS [MB]", "Model")
+
+
+def _cells(row: dict[str, Any], reasons: list[str]) -> list[str]:
+    p50_p90 = "n/a" if row["latency_ms_p50"] is None else f"{row['latency_ms_p50']:.2f} / {row['latency_ms_p90']:.2f}"
+    source = row["energy_source"]
+    if row["energy_mj"] is None:  # the reason goes below the table, numbered, so that the rows stay short
+        reason = source.removeprefix("n/a: ")
+        if reason not in reasons:
+            reasons.append(reason)
+        source = f"n/a [{reasons.index(reason) + 1}]"
+    return [row["device"], row["provider"], row["graph_optimization"], row["precision"].upper(), _latency(row),
+            p50_p90, _number(row["throughput_fps"], 1), _number(row["energy_mj"], 1), source,
+            f"{row['size_mb']:.2f}", _number(row["peak_rss_mb"], 0), row["model"]]
+
+
+def _paper_cells(ref: dict[str, Any]) -> list[str]:
+    return [f"{ref['device']} (paper)", "paper's runtime", ref["go"], ref["wp"],
+            f"{ref['latency_ms']:g} +- {ref['latency_std_ms']:g}", "", "", f"{ref['energy_mj']:g}", "paper",
+            f"{ref['size_mb']:g}", "", "Aghi et al. 2021"]
+
+
+def layout(rows: Sequence[dict[str, Any]], compare_paper: bool = False) -> tuple[list[list[str]], list[str]]:
+    """The table's cells, row by row (Table I's columns with ours beside them), and the footnotes: the reasons
+    for missing energy, numbered, and the notes on rows."""
+    reasons: list[str] = []
+    body = [_cells(row, reasons) for row in rows]
+    if compare_paper:
+        body += [_paper_cells(ref) for ref in paper.TABLE1]
+    footnotes = [f"[{i}] {reason}" for i, reason in enumerate(reasons, 1)]
+    footnotes += [f"- {r['provider']}, GO {r['graph_optimization']}, {r['model']}: {r['note']}" for r in rows
+                  if r.get("note")]
+    return body, footnotes
+
+
+def markdown(rows: Sequence[dict[str, Any]], compare_paper: bool = False) -> str:
+    body, footnotes = layout(rows, compare_paper)
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in body]
+    return "\n".join(lines) + "\n" + ("\n" + "\n".join(footnotes) + "\n" if footnotes else "")
+
+
+def write_markdown(path: str | Path, rows: Sequence[dict[str, Any]], compare_paper: bool = False) -> Path:
+    return atomic_write_text(path, markdown(rows, compare_paper))
+
+
+def plot(path: str | Path, rows: Sequence[dict[str, Any]], compare_paper: bool = False) -> Path:
+    """Bars of latency (left) and file size (right) per row; the paper's rows in grey when asked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = [r for r in rows if r["latency_ms_mean"] is not None]
+    labels = [f"{r['device'][:24]}\n{r['provider']} GO {r['graph_optimization']} {r['precision'].upper()}"
+              for r in shown]
+    latency = [r["latency_ms_mean"] for r in shown]
+    size = [r["size_mb"] for r in shown]
+    colours = ["tab:green"] * len(shown)
+    if compare_paper:
+        labels += [f"{ref['device']} (paper)\nGO {ref['go']} {ref['wp']}" for ref in paper.TABLE1]
+        latency += [ref["latency_ms"] for ref in paper.TABLE1]
+        size += [ref["size_mb"] for ref in paper.TABLE1]
+        colours += ["tab:gray"] * len(paper.TABLE1)
+    figure, (left, right) = plt.subplots(1, 2, figsize=(12, 0.45 * len(labels) + 1.5), sharey=True)
+    positions = range(len(labels))
+    left.barh(positions, latency, color=colours)
+    left.set(xlabel="latency per inference [ms] (log)", xscale="log")
+    left.set_yticks(list(positions), labels, fontsize=7)
+    left.invert_yaxis()
+    right.barh(positions, size, color=colours)
+    right.set(xlabel="model size [MB]")
+    figure.suptitle("vinetrain bench: latency and size per row (grey: the paper's Table I)")
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110)
+    plt.close(figure)
+    return atomic_write_bytes(path, buffer.getvalue())
