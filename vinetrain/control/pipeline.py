@@ -1,0 +1,79 @@
+"""The per-frame pipeline of the paper: RGB-D frame -> network -> thresholded mask -> SPC -> (v_x, w_z).
+
+    rgb (any size) --resize to the network's input (area)--> network --> probabilities > threshold --> mask
+    depth (same size as rgb) --resize (nearest)--> depth at the mask's size
+    SPCController.step(mask, depth) --> Command
+
+The controller sees the paper's 224 x 224 masks whatever the camera's resolution, so its parameters (cluster
+length, neighbourhood) mean the same pixels as in the paper. `vinetrain control`, `control-eval`, `simulate` and
+the ROS node all run frames through `FramePipeline`.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from vinetrain.control.spc import Command, FaultPolicy, SPCConfig, SPCController
+from vinetrain.errors import VinetrainError
+from vinetrain.runtime import Predictor
+
+
+def to_network_input(rgb: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """1 x 3 x H x W float32 in [0, 1] from an RGB uint8 frame, resized with area interpolation as in training."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise VinetrainError(f"expected an RGB frame H x W x 3, got shape {rgb.shape}")
+    height, width = size
+    if rgb.shape[:2] != (height, width):
+        rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
+    return (rgb.astype(np.float32) / 255.0).transpose(2, 0, 1)[None]
+
+
+def resize_nearest(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Depth or a mask at `size` (height, width): nearest neighbour, since averaging across an edge invents values."""
+    height, width = size
+    if image.shape[:2] == (height, width):
+        return image
+    resized = cv2.resize(image.astype(np.float32), (width, height), interpolation=cv2.INTER_NEAREST)
+    return resized.astype(image.dtype) if image.dtype == bool else resized
+
+
+class FramePipeline:
+    """Network (or given masks) + SPC, one frame at a time, with the controller's state across frames."""
+
+    def __init__(self, predictor: Predictor | None, config: SPCConfig = SPCConfig(), on_fault: FaultPolicy = "stop",
+                 mask_size: tuple[int, int] | None = None) -> None:
+        self.predictor = predictor
+        self.controller = SPCController(config, on_fault)
+        if predictor is not None:
+            self.mask_size = tuple(predictor.input_size)
+        else:
+            from vinetrain import paper
+
+            self.mask_size = mask_size or (paper.INPUT_SIZE, paper.INPUT_SIZE)
+
+    def segment(self, rgb: np.ndarray) -> np.ndarray:
+        """The thresholded network output (True = vine) at the network's input size."""
+        if self.predictor is None:
+            raise VinetrainError("no network to segment with: this pipeline takes masks")
+        probabilities = self.predictor.predict(to_network_input(rgb, self.mask_size))
+        return probabilities[0, 0] > self.predictor.threshold
+
+    def step(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> tuple[Command, np.ndarray]:
+        _check_depth(rgb.shape[:2], depth)
+        return self.step_mask(self.segment(rgb), depth)
+
+    def step_mask(self, mask: np.ndarray, depth: np.ndarray | None = None) -> tuple[Command, np.ndarray]:
+        """SPC on a given mask (the network's thresholded output, or a mask from disk), resized to the mask size."""
+        mask = resize_nearest(np.asarray(mask, dtype=bool), self.mask_size)
+        small_depth = resize_nearest(depth, self.mask_size) if depth is not None else None
+        return self.controller.step(mask, small_depth), mask
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+
+def _check_depth(rgb_shape: tuple[int, int], depth: np.ndarray | None) -> None:
+    if depth is not None and depth.shape[:2] != rgb_shape:
+        raise VinetrainError(f"depth is {depth.shape[1]}x{depth.shape[0]} but its RGB frame is "
+                             f"{rgb_shape[1]}x{rgb_shape[0]}: the depth must be aligned to the colour stream")

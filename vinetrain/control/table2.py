@@ -1,0 +1,109 @@
+"""`vinetrain control-eval`: the paper's Table II on a site folder (images/, depth/, manifest.csv).
+
+The manifest (as `vinetrain synth` writes it, or a user's of the same layout) gives each frame's camera
+orientation (centre, left, right) and its index in the drive; the controller runs over each orientation's
+sequence in that order, from rest. Per class: mean and std of the abscissa of the chosen corridor and of v_x and
+w_z, and the fault rate. v_x and w_z are the control law's raw outputs, before the EMA: the EMA starts from rest
+and smooths over about 1 / alpha = 10 frames, so on short drives its ramp-up would dominate the means.
+
+JSON: {"centre" | "left" | "right": {abscissa_mean, abscissa_std, v_x_mean, v_x_std, w_z_mean, w_z_std,
+fault_rate, frames}}.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from vinetrain import paper
+from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.spc import SPCConfig
+from vinetrain.errors import VinetrainError
+from vinetrain.io import read_csv, read_depth, read_rgb, refuse_overlap, write_json
+from vinetrain.progress import track
+from vinetrain.runtime import load_model
+
+# Table II of the paper: mean / std per class; fault rate in percent.
+PAPER_TABLE2 = {
+    "centre": {"abscissa": (111.15, 5.05), "v_x": (0.9926, 0.0005), "w_z": (0.0052, 0.0005), "fault_rate": 0.0},
+    "left": {"abscissa": (44.42, 7.67), "v_x": (0.6434, 0.0084), "w_z": (0.3566, 0.0083), "fault_rate": 0.04},
+    "right": {"abscissa": (184.93, 12.98), "v_x": (0.5971, 0.0114), "w_z": (-0.4026, 0.0129), "fault_rate": 0.26},
+}
+
+
+def sequences(site: Path) -> dict[str, list[dict[str, str]]]:
+    """Manifest rows per orientation, in drive order."""
+    manifest = site / "manifest.csv"
+    if not manifest.is_file():
+        raise VinetrainError(f"{site}: no manifest.csv (a site folder of `vinetrain synth`, or images/, depth/ and a "
+                             "manifest.csv with file, orientation and sequence_index columns)")
+    rows = read_csv(manifest)
+    needed = {"file", "orientation", "sequence_index"}
+    if not rows or not needed <= rows[0].keys():
+        raise VinetrainError(f"{manifest}: needs the columns {', '.join(sorted(needed))}")
+    groups: dict[str, list[dict[str, str]]] = defaultdict(list)
+    for row in rows:
+        groups[row["orientation"]].append(row)
+    unknown = sorted(set(groups) - set(paper.ORIENTATIONS))
+    if unknown:
+        raise VinetrainError(f"{manifest}: unknown orientation(s) {', '.join(unknown)}; expected "
+                             f"{', '.join(paper.ORIENTATIONS)}")
+    return {name: sorted(groups[name], key=lambda r: int(r["sequence_index"])) for name in paper.ORIENTATIONS
+            if name in groups}
+
+
+def _stats(values: list[float]) -> tuple[float | None, float | None]:
+    if not values:
+        return None, None
+    return float(np.mean(values)), float(np.std(values))
+
+
+def control_eval(model: str | Path, data: str | Path, json_path: str | Path | None = None,
+                 config: SPCConfig = SPCConfig(), device: str = "auto") -> dict[str, dict]:
+    """Table II of `model` on the site folder `data`; written to `json_path` when given."""
+    site = Path(data)
+    if json_path is not None:
+        refuse_overlap(json_path, [site, model], replaces_out=False)
+    groups = sequences(site)
+    predictor = load_model(model, device)
+    has_depth = (site / "depth").is_dir()
+    results = {}
+    for orientation, rows in groups.items():
+        pipeline = FramePipeline(predictor, config, on_fault="hold")
+        abscissa, v_x, w_z, faults = [], [], [], 0
+        for row in track(rows, f"control-eval {orientation}", total=len(rows)):
+            rgb = read_rgb(site / "images" / row["file"])
+            depth = read_depth(site / "depth" / f"{Path(row['file']).stem}.png") if has_depth else None
+            command, _ = pipeline.step(rgb, depth)
+            if command.fault:
+                faults += 1
+                continue
+            abscissa.append(command.abscissa)
+            v_x.append(command.v_x_raw)
+            w_z.append(command.w_z_raw)
+        (a_mean, a_std), (v_mean, v_std), (w_mean, w_std) = _stats(abscissa), _stats(v_x), _stats(w_z)
+        results[orientation] = {"abscissa_mean": a_mean, "abscissa_std": a_std, "v_x_mean": v_mean, "v_x_std": v_std,
+                                "w_z_mean": w_mean, "w_z_std": w_std, "fault_rate": faults / len(rows),
+                                "frames": len(rows)}
+    if json_path is not None:
+        write_json(json_path, results)
+    return results
+
+
+def markdown(results: dict[str, dict]) -> str:
+    """Ours beside the paper's Table II (mean / std; FR in percent)."""
+    lines = ["| Class | | abscissa | v_x [m/s] | w_z [rad/s] | FR [%] | frames |", "|---|---|---|---|---|---|---|"]
+
+    def pair(mean: float | None, std: float | None, digits: int) -> str:
+        return "n/a" if mean is None else f"{mean:.{digits}f} / {std:.{digits}f}"
+
+    for name, row in results.items():
+        lines.append(f"| {name} | vinetrain | {pair(row['abscissa_mean'], row['abscissa_std'], 2)} | "
+                     f"{pair(row['v_x_mean'], row['v_x_std'], 4)} | {pair(row['w_z_mean'], row['w_z_std'], 4)} | "
+                     f"{100 * row['fault_rate']:.2f} | {row['frames']} |")
+        ref = PAPER_TABLE2[name]
+        lines.append(f"| {name} | paper | {pair(*ref['abscissa'], 2)} | {pair(*ref['v_x'], 4)} | "
+                     f"{pair(*ref['w_z'], 4)} | {ref['fault_rate']:.2f} | |")
+    return "\n".join(lines) + "\n"
