@@ -48,6 +48,7 @@ def op_profile(path: Path, threads: int, runs: int = 100) -> Counter:
 
     options = onnxruntime.SessionOptions()
     options.enable_profiling = True
+    options.profile_file_prefix = str(path.with_suffix(""))  # beside the model, in the temporary folder
     options.intra_op_num_threads = threads
     session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
     feed = {"images": np.random.default_rng(0).random((1, 3, 224, 224), dtype=np.float32)}

@@ -92,7 +92,7 @@ def test_images_without_masks_are_left_out_with_a_warning(tmp_path):
     site = make_site(tmp_path, "s", 3, depth=False)
     (site / "masks" / "s_01.png").unlink()
     with pytest.warns(VinetrainWarning, match=r"1 image\(s\) without a mask .* s_01.jpg"):
-        samples = build_dataset([site], tmp_path / "ds", size=8)
+        samples = build_dataset([site], tmp_path / "ds", size=8, val=0.5)
     assert [s.id for s in samples] == ["s__s_00", "s__s_02"]
 
 
@@ -106,13 +106,14 @@ def refused(sources, out, message, **kwargs):
 def test_mask_and_image_size_mismatch_is_refused_and_nothing_written(tmp_path):
     site = make_site(tmp_path, "s", 5)
     write_mask(site / "masks" / "s_03.png", np.zeros((30, 40), bool))
-    refused([site], tmp_path / "ds", r"s_03.png: mask is 40x30 but its image s_03.jpg is 80x60", workers=2)
+    refused([site], tmp_path / "ds", r"s_03.png: mask is 40x30 but its image s_03.jpg is 80x60", workers=2,
+            val=0.2)
 
 
 def test_depth_size_mismatch_is_refused(tmp_path):
     site = make_site(tmp_path, "s", 2)
     write_depth(site / "depth" / "s_01.png", np.ones((10, 10), np.float32))
-    refused([site], tmp_path / "ds", r"s_01.png: depth is 10x10")
+    refused([site], tmp_path / "ds", r"s_01.png: depth is 10x10", val=0.5)
 
 
 def test_bad_sources_and_options_are_refused(tmp_path):

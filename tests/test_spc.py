@@ -179,14 +179,14 @@ def test_stray_pixels_in_a_sky_row_do_not_split_the_corridor() -> None:
 
 def test_depth_cut_hand_values_and_no_data() -> None:
     depth = np.array([[1.0, 2.0, 3.0, 4.0], [0.0, 0.0, 1.9, 2.0]])  # max 4, threshold 2
-    expected = np.array([[True, False, False, False], [True, True, True, False]])  # zeros are kept (near)
+    expected = np.array([[True, False, False, False], [False, False, True, False]])  # zeros are cut (far)
     np.testing.assert_array_equal(depth_cut(depth, 0.5), expected)
     assert depth_cut(np.zeros((2, 3)), 0.5).all()  # no reading at all: no cut
     # NaN and inf are no data as well; the maximum is over the valid readings (4), threshold 2.
-    np.testing.assert_array_equal(depth_cut(np.array([[np.nan, 4.0, 1.0, np.inf, -1.0]]), 0.5), [[1, 0, 1, 1, 1]])
+    np.testing.assert_array_equal(depth_cut(np.array([[np.nan, 4.0, 1.0, np.inf, -1.0]]), 0.5), [[0, 0, 1, 0, 0]])
     # Raw RealSense millimetres work: the cut is a ratio to the maximum.
     raw = np.array([[1000, 4000, 1999, 2000, 0]], dtype=np.uint16)
-    np.testing.assert_array_equal(depth_cut(raw, 0.5), [[1, 0, 1, 0, 1]])
+    np.testing.assert_array_equal(depth_cut(raw, 0.5), [[1, 0, 1, 0, 0]])
     np.testing.assert_array_equal(depth_cut(np.array([[1.0, 4.0, 3.5]]), 0.9), [[1, 0, 1]])
 
 
@@ -198,16 +198,15 @@ def test_control_mask_is_and() -> None:
         control_mask(fused, kept.T)
 
 
-def test_far_vines_are_cut_near_and_no_data_vines_stay() -> None:
+def test_far_and_no_data_vines_are_cut_near_ones_stay() -> None:
     mask = np.ones((10, W), dtype=bool)
     depth = np.full((10, W), 1.0)
     depth[:, :100] = 8.0  # far vines on the left (>= 0.5 * 8)
     cmd = SPCController().step(mask, depth)
     assert cmd.abscissa == 49.5 and cmd.w_z_raw > 0
-    depth[:, 40:60] = 0.0  # no reading: these vines are kept as obstacles
+    depth[:, 100:120] = 0.0  # no reading (beyond the range): these vines are cut as well
     cmd = SPCController().step(mask, depth)
-    # Free [0, 40) and [60, 100): the first touches the left side, so the first frame takes the second.
-    assert cmd.abscissa == 79.5
+    assert cmd.abscissa == 59.5  # free [0, 120)
     assert SPCController().step(mask, np.zeros((10, W))).fault  # no depth data: no cut, no free column
 
 

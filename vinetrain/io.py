@@ -1,19 +1,26 @@
 """File I/O shared by every stage: atomic writes, images, depth, masks, staged output folders.
 
 Writes go to a temporary file in the same folder and are renamed into place, so a crash never leaves a
-half-written file behind. Output folders are built under a temporary name and renamed when complete.
+half-written file behind. Output folders are built under a temporary name and renamed when complete; the
+temporary name carries the creating process's id, so that the next run into the same place can remove what a
+killed run left behind without touching the staging folder of a run still going. Files and folders end with
+the permissions the user's umask gives, not the private ones of `tempfile`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import glob
 import io
 import json
 import os
+import secrets
 import shutil
+import signal
 import tempfile
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+import threading
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 
 import cv2
@@ -24,6 +31,23 @@ from vinetrain.errors import VinetrainError
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
 
 
+def _read_umask() -> int:
+    # /proc reads it without changing it. os.umask can only read it by setting another, and for that instant
+    # the files of other threads get that one: 0o077 errs on the private side, where 0 would make them writable
+    # by anyone.
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
+
+
+# Read once, at import: a process does not change its umask while writing outputs.
+UMASK = _read_umask()
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -31,6 +55,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
+        os.chmod(tmp, 0o666 & ~UMASK)  # mkstemp makes it 0600, readable by its owner only
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -148,12 +173,78 @@ def is_nonempty_dir(path: Path) -> bool:
     return path.is_dir() and any(path.iterdir())
 
 
+_PARTIAL, _OLD = "partial", "old"
+
+
+def _owner_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive
+        pass
+    return True
+
+
+def remove_stale_staging(out: Path) -> list[Path]:
+    """Remove the `.<out name>.partial-<pid>-*` and `.<out name>.old-<pid>-*` folders beside `out` whose process
+    is gone (a run killed with SIGKILL or by a power cut); returns those removed.
+
+    A folder whose process still runs belongs to a concurrent run and is kept, and so is one without a process
+    id in its name, whose owner cannot be told. Process ids are those of this machine: on a folder shared by
+    several machines, a run of another one could be taken for dead.
+    """
+    if os.name != "posix" or not out.parent.is_dir():  # os.kill(pid, 0) terminates the process on Windows
+        return []
+    removed = []
+    for kind in (_PARTIAL, _OLD):
+        for path in out.parent.glob(f".{glob.escape(out.name)}.{kind}-*"):
+            pid = path.name[len(f".{out.name}.{kind}-"):].split("-", 1)[0]
+            if path.is_dir() and not path.is_symlink() and pid.isdigit() and int(pid) > 0 \
+                    and not _owner_alive(int(pid)):
+                shutil.rmtree(path, ignore_errors=True)
+                removed.append(path)
+    return removed
+
+
+def _raise_on_signal(signum: int, frame: object) -> None:
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise SystemExit(128 + signum)  # the exit status a shell reports for death by that signal
+
+
+@contextlib.contextmanager
+def _signals_raise() -> Iterator[None]:
+    """SIGTERM and SIGINT raise an exception while inside, so that the `except` and `finally` clauses of the
+    block run, as on Ctrl-C; SIGTERM would otherwise end the process on the spot.
+
+    Only the main thread can set handlers; elsewhere nothing changes. A signal the process ignores (a
+    background job's SIGINT) stays ignored.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous: dict[int, Callable | int | None] = {}
+    try:
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            handler = signal.getsignal(signum)
+            if handler is not signal.SIG_IGN:
+                previous[signum] = signal.signal(signum, _raise_on_signal)
+        yield
+    finally:
+        for signum, handler in previous.items():
+            # None: set from outside Python; the default is the closest handler that can be put back.
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
+
+
 @contextlib.contextmanager
 def staged_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     """Build an output folder under a temporary name; move it to `out` only if the block succeeds.
 
     An existing non-empty `out` is refused unless `overwrite`; then it is replaced whole, and only after the
-    new content is complete, so a failed re-run leaves the previous result intact.
+    new content is complete, so a failed re-run leaves the previous result intact. SIGTERM and SIGINT during
+    the block remove the temporary folder; one left by a run killed otherwise is removed by the next run into
+    the same `out` (remove_stale_staging).
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -161,14 +252,17 @@ def staged_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     if is_nonempty_dir(out) and not overwrite:
         raise VinetrainError(f"{out}: folder exists and is not empty (pass --overwrite to replace it)")
     out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    remove_stale_staging(out)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.{_PARTIAL}-{os.getpid()}-", dir=out.parent))
     try:
-        yield staging
+        with _signals_raise():
+            yield staging
+        os.chmod(staging, 0o777 & ~UMASK)  # mkdtemp makes it 0700, private to its owner
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
     if out.exists():
-        retired = out.with_name(f".{out.name}.old-{os.getpid()}")
+        retired = out.with_name(f".{out.name}.{_OLD}-{os.getpid()}-{secrets.token_hex(4)}")
         os.replace(out, retired)
         os.replace(staging, out)
         shutil.rmtree(retired, ignore_errors=True)

@@ -5,11 +5,15 @@
     OUT/previews/<image path>.jpg     with `preview`: the refined mask tinted over the image, rough outline
 
 Images listed in the VIA file without any region are taken as not annotated yet and get no mask; an image
-whose regions all fail the class filter is annotated as having no canopy and gets an empty mask.
+whose regions all fail the class filter is annotated as having no canopy and gets an empty mask. A region
+reaching outside its image is clipped to it with a warning; one lying wholly outside is an error, since it
+usually means the frames were annotated at another size. Refinement tells canopy by colour, so it refuses
+grayscale images, which it would otherwise keep whole.
 """
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -17,7 +21,7 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
-from vinetrain.annotations.raster import rasterise, reaches_outside
+from vinetrain.annotations.raster import bounds, lies_outside, rasterise, reaches_outside
 from vinetrain.annotations.refine import (
     CanopyModel,
     RefineSettings,
@@ -48,7 +52,7 @@ REPORT_COLUMNS = ("image", "mask", "width", "height", "regions", "clipped_region
 
 @dataclass(frozen=True)
 class _Job:
-    index: int
+    source: str  # the VIA file
     filename: str  # as in the VIA file
     image: Path
     mask: PurePosixPath  # relative to the output folder
@@ -127,7 +131,7 @@ def _plan(annotations: ViaFile, images: Path, wanted: dict[str, frozenset[str]])
     if wanted and not any(region_matches(r, wanted) for image in annotated for r in image.regions):
         raise VinetrainError(f"{source}: no region matches {_describe(wanted)}; attributes found: {_seen(annotated)}")
     jobs, outputs, missing = [], {}, []
-    for index, image in enumerate(annotated):
+    for image in annotated:
         path = resolve_image(images, image.filename, source)
         if not path.is_file():
             missing.append(image.filename)
@@ -138,7 +142,7 @@ def _plan(annotations: ViaFile, images: Path, wanted: dict[str, frozenset[str]])
             )
         outputs[mask] = image.filename
         regions = tuple(r for r in image.regions if region_matches(r, wanted))
-        jobs.append(_Job(index, image.filename, path, mask, regions))
+        jobs.append(_Job(source, image.filename, path, mask, regions))
     if missing:
         raise VinetrainError(f"{source}: {len(missing)} annotated image(s) not found in {images}: {_examples(missing)}")
     return jobs
@@ -160,14 +164,35 @@ def _seen(annotated: Sequence[ImageAnnotation]) -> str:
 def _rough(job: _Job, options: _Options) -> tuple[np.ndarray, np.ndarray, list[str]]:
     rgb = read_rgb(job.image)
     height, width = rgb.shape[:2]
+    for region in job.regions:
+        if lies_outside(region.shape, width, height):
+            x0, y0, x1, y1 = bounds(region.shape)
+            raise VinetrainError(
+                f"{job.source}: image {job.filename!r}, region {region.id}: lies wholly outside the image, which "
+                f"is {width}x{height} (the region spans x {x0:g} to {x1:g}, y {y0:g} to {y1:g}); were the frames "
+                "annotated at another size?"
+            )
+    if options.settings is not None and job.regions and _is_grayscale(rgb):
+        raise VinetrainError(
+            f"{job.image}: grayscale image (its three channels are equal); refinement needs colour to tell canopy "
+            "(excess green) from background and would keep every polygon whole: pass --no-refine to keep the "
+            "polygons as drawn"
+        )
     rough = rasterise(job.regions, width, height, options.line_width, options.point_radius)
     clipped = [r.id for r in job.regions if reaches_outside(r.shape, width, height)]
     return rgb, rough, clipped
 
 
+def _is_grayscale(rgb: np.ndarray) -> bool:
+    # read_rgb gives a single-channel file (8 or 16 bits) three equal channels.
+    return bool(np.array_equal(rgb[..., 0], rgb[..., 1]) and np.array_equal(rgb[..., 1], rgb[..., 2]))
+
+
 def _rng(settings: RefineSettings, job: _Job) -> np.random.Generator:
-    # Seeded per image, so the result does not depend on which worker took which image.
-    return np.random.default_rng((settings.seed, job.index))
+    # Seeded by the image's name: the result depends neither on which worker took the image nor on where the
+    # image stands in the VIA file, so the same image gives the same mask in any project that lists it.
+    name = int.from_bytes(hashlib.sha256(job.filename.encode("utf-8")).digest()[:8], "big")
+    return np.random.default_rng((settings.seed, name))
 
 
 def _sample(task: tuple[_Job, _Options, int]) -> tuple[np.ndarray, np.ndarray]:

@@ -129,3 +129,9 @@ def reaches_outside(shape: Shape, width: int, height: int, tolerance: float = 0.
     """
     x0, y0, x1, y1 = bounds(shape)
     return x0 < -tolerance or y0 < -tolerance or x1 > width + tolerance or y1 > height + tolerance
+
+
+def lies_outside(shape: Shape, width: int, height: int, tolerance: float = 0.5) -> bool:
+    """Whether the shape lies wholly outside the image (beyond `tolerance` pixels), so it covers no pixel of it."""
+    x0, y0, x1, y1 = bounds(shape)
+    return x1 < -tolerance or y1 < -tolerance or x0 > width + tolerance or y0 > height + tolerance

@@ -15,11 +15,13 @@ Conventions, decided here because the paper leaves them open:
 * Minimum cluster length: the authors keep runs of more than 3 zero columns at w = 224, i.e. at least 4. We store
   that as a share of the width (``SPCConfig.min_cluster_share`` = 4 / 224) so that another width keeps the same
   angular size; ``SPCConfig.min_length(w)`` rounds it to whole columns (at least 1).
-* Depth: a reading that is zero, negative or not finite is "no data" (the RealSense reports 0 for surfaces that are
-  too close as well as for the sky and beyond its range). Such pixels are never cut, i.e. they count as near: a
-  too-close vine stays an obstacle, and the sky is never canopy in the mask, so keeping it adds no obstacle.
-  The maximum is taken over valid readings only; a frame without any valid reading is not cut at all. The cut is a
-  ratio to the maximum, so any unit works (metres or the camera's raw uint16 millimetres).
+* Depth: a reading that is zero, negative or not finite is "no data" (the RealSense reports 0 beyond its range, for
+  the sky, and for surfaces closer than its minimum range). Such pixels are cut, i.e. they count as far: looking
+  down a row, the canopy without a reading is the far end of the row, beyond the camera's range, and keeping it
+  would close the corridor at the vanishing point (measured in the simulator: with "no data = near" almost every
+  frame had no free cluster). A vine closer than the minimum range (~0.2 m) would be missed, but by then the robot
+  is in the canopy. The maximum is taken over valid readings only; a frame without any valid reading is not cut
+  at all (no depth, no cut). The cut is a ratio to the maximum, so any unit works (metres or raw millimetres).
 * EMA: it starts from out_0 = 0 (the robot is at rest), so the first commands ramp up from standstill instead of
   jumping to the first, possibly noisy, command.
 * Faults (no usable cluster): with ``on_fault="stop"`` the output is v_x = w_z = 0 and the EMA restarts from 0, so
@@ -144,27 +146,19 @@ def fuse(masks: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def depth_cut(depth: np.ndarray, depth_factor: float = DEPTH_FACTOR) -> np.ndarray:
-    """Boolean h x w: True where the pixel is kept (depth < depth_factor * max(depth)), False where it is cut.
+    """Boolean h x w: True where the pixel is kept (0 < depth < depth_factor * max(depth)), False where it is cut.
 
-    A pixel without a reading (depth 0, negative, NaN or inf) is kept, i.e. treated as near: the RealSense returns 0
-    for too-close surfaces as well as for the sky, and the sky is never canopy in the mask, so keeping it does not
-    create obstacles. The maximum is over valid readings only; with none at all nothing is cut.
+    A pixel without a reading (depth 0, negative, NaN or inf) is cut, i.e. treated as far (see the module doc). The
+    maximum is over valid readings only; with none at all nothing is cut.
     """
     depth = np.asarray(depth)
     if not (np.issubdtype(depth.dtype, np.floating) or np.issubdtype(depth.dtype, np.integer)):
         raise VinetrainError(f"spc: depth must be a real-valued array, got dtype {depth.dtype}")
-    top = depth.max() if depth.size else 0
-    if np.isfinite(top):
-        # Common case, one pass: with a finite positive maximum, invalid readings (<= 0) are below any threshold,
-        # so the plain maximum is the maximum over valid readings and `>= threshold` only selects valid ones.
-        if top <= 0:
-            return np.ones(depth.shape, dtype=bool)
-        return ~(depth >= depth_factor * top)
-    valid = np.isfinite(depth) & (depth > 0)  # NaN or inf somewhere: mask them out explicitly
+    valid = np.isfinite(depth) & (depth > 0)
     if not valid.any():
         return np.ones(depth.shape, dtype=bool)
     top = depth.max(where=valid, initial=0)
-    return ~(valid & (depth >= depth_factor * top))
+    return valid & (depth < depth_factor * top)
 
 
 def control_mask(fused: np.ndarray, depth_mask: np.ndarray) -> np.ndarray:

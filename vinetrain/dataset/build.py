@@ -162,6 +162,17 @@ def _split(items: Sequence[_Item], test_site: str | None, val: float, seed: int)
     if not rest:
         raise VinetrainError(f"every source is the test site {test_site!r}; nothing is left to train on")
     n_val = min(int(round(val * len(rest))), len(rest) - 1)
+    if val > 0 and n_val == 0:
+        # Training refuses a data set without validation images; better to learn it now than after the build.
+        if len(rest) == 1:
+            advice = "only 1 sample is outside the test site, and training needs one to train on and one to validate"
+        else:
+            advice = f"training needs at least one: use --val {1 / len(rest):.2g} or more"
+        warnings.warn(
+            f"--val {val:g} of {len(rest)} sample(s) rounds to 0 validation images; {advice}",
+            VinetrainWarning,
+            stacklevel=3,
+        )
     chosen = {rest[i] for i in np.random.default_rng(seed).permutation(len(rest))[:n_val]}
     return ["test" if item.site == test_site else "val" if i in chosen else "train" for i, item in enumerate(items)]
 

@@ -6,10 +6,17 @@ from pathlib import Path
 
 from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.errors import VinetrainError
+from vinetrain.io import read_mask
 
 
 def check_split(dataset: SegmentationDataset, what: str) -> tuple[int, int]:
-    """Refuse an empty split or one with missing files; return the (height, width) of its first sample."""
+    """Refuse an empty split, one with missing files or one without any canopy; return the (height, width) of
+    its first sample.
+
+    A split without canopy gives nothing to learn (or every validation IoU undefined, vinetrain.metrics), and
+    training on it would only end in a network that predicts nothing. Every mask may be read to tell, which the
+    small data sets of this task (hundreds of small PNGs) allow; the search stops at the first with canopy.
+    """
     if len(dataset) == 0:
         raise VinetrainError(f"{dataset.root}: the {dataset.split!r} split is empty ({what})")
     for sample in dataset.samples:
@@ -17,6 +24,9 @@ def check_split(dataset: SegmentationDataset, what: str) -> tuple[int, int]:
             if not (dataset.root / name).is_file():
                 raise VinetrainError(f"{dataset.root}: manifest lists {name} ({sample.id}) but the file is missing")
     image, _ = dataset.load(0)  # also checks that its mask has the image's size
+    if not any(read_mask(dataset.root / sample.mask).any() for sample in dataset.samples):
+        raise VinetrainError(f"{dataset.root}: no mask of the {dataset.split!r} split has canopy "
+                             f"({len(dataset)} mask(s)): were the masks exported empty?")
     return image.shape[0], image.shape[1]
 
 

@@ -1,0 +1,51 @@
+"""`vinetrain simulate`: the closed loop on the synthetic vineyard (the paper's Gazebo evaluation)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from vinetrain.cli import common
+from vinetrain.sim.loop import SimConfig
+
+
+def register(app: typer.Typer) -> None:
+    common.command(app, "simulate", simulate_command)
+
+
+@common.config_options(SimConfig, panel="Simulation settings")
+def simulate_command(
+    model: Path = typer.Option(None, "--model", help="Checkpoint or ONNX file that segments the camera frames."),
+    oracle: bool = typer.Option(False, help="Use the renderer's true canopy masks instead of a network."),
+    json_path: Path = typer.Option(None, "--json", help="Write mae_m, fault_rate, completed, trials as JSON."),
+    plot: Path = typer.Option(None, "--plot", help="Write the paths against the midline (PNG)."),
+    video: Path = typer.Option(None, "--video", help="Write the controller's frames with their masks (MP4)."),
+    device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
+    overrides: dict[str, Any] | None = None,
+) -> None:
+    """Drive the robot along synthetic rows with the SPC controller in the loop and report the mean absolute
+    error of its path to the row midline (the paper, in Gazebo: 0.0767 m straight, 0.1947 m curved)."""
+    from vinetrain.errors import VinetrainError
+    from vinetrain.io import write_json
+    from vinetrain.runtime import load_model
+    from vinetrain.sim.loop import simulate
+    from vinetrain.sim.plot import plot_paths, write_video
+
+    if (model is None) == (not oracle):
+        raise VinetrainError("simulate: give either --model or --oracle")
+    config = dataclasses.replace(SimConfig(), **(overrides or {}))
+    frames: list | None = [] if video is not None else None
+    result = simulate(load_model(model, device) if model is not None else None, config, frames)
+    summary = result.summary()
+    typer.echo(f"{config.world} rows, {summary['model']}: MAE {summary['mae_m']:.4f} m (paper {summary['paper_mae_m']}"
+               f" m), {summary['completed']}/{summary['trials']} rows completed, fault rate "
+               f"{summary['fault_rate']:.1%}")
+    if json_path is not None:
+        typer.echo(f"wrote {write_json(json_path, summary)}")
+    if plot is not None:
+        typer.echo(f"wrote {plot_paths(result, plot)}")
+    if frames:
+        typer.echo(f"wrote {write_video(frames, video, config.rate_hz)}")

@@ -1,0 +1,167 @@
+"""`vinetrain simulate`: the closed loop of the paper's Gazebo evaluation on the synthetic vineyard.
+
+Every trial starts the robot a few metres into the central corridor of a straight or curved world, slightly off
+the midline and askew, and drives it to the end of `row_length` metres:
+
+    physics at the camera rate (30 Hz): the unicycle integrates the current command, with actuation noise;
+    controller at `rate_hz` (5 Hz, the paper's): the world renders RGB-D from the robot's camera (with the
+    bumpy terrain's pitch and roll), the pipeline (network or oracle masks, fusion, depth cut, SPC, EMA) gives
+    the next command.
+
+The error is the robot's lateral distance to the corridor's midline, from the row geometry, at every physics
+step; the trial's MAE is its mean absolute value, as the paper reports it. A trial is completed when the robot
+reaches the end of the row within the time limit without touching a plant (its side within the canopy of a row).
+The oracle uses the renderer's true canopy masks: the controller's own limit, without segmentation errors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from vinetrain import paper
+from vinetrain.config import at_least, in_range, one_of, setting
+from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.spc import SPCConfig
+from vinetrain.errors import VinetrainError
+from vinetrain.progress import track
+from vinetrain.runtime import Predictor
+from vinetrain.sim import robot
+from vinetrain.synth import Wobble
+from vinetrain.world import Pose, World, make_world, render
+
+SOURCE = "simulation settings"
+WORLDS = ("straight", "curved")
+START_A_M = 8.0  # far enough into the rows that the camera looks down a corridor
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    world: Literal["straight", "curved"] = setting("straight", "straight or curved rows.")
+    trials: int = setting(5, "Trials, each from its own random start.")
+    seed: int = setting(0, "Seed of the world, the starts, the noise and the terrain.")
+    site: str = setting("baone", "Synthetic site (the demo model is trained on grugliasco, so baone is unseen).")
+    row_length: float = setting(20.0, "Metres to drive along the row.")
+    curve_radius: float = setting(30.0, "Radius of the curved world's rows in metres (> 0 bends left).")
+    rate_hz: float = setting(5.0, "Controller rate (the paper's: 5 Hz).")
+    camera_fps: float = setting(float(paper.CAMERA_FPS), "Camera and physics rate.")
+    image_size: int = setting(paper.INPUT_SIZE, "Side of the rendered square frames.")
+    start_offset_m: float = setting(0.02, "Standard deviation of the start's lateral offset from the midline.")
+    start_heading_deg: float = setting(0.5, "Standard deviation of the start's heading error.")
+    speed_noise: float = setting(0.05, "Actuation noise: relative standard deviation of the speed.")
+    turn_noise: float = setting(0.02, "Actuation noise: standard deviation of the turn rate, rad/s.")
+    bump_deg: float = setting(1.0, "Terrain pitch and roll of the camera, degrees.")
+    time_limit_factor: float = setting(4.0, "A trial fails after row_length / v_max times this many seconds.")
+    on_fault: Literal["stop", "hold"] = setting("hold", "On a frame without a corridor: hold the last command, or "
+                                                "stop (a stopped robot sees the same frame again and may stay).")
+
+    def __post_init__(self) -> None:
+        one_of(SOURCE, "world", self.world, WORLDS)
+        one_of(SOURCE, "on_fault", self.on_fault, ("stop", "hold"))
+        at_least(SOURCE, "trials", self.trials, 1)
+        in_range(SOURCE, "row_length", self.row_length, 1.0, 100.0)
+        in_range(SOURCE, "rate_hz", self.rate_hz, 0.0, self.camera_fps, low_open=True)
+        in_range(SOURCE, "image_size", self.image_size, 32, 1024)
+        if abs(self.curve_radius) < 15.0:
+            raise VinetrainError(f"{SOURCE}: curve_radius = {self.curve_radius} is too tight (|r| >= 15 m)")
+        for name in ("start_offset_m", "start_heading_deg", "speed_noise", "turn_noise", "bump_deg"):
+            in_range(SOURCE, name, getattr(self, name), 0.0, 10.0)
+
+
+@dataclass
+class Trial:
+    path: list[tuple[float, float]] = field(default_factory=list)  # world x, y at every physics step
+    errors: list[float] = field(default_factory=list)  # lateral distance to the midline, metres (left > 0)
+    frames: int = 0  # controller steps
+    faults: int = 0
+    completed: bool = False
+    touched: bool = False
+
+    @property
+    def mae(self) -> float:
+        return float(np.mean(np.abs(self.errors))) if self.errors else math.nan
+
+
+@dataclass(frozen=True)
+class SimResult:
+    world: World
+    midline: float  # l of the corridor's midline
+    trials: list[Trial]
+    config: SimConfig
+    model: str
+
+    def summary(self) -> dict:
+        frames = sum(t.frames for t in self.trials)
+        return {"mae_m": float(np.mean([t.mae for t in self.trials])),
+                "fault_rate": sum(t.faults for t in self.trials) / frames if frames else 0.0,
+                "completed": sum(t.completed for t in self.trials), "trials": len(self.trials),
+                "world": self.config.world, "model": self.model,
+                "mae_per_trial_m": [t.mae for t in self.trials],
+                "paper_mae_m": 0.0767 if self.config.world == "straight" else 0.1947}
+
+
+def build_world(config: SimConfig) -> World:
+    radius = config.curve_radius if config.world == "curved" else None
+    return make_world(config.site, config.seed, curve_radius=radius, length=START_A_M + config.row_length + 30.0)
+
+
+def clearance(world: World) -> float:
+    """How far from the midline the robot's side may go before it touches the nearest canopy."""
+    thickest = max(world.appearance.canopy_thickness)
+    return world.layout.spacing / 2 - thickest / 2 - robot.JACKAL_HALF_WIDTH_M
+
+
+def simulate(predictor: Predictor | None, config: SimConfig = SimConfig(), video: list | None = None) -> SimResult:
+    """Run the trials with `predictor` (None: oracle masks). Frames go to `video` (a list) when given."""
+    world = build_world(config)
+    layout = world.layout
+    corridor = len(layout.corridor_midlines()) // 2
+    midline = float(layout.corridor_midlines()[corridor])
+    trials = [_trial(world, predictor, config, index, midline, video)
+              for index in track(range(config.trials), f"simulating {config.world} rows", total=config.trials)]
+    return SimResult(world, midline, trials, config, "oracle" if predictor is None else predictor.name)
+
+
+def _trial(world: World, predictor: Predictor | None, config: SimConfig, index: int, midline: float,
+           video: list | None) -> Trial:
+    rng = np.random.default_rng([config.seed, index])
+    layout = world.layout
+    offset = config.start_offset_m * rng.standard_normal()
+    heading = math.radians(config.start_heading_deg) * rng.standard_normal()
+    start = layout.pose_on_midline(START_A_M, offset=offset, yaw_offset=heading)
+    state = robot.State(start.x, start.y, start.yaw)
+    pitch = Wobble.draw(rng, math.radians(config.bump_deg), (0.4, 2.0))
+    roll = Wobble.draw(rng, math.radians(config.bump_deg), (0.5, 2.5))
+    pipeline = FramePipeline(predictor, SPCConfig(), config.on_fault, mask_size=(config.image_size,) * 2)
+    dt = 1.0 / config.camera_fps
+    every = max(1, round(config.camera_fps / config.rate_hz))
+    steps = int(config.time_limit_factor * config.row_length / paper.V_MAX / dt)
+    limit, trial, command = clearance(world), Trial(), (0.0, 0.0)
+    travelled = 0.0
+    for step_index in range(steps):
+        along, across = (float(v) for v in layout.to_rows(state.x, state.y))
+        error = across - midline
+        trial.path.append((state.x, state.y))
+        trial.errors.append(error)
+        if abs(error) > limit:
+            trial.touched = True
+            break
+        if along >= START_A_M + config.row_length:
+            trial.completed = True
+            break
+        if step_index % every == 0:
+            pose = Pose(state.x, state.y, state.yaw, pitch(travelled), roll(travelled))
+            rgb, depth, truth = render(world, pose, (config.image_size, config.image_size), rng=rng)
+            result, mask = pipeline.step_mask(truth, depth) if predictor is None else pipeline.step(rgb, depth)
+            trial.frames += 1
+            trial.faults += int(result.fault)
+            command = (result.v_x, result.w_z)
+            if video is not None:
+                video.append((rgb, mask))
+        before = state
+        state = robot.step(state, *command, dt, rng, config.speed_noise, config.turn_noise)
+        travelled += math.hypot(state.x - before.x, state.y - before.y)
+    return trial

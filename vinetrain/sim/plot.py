@@ -1,0 +1,67 @@
+"""The trajectories against the midline, like the paper's Fig. 4 and 5: a top view and the lateral error."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from vinetrain.io import atomic_write_bytes
+from vinetrain.sim.loop import SimResult, clearance
+
+
+def plot_paths(result: SimResult, path: str | Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    layout = result.world.layout
+    figure, (top, error) = plt.subplots(2, 1, figsize=(9, 6.5))
+    every_a = np.linspace(0, max(max(layout.to_rows(*zip(*t.path, strict=True))[0]) for t in result.trials if t.path)
+                          + 2, 200)
+    for offset in layout.row_offsets:
+        if abs(offset - result.midline) < layout.spacing * 1.5:
+            top.plot(*layout.to_world(every_a, np.full_like(every_a, offset)), color="tab:green", lw=3, alpha=0.5)
+    top.plot(*layout.to_world(every_a, np.full_like(every_a, result.midline)), "k--", lw=1, label="midline")
+    for index, trial in enumerate(result.trials):
+        xs, ys = zip(*trial.path, strict=True)
+        top.plot(xs, ys, lw=1.2, label=f"trial {index + 1}" if index < 5 else None)
+        along, _ = layout.to_rows(np.asarray(xs), np.asarray(ys))
+        error.plot(along, 100 * np.asarray(trial.errors), lw=1.2)
+    top.set(title=f"{result.config.world} rows, {result.model}: top view (rows in green)", xlabel="x [m]",
+            ylabel="y [m]")
+    top.set_aspect("equal", adjustable="datalim")
+    top.legend(fontsize=7, loc="upper left")
+    limit = 100 * clearance(result.world)
+    error.axhline(0, color="k", ls="--", lw=1)
+    for sign in (-1, 1):
+        error.axhline(sign * limit, color="tab:red", lw=0.8)
+    summary = result.summary()
+    error.set(title=f"lateral error to the midline: MAE {100 * summary['mae_m']:.1f} cm (paper, Gazebo: "
+                    f"{100 * summary['paper_mae_m']:.2f} cm); red: canopy contact", xlabel="along the row [m]",
+              ylabel="error [cm] (left > 0)")
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=100)
+    plt.close(figure)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def write_video(frames: list, path: str | Path, fps: float) -> Path:
+    """The controller's frames with the mask it acted on tinted over them."""
+    import cv2
+
+    from vinetrain.overlay import paint
+
+    path = Path(path)
+    height, width = frames[0][0].shape[:2]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+    try:
+        for rgb, mask in frames:
+            writer.write(cv2.cvtColor(paint(rgb, [(mask, (255, 0, 255))], 0.4), cv2.COLOR_RGB2BGR))
+    finally:
+        writer.release()
+    return path
