@@ -1,0 +1,118 @@
+"""`vinetrain control` and `control-eval`: the CSV contract, the pipeline on synthetic drives, bad sequences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from vinetrain.annotations.refine import excess_green
+from vinetrain.cli import app
+from vinetrain.control import table2
+from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.sequence import COLUMNS
+from vinetrain.io import read_csv, write_depth, write_mask
+from vinetrain.synth import SynthConfig, synth
+
+runner = CliRunner()
+
+
+class GreenPredictor:
+    """Canopy wherever a pixel is clearly green: on the synthetic vineyard a fair stand-in for a trained network."""
+
+    name, input_size, threshold = "green", (224, 224), 0.5
+
+    def predict(self, images):
+        rgb = np.asarray(images).transpose(0, 2, 3, 1)
+        return (excess_green(rgb) > 0.12).astype(np.float32)[:, None]
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synth") / "s"
+    synth(out, SynthConfig(sites=["baone"], frames=6, width=320, height=240, seed=3))
+    return out / "baone"
+
+
+def test_table2_on_synthetic_drives_follows_the_camera_orientation(site, monkeypatch, tmp_path):
+    monkeypatch.setattr(table2, "load_model", lambda model, device: GreenPredictor())
+    results = table2.control_eval("green", site, tmp_path / "t2.json")
+    assert list(results) == ["centre", "left", "right"]
+    for row in results.values():
+        assert set(row) == {"abscissa_mean", "abscissa_std", "v_x_mean", "v_x_std", "w_z_mean", "w_z_std",
+                            "fault_rate", "frames"}
+        assert row["frames"] == 6 and row["fault_rate"] <= 1 / 6
+    # The paper's Table II: the corridor near the middle for centre drives, left of it (turn left, w_z > 0) for
+    # left drives, right of it for right drives.
+    assert abs(results["centre"]["abscissa_mean"] - 112) <= 8 and abs(results["centre"]["w_z_mean"]) < 0.05
+    assert results["left"]["abscissa_mean"] < 80 and results["left"]["w_z_mean"] > 0.2
+    assert results["right"]["abscissa_mean"] > 144 and results["right"]["w_z_mean"] < -0.2
+    # The control law on the measured abscissa (PAPER.md: v_x = 1 - d^2 / 112^2).
+    d = results["centre"]["abscissa_mean"] - 112
+    assert results["centre"]["v_x_mean"] == pytest.approx(1 - d * d / 112**2, abs=0.01)
+    markdown = table2.markdown(results)
+    assert "| left | paper | 44.42 / 7.67 |" in markdown
+
+
+def test_control_csv_from_masks(tmp_path):
+    masks, depth = tmp_path / "masks", tmp_path / "depth"
+    free = np.zeros((224, 224), bool)
+    free[:, :60] = free[:, 160:] = True  # vines on both sides, the corridor in the middle
+    blocked = np.ones((224, 224), bool)  # nothing free: a fault
+    for index, mask in enumerate([free, free, blocked, free]):
+        write_mask(masks / f"f{index}.png", mask)
+        # Vines 1 m away, the corridor's far end at 4 m: the cut (0.5 x 4 m) keeps the vines.
+        write_depth(depth / f"f{index}.png", np.where(mask, 1.0, 4.0).astype(np.float32))
+    out = tmp_path / "commands.csv"
+    result = runner.invoke(app, ["control", "--masks", str(masks), "--depth", str(depth), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    lines = out.read_text().splitlines()
+    assert lines[0] == ",".join(COLUMNS)
+    rows = read_csv(out)
+    assert [r["frame"] for r in rows] == ["f0", "f1", "f2", "f3"]
+    assert rows[0]["abscissa"] == "109.50" and rows[0]["fault"] == "0"
+    # EMA from rest: after one frame the output is alpha times the raw command.
+    assert float(rows[0]["v_x"]) == pytest.approx(0.1 * float(rows[0]["v_x_raw"]), abs=1e-5)
+    # The fused window still holds the free frames, so frame 2 is no fault; a fully blocked window would be.
+    assert rows[2]["fault"] == "0"
+
+
+def test_a_fault_row_has_empty_raw_values(tmp_path):
+    masks = tmp_path / "m"
+    write_mask(masks / "a.png", np.ones((32, 224), bool))
+    out = tmp_path / "c.csv"
+    result = runner.invoke(app, ["control", "--masks", str(masks), "--out", str(out)])
+    assert result.exit_code == 0 and "warning: no --depth" in result.output
+    row = read_csv(out)[0]
+    assert row["fault"] == "1" and row["abscissa"] == row["v_x_raw"] == row["w_z_raw"] == ""
+    assert float(row["v_x"]) == 0.0  # --on-fault stop
+
+
+def test_the_pipeline_resizes_frames_to_the_network(site):
+    from vinetrain.io import read_depth, read_rgb
+
+    pipeline = FramePipeline(GreenPredictor())
+    rgb = read_rgb(site / "images" / "baone_centre_0000.jpg")
+    command, mask = pipeline.step(rgb, read_depth(site / "depth" / "baone_centre_0000.png"))
+    assert mask.shape == (224, 224) and not command.fault
+
+
+def test_bad_sequences(site, tmp_path):
+    (tmp_path / "empty").mkdir()
+    short_depth = tmp_path / "depth"
+    write_depth(short_depth / "x.png", np.ones((240, 320), np.float32))
+    small_depth = tmp_path / "small"
+    for path in sorted((site / "images").iterdir()):
+        write_depth(small_depth / f"{path.stem}.png", np.ones((10, 10), np.float32))
+    out = str(tmp_path / "c.csv")
+    cases = [
+        (["control", "--masks", str(tmp_path / "empty"), "--out", out], "no image files"),
+        (["control", "--model", "m.onnx", "--masks", str(tmp_path), "--out", out], "either --model"),
+        (["control", "--masks", str(site / "masks"), "--depth", str(short_depth), "--out", out], "depth frames"),
+        (["control", "--masks", str(site / "masks"), "--depth", str(small_depth), "--out", out], "aligned"),
+        (["control-eval", "--model", "m.onnx", "--data", str(tmp_path)], "no manifest.csv"),
+    ]
+    for args, message in cases:
+        result = runner.invoke(app, args)
+        assert result.exit_code == 2 and message in result.output, (args, result.output)
+    assert not (tmp_path / "c.csv").exists()
