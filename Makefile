@@ -20,7 +20,7 @@ test-fast: $(STAMP)
 	$(PY) -m pytest -m "not slow"
 
 demo: $(STAMP)
-	$(VENV)/bin/vinetrain demo --out runs/demo --overwrite
+	$(VENV)/bin/vinetrain demo --out runs/demo
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check vinetrain tests scripts

@@ -63,4 +63,4 @@ def test_installed_wheel_runs_from_another_folder(wheel, tmp_path):
                           capture_output=True, text=True, timeout=600)
     assert demo.returncode == 0, demo.stdout[-2000:] + demo.stderr[-2000:]
     assert (work / "demo" / "results.json").is_file()
-    assert "pretrained: none" in (work / "demo" / "train" / "config.yaml").read_text()  # the bundled demo config
+    assert "pretrained: none" in (work / "demo" / "train" / "run" / "config.yaml").read_text()  # the bundled config

@@ -1,39 +1,47 @@
 """`vinetrain demo`: the whole pipeline on the built-in synthetic vineyard, ending with our figures beside the paper's.
 
-OUT/synth/          vinetrain synth (two sites, three camera orientations)
-OUT/refined/<site>  vinetrain annotate-refine of the training site's rough VIA polygons
-OUT/rough/<site>    the same polygons unrefined (--no-refine), to measure what refinement gains
-OUT/sources/<site>  the training site's images with the refined masks (links, no copies)
-OUT/dataset/        vinetrain build-dataset, the second site held out for testing (with its true masks)
-OUT/train/          vinetrain train with configs/train_demo.yaml
-OUT/evaluate/       vinetrain evaluate on the held-out site
-OUT/results.json    the figures of the table printed at the end
+OUT/synth/            vinetrain synth (two sites, three camera orientations)
+OUT/annotate/         refined/ (annotate-refine of the training site's rough VIA polygons) and rough/ (the same
+                      polygons unrefined, to measure what refinement gains)
+OUT/dataset/          data/ (build-dataset, the second site held out with its true masks) and sources/ (links)
+OUT/train/            run/ (vinetrain train with configs/train_demo.yaml)
+OUT/evaluate/         vinetrain evaluate on the held-out site (metrics.json, best and worst overlays)
+OUT/prune/            vinetrain prune (structured, ratio 0.3, fine-tuned)
+OUT/export/           vinetrain export: fp32, fp16 (weights mode), int8, pruned fp32 and fp16
+OUT/bench/            vinetrain bench of the exports (rows.json, table.md, plot.png)
+OUT/control/          vinetrain control-eval on the held-out site (Table II)
+OUT/simulate/         vinetrain simulate on straight and curved rows (JSON and path plots)
+OUT/vegindex/         vinetrain vegindex on a few frames of the held-out site
+OUT/results.json      every stage's key figures;  OUT/report.html  the report, self-contained
+
+Each stage records in OUT/<stage>/stage.json a fingerprint of its settings and of the stages it reads; a re-run
+reuses every stage whose fingerprint is unchanged and redoes the others (`overwrite` redoes all). A failing stage
+is named with its error, and the stages before it stay as they are.
 """
 
 from __future__ import annotations
 
-import contextlib
+import dataclasses
+import hashlib
+import json
 import os
 import shutil
 import time
-from collections.abc import Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 from rich.table import Table
 
-from vinetrain import paper
-from vinetrain.annotations.annotate import annotate_refine
+from vinetrain import __version__, paper
 from vinetrain.config import at_least, find_config, setting
-from vinetrain.dataset.build import build_dataset
 from vinetrain.errors import VinetrainError
-from vinetrain.evaluate import evaluate
-from vinetrain.io import is_nonempty_dir, write_json
-from vinetrain.metrics import mean_mask_iou
+from vinetrain.io import read_json, write_json
 from vinetrain.progress import console as shared_console
-from vinetrain.synth import SynthConfig, synth
-from vinetrain.train.loop import train
+from vinetrain.report import summary_rows, write_report
+from vinetrain.synth import SynthConfig
 
 PAPER_FIGURES = {
     "iou": 0.62,
@@ -53,96 +61,272 @@ class DemoConfig:
     workers: int = setting(2, "Processes for refinement and data-set building.")
     train_config: str = setting("train_demo", "Training config: a YAML file or a bundled config's name.")
     epochs: int | None = setting(None, "Maximum training epochs (unset: the training config's).")
+    finetune_epochs: int = setting(3, "Fine-tuning epochs after pruning.")
+    bench_seconds: float = setting(3.0, "Seconds each benchmark row runs.")
+    sim_trials: int = setting(5, "Closed-loop trials per world.")
+    sim_row_length: float = setting(20.0, "Metres driven in each closed-loop trial.")
 
     def __post_init__(self) -> None:
         if self.train_site == self.test_site:
             raise VinetrainError("demo: the demo trains on one site and tests on another: give two different sites")
         # The sizes and the seed are checked by SynthConfig when the demo builds it.
-        at_least("demo", "workers", self.workers, 0)
+        for name in ("workers", "finetune_epochs"):
+            at_least("demo", name, getattr(self, name), 0)
+        at_least("demo", "sim_trials", self.sim_trials, 1)
+        at_least("demo", "bench_seconds", self.bench_seconds, 0.0)
         if self.epochs is not None:
             at_least("demo", "epochs", self.epochs, 1)
 
     @classmethod
     def quick(cls, **changes: object) -> DemoConfig:
         """Tiny sizes that still run every stage (a test, or a first look): well under 3 minutes on 2 cores."""
-        return cls(**{"frames": 2, "width": 160, "height": 120, "workers": 1, "epochs": 1, **changes})
+        tiny = {"frames": 2, "width": 160, "height": 120, "workers": 1, "epochs": 1, "finetune_epochs": 1,
+                "bench_seconds": 0.0, "sim_trials": 1, "sim_row_length": 3.0}
+        return cls(**{**tiny, **changes})
+
+    @property
+    def is_quick(self) -> bool:
+        return self.bench_seconds == 0.0
 
 
-def demo(
-    out: str | Path, config: DemoConfig = DemoConfig(), overwrite: bool = False, console: Console | None = None
-) -> dict:
+class Stages:
+    """Runs the demo's stages in order, reusing those whose inputs and settings did not change."""
+
+    def __init__(self, out: Path, overwrite: bool, console: Console) -> None:
+        self.out, self.overwrite, self.console = out, overwrite, console
+        self.fingerprints: dict[str, str] = {}
+        self.results: dict[str, Any] = {}
+        self.seconds: dict[str, float] = {}
+
+    def run(self, name: str, settings: dict[str, Any], inputs: tuple[str, ...],
+            work: Callable[[Path], dict[str, Any]]) -> dict[str, Any]:
+        folder = self.out / name
+        record_path = folder / "stage.json"
+        text = json.dumps({"vinetrain": __version__, "settings": settings,
+                           "inputs": [self.fingerprints[i] for i in inputs]}, sort_keys=True, default=str)
+        fingerprint = hashlib.sha256(text.encode()).hexdigest()
+        record = read_json(record_path) if record_path.is_file() and not self.overwrite else None
+        if isinstance(record, dict) and record.get("fingerprint") == fingerprint:
+            self.console.print(f"[bold]{name}[/]: reused (inputs and settings unchanged)")
+            result, seconds = record["result"], record["seconds"]  # the time it took when it ran
+        else:
+            self.console.rule(f"[bold]{name}")
+            start = time.perf_counter()
+            try:
+                result = work(folder)
+            except VinetrainError as exc:
+                raise VinetrainError(f"demo stage {name!r} failed: {exc} (the stages before it are kept in "
+                                     f"{self.out}; fix the cause and run the demo again to go on from here)") from exc
+            seconds = round(time.perf_counter() - start, 1)
+            write_json(record_path, {"fingerprint": fingerprint, "result": result, "seconds": seconds})
+        self.fingerprints[name], self.results[name], self.seconds[name] = fingerprint, result, seconds
+        return result
+
+
+def demo(out: str | Path, config: DemoConfig = DemoConfig(), overwrite: bool = False,
+         console: Console | None = None) -> dict:
     """Run every stage into `out` (one sub-folder per stage, see the module doc); returns the results."""
     out = Path(out)
     console = console or shared_console
-    if is_nonempty_dir(out) and not overwrite:
-        raise VinetrainError(f"{out}: folder exists and is not empty (pass --overwrite to replace it)")
+    if out.exists() and not out.is_dir():
+        raise VinetrainError(f"{out}: exists and is not a folder")
     train_config = find_config(config.train_config)
-    seconds: dict[str, float] = {}
-    site_dir = out / "synth" / config.train_site
-    refined, rough = out / "refined" / config.train_site, out / "rough" / config.train_site
-
-    with _stage("synth", seconds, console):
-        synth(
-            out / "synth",
-            SynthConfig(
-                sites=[config.train_site, config.test_site],
-                frames=config.frames,
-                seed=config.seed,
-                width=config.width,
-                height=config.height,
-            ),
-            overwrite=overwrite,
-        )
-    with _stage("annotate-refine", seconds, console):
-        report = annotate_refine(
-            site_dir / "via.json", site_dir / "images", refined, workers=config.workers, overwrite=overwrite
-        )
-        # The unrefined polygons too, only to measure what refinement gains against the synthetic truth.
-        annotate_refine(site_dir / "via.json", site_dir / "images", rough, refine=False, overwrite=overwrite)
-    names = [row["mask"] for row in report]
-    rough_iou = mean_mask_iou(rough, site_dir / "masks", names)
-    refined_iou = mean_mask_iou(refined, site_dir / "masks", names)
-    with _stage("build-dataset", seconds, console):
-        source = _link_source(out / "sources" / config.train_site, site_dir, refined)
-        build_dataset(
-            [source, out / "synth" / config.test_site],
-            out / "dataset",
-            test_site=config.test_site,
-            seed=config.seed,
-            workers=config.workers,
-            overwrite=overwrite,
-        )
-    with _stage("train", seconds, console):
-        result = train(out / "dataset", out / "train", train_config, {"epochs": config.epochs}, overwrite=overwrite)
-    with _stage("evaluate", seconds, console):
-        evaluation = evaluate(result.best, out / "dataset", split="test", out=out / "evaluate")
-
-    results = {
-        "train_site": config.train_site,
-        "test_site": config.test_site,
-        "annotation_iou": {"rough": rough_iou, "refined": refined_iou, "images": len(report)},
-        "training": {
-            "epochs": result.epochs,
-            "best_epoch": result.best_epoch,
-            "stopped": result.stopped,
-            "seconds": seconds["train"],
-            "images_per_second": result.images_per_s,
-        },
-        "test": evaluation.metrics,
-        "paper": PAPER_FIGURES,
-        "seconds_per_stage": seconds,
-    }
+    stages = Stages(out, overwrite, console)
+    for stage in _STAGES:
+        stage(stages, config, out, train_config)
+    results = {"train_site": config.train_site, "test_site": config.test_site, "config": dataclasses.asdict(config),
+               **stages.results, "seconds_per_stage": stages.seconds, "paper": PAPER_FIGURES}
     write_json(out / "results.json", results)
+    report = write_report(out, results)
     print_results(results, console)
+    console.print(f"report: {report}")
     return results
 
 
-@contextlib.contextmanager
-def _stage(name: str, seconds: dict[str, float], console: Console) -> Iterator[None]:
-    console.rule(f"[bold]{name}")
-    start = time.perf_counter()
-    yield
-    seconds[name] = round(time.perf_counter() - start, 1)
+# --- the stages ----------------------------------------------------------------------------------------------
+
+def _synth(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.synth import synth
+
+    settings = SynthConfig(sites=[config.train_site, config.test_site], frames=config.frames, seed=config.seed,
+                           width=config.width, height=config.height)
+    def work(folder: Path) -> dict[str, Any]:
+        synth(folder, settings, overwrite=True)
+        return {"sites": settings.sites, "frames_per_site": 3 * settings.frames}
+
+    stages.run("synth", dataclasses.asdict(settings), (), work)
+
+
+def _annotate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.annotations.annotate import annotate_refine
+    from vinetrain.metrics import mean_mask_iou
+
+    site = out / "synth" / config.train_site
+
+    def work(folder: Path) -> dict[str, Any]:
+        rows = annotate_refine(site / "via.json", site / "images", folder / "refined", workers=config.workers,
+                               overwrite=True)
+        # The unrefined polygons too, only to measure what refinement gains against the synthetic truth.
+        annotate_refine(site / "via.json", site / "images", folder / "rough", refine=False, overwrite=True)
+        names = [row["mask"] for row in rows]
+        return {"rough": mean_mask_iou(folder / "rough", site / "masks", names),
+                "refined": mean_mask_iou(folder / "refined", site / "masks", names), "images": len(rows)}
+
+    stages.run("annotate", {"workers": config.workers}, ("synth",), work)
+
+
+def _dataset(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.dataset.build import build_dataset
+
+    synth_root = out / "synth"
+
+    def work(folder: Path) -> dict[str, Any]:
+        source = _link_source(folder / "sources" / config.train_site, synth_root / config.train_site,
+                              out / "annotate" / "refined")
+        samples = build_dataset([source, synth_root / config.test_site], folder / "data", test_site=config.test_site,
+                                seed=config.seed, workers=config.workers, overwrite=True)
+        return {split: sum(s.split == split for s in samples) for split in ("train", "val", "test")}
+
+    stages.run("dataset", {"seed": config.seed}, ("synth", "annotate"), work)
+
+
+def _train(stages: Stages, config: DemoConfig, out: Path, train_config: Path) -> None:
+    from vinetrain.train.loop import train
+
+    def work(folder: Path) -> dict[str, Any]:
+        result = train(out / "dataset" / "data", folder / "run", train_config, {"epochs": config.epochs},
+                       overwrite=True)
+        return {"epochs": result.epochs, "best_epoch": result.best_epoch, "stopped": result.stopped,
+                "images_per_second": result.images_per_s, "best": str(result.best)}
+
+    stages.run("train", {"config": train_config.read_text(), "epochs": config.epochs}, ("dataset",), work)
+
+
+def _evaluate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.evaluate import evaluate
+
+    stages.run("evaluate", {}, ("train",),
+               lambda folder: evaluate(out / "train" / "run" / "best.pt", out / "dataset" / "data", "test",
+                                       out=folder).metrics)
+
+
+def _prune(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.evaluate import evaluate
+    from vinetrain.prune import PruneSettings, prune
+
+    def work(folder: Path) -> dict[str, Any]:
+        settings = PruneSettings(ratio=0.3, finetune_epochs=config.finetune_epochs,
+                                 latency_runs=10 if config.is_quick else 100)
+        folder.mkdir(parents=True, exist_ok=True)
+        result = prune(out / "train" / "run" / "best.pt", folder / "pruned.pt", settings, out / "dataset" / "data",
+                       overwrite=True)
+        test = evaluate(result.path, out / "dataset" / "data", "test", out=folder / "evaluate").metrics
+        return {**result.report, "test_iou": test["iou"], "test_pixel_accuracy": test["pixel_accuracy"]}
+
+    stages.run("prune", {"finetune_epochs": config.finetune_epochs}, ("train",), work)
+
+
+EXPORTS = {  # file name -> (source stage, ExportSettings keywords)
+    "fp32.onnx": ("train", {}),
+    "fp16.onnx": ("train", {"fp16": True, "fp16_mode": "weights"}),
+    "int8.onnx": ("train", {"int8": True}),
+    "pruned_fp32.onnx": ("prune", {}),
+    "pruned_fp16.onnx": ("prune", {"fp16": True, "fp16_mode": "weights"}),
+}
+
+
+def _export(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.evaluate import evaluate
+    from vinetrain.export.exporter import ExportSettings, export
+
+    sources = {"train": out / "train" / "run" / "best.pt", "prune": out / "prune" / "pruned.pt"}
+
+    def work(folder: Path) -> dict[str, Any]:
+        folder.mkdir(parents=True, exist_ok=True)
+        results = {}
+        for name, (source, keywords) in EXPORTS.items():
+            exported = export(sources[source], folder / name, out / "dataset" / "data", ExportSettings(**keywords),
+                              overwrite=True)
+            test = evaluate(exported.path, out / "dataset" / "data", "test", out=folder / f"eval-{exported.path.stem}",
+                            n_overlays=0).metrics
+            results[name] = {"size_mb": exported.size_mb, "parity": exported.parity.as_dict(), "test_iou": test["iou"]}
+            stages.console.print(f"{name}: {exported.size_mb:.2f} MB; {exported.parity.summary()}")
+        return results
+
+    stages.run("export", {"exports": EXPORTS}, ("train", "prune"), work)
+
+
+def _bench(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.bench import table
+    from vinetrain.bench.run import BenchSettings, bench
+
+    def work(folder: Path) -> dict[str, Any]:
+        settings = BenchSettings(providers="cpu", runs=10 if config.is_quick else 200,
+                                 warmup=2 if config.is_quick else 20, min_seconds=config.bench_seconds)
+        rows = [row.as_dict() for row in bench([out / "export" / name for name in EXPORTS], settings,
+                                               out / "train" / "run" / "best.pt", device="cpu")]
+        table.write_rows(folder / "rows.json", rows)
+        table.write_markdown(folder / "table.md", rows, compare_paper=True)
+        table.plot(folder / "plot.png", rows, compare_paper=True)
+        return {"rows": rows}
+
+    stages.run("bench", {"seconds": config.bench_seconds, "quick": config.is_quick}, ("export",), work)
+
+
+def _control(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.control.table2 import control_eval, markdown
+    from vinetrain.io import atomic_write_text
+
+    def work(folder: Path) -> dict[str, Any]:
+        results = control_eval(out / "export" / "fp32.onnx", out / "synth" / config.test_site,
+                               folder / "table2.json", device="cpu")
+        atomic_write_text(folder / "table2.md", markdown(results))
+        return results
+
+    stages.run("control", {}, ("export",), work)
+
+
+def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.runtime import load_model
+    from vinetrain.sim.loop import SimConfig, simulate
+    from vinetrain.sim.plot import plot_paths
+
+    def work(folder: Path) -> dict[str, Any]:
+        predictor = load_model(out / "export" / "fp32.onnx", "cpu")
+        results = {}
+        for world in ("straight", "curved"):
+            sim = SimConfig(world=world, trials=config.sim_trials, row_length=config.sim_row_length,
+                            site=config.test_site, seed=config.seed)
+            for name, model in (("model", predictor), ("oracle", None)):
+                result = simulate(model, sim)
+                results[f"{world}_{name}"] = result.summary()
+                write_json(folder / f"{world}_{name}.json", result.summary())
+                plot_paths(result, folder / f"{world}_{name}.png")
+        return results
+
+    stages.run("simulate", {"trials": config.sim_trials, "row_length": config.sim_row_length}, ("export",), work)
+
+
+def _vegindex(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.vegindex import vegindex
+
+    def work(folder: Path) -> dict[str, Any]:
+        images = out / "synth" / config.test_site / "images"
+        picks = folder.parent / ".vegindex-frames"
+        shutil.rmtree(picks, ignore_errors=True)
+        picks.mkdir(parents=True)
+        for name in sorted(p.name for p in images.iterdir())[:: max(1, config.frames)][:3]:
+            (picks / name).symlink_to(os.path.relpath(images / name, picks))
+        try:
+            rows = vegindex(out / "export" / "fp32.onnx", picks, folder, overwrite=True, device="cpu")
+        finally:
+            shutil.rmtree(picks, ignore_errors=True)
+        return {"rows": rows}
+
+    stages.run("vegindex", {}, ("export",), work)
+
+
+_STAGES = (_synth, _annotate, _dataset, _train, _evaluate, _prune, _export, _bench, _control, _simulate, _vegindex)
 
 
 def _link_source(source: Path, synth_site: Path, masks: Path) -> Path:
@@ -159,23 +343,13 @@ def _link_source(source: Path, synth_site: Path, masks: Path) -> Path:
     return source
 
 
+# --- the summary -------------------------------------------------------------------------------------------------
+
 def print_results(results: dict, console: Console) -> None:
-    test, reference = results["test"], results["paper"]
-    table = Table(
-        title=f"trained on {results['train_site']}, tested on the unseen {results['test_site']} "
-        f"(threshold {paper.SEG_THRESHOLD})"
-    )
-    table.add_column("metric")
-    table.add_column("vinetrain (synthetic)", justify="right")
-    table.add_column("paper (real vineyards)", justify="right")
-    table.add_row("IoU", f"{test['iou']:.3f}", f"{reference['iou']:.2f}")
-    table.add_row("pixel accuracy", f"{test['pixel_accuracy']:.1%}", f"{reference['pixel_accuracy']:.1%}")
-    for key, value in reference["precision_at_iou"].items():
-        table.add_row(f"precision at IoU > {key}", f"{test['precision_at_iou'][key]:.1%}", f"{value:.1%}")
-    quality = results["annotation_iou"]
-    table.add_row("annotation IoU, rough -> refined", f"{quality['rough']:.3f} -> {quality['refined']:.3f}", "")
-    training = results["training"]
-    table.add_row(
-        "training", f"{training['seconds'] / 60:.1f} min, {training['images_per_second']:.1f} img/s", "~3 min"
-    )
+    table = Table(title=f"trained on {results['train_site']}, tested on the unseen {results['test_site']} "
+                        f"(threshold {paper.SEG_THRESHOLD})")
+    for name, justify in (("figure", "left"), ("vinetrain (synthetic)", "right"), ("paper (real vineyards)", "right")):
+        table.add_column(name, justify=justify)
+    for row in summary_rows(results):
+        table.add_row(*row)
     console.print(table)

@@ -11,6 +11,7 @@ from vinetrain import paper
 from vinetrain.annotations.refine import RefineSettings
 from vinetrain.cli import common
 from vinetrain.config import load_config
+from vinetrain.errors import VinetrainError
 
 
 def register(app: typer.Typer) -> None:
@@ -20,17 +21,57 @@ def register(app: typer.Typer) -> None:
 
 
 def extract_frames_command(
-    videos: list[Path] = typer.Argument(..., help="Video files (any format OpenCV reads, e.g. MP4, AVI)."),
+    videos: list[Path] = typer.Argument(
+        ..., help="Video files (any format OpenCV reads, e.g. MP4, AVI), or one bag: a ROS 1 or RealSense .bag file "
+        "or a ROS 2 bag folder (needs the rosbags package)."
+    ),
     out: Path = typer.Option(..., "--out", help="Output folder for the frames."),
     every: int = typer.Option(paper.FRAME_STRIDE, min=1, help="Keep one frame in EVERY (the paper: 25 at 30 FPS)."),
     image_format: str = typer.Option("jpg", "--format", help="Image format of the frames: jpg or png."),
+    rgb_topic: str = typer.Option(
+        None, help="Bag only: colour topic (default: /camera/color/image_raw, a RealSense Color_0 stream or the "
+        "only rgb8/bgr8 image topic)."
+    ),
+    depth_topic: str = typer.Option(
+        None, help="Bag only: depth topic, aligned to colour (default: /camera/aligned_depth_to_color/image_raw, "
+        "/camera/depth/image_rect_raw, a RealSense Depth_0 stream or the only 16UC1/32FC1 image topic)."
+    ),
+    max_skew_ms: float = typer.Option(
+        50.0, min=0.0, help="Bag only: skip a colour frame without a depth frame stamped within this many ms."
+    ),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
 ) -> None:
-    """Extract one frame in EVERY from each video, named <video stem>_<frame index>.<format>."""
+    """Extract one frame in EVERY from each video, named <video stem>_<frame index>.<format>.
+
+    From a bag: one colour frame in EVERY, each with the depth frame nearest in time, as OUT/images/, OUT/depth/
+    (uint16 mm) and OUT/manifest.csv, the layout of one `vinetrain synth` site.
+    """
+    from vinetrain.bags import is_bag
+
+    bags = [v for v in videos if is_bag(v)]
+    if bags:
+        if len(videos) > 1:
+            raise VinetrainError(f"{bags[0]}: a bag is read alone, one per call ({len(videos)} inputs given); run "
+                                 "extract-frames once per bag, each with its own --out")
+        _extract_bag(bags[0], out, every, image_format, rgb_topic, depth_topic, max_skew_ms, overwrite)
+        return
+    given = [name for name, value in (("--rgb-topic", rgb_topic), ("--depth-topic", depth_topic)) if value is not None]
+    if given:
+        raise VinetrainError(f"{' and '.join(given)}: only a bag has topics, and no input is a bag (a .bag file or a "
+                             "folder with metadata.yaml)")
     from vinetrain.frames import extract_frames
 
     written = extract_frames(videos, out, every=every, image_format=image_format, overwrite=overwrite)
     typer.echo(f"wrote {len(written)} frames from {len(videos)} video(s) to {out}")
+
+
+def _extract_bag(bag: Path, out: Path, every: int, image_format: str, rgb_topic: str | None,
+                 depth_topic: str | None, max_skew_ms: float, overwrite: bool) -> None:
+    from vinetrain.bags import extract_bag
+
+    rows = extract_bag(bag, out, rgb_topic=rgb_topic, depth_topic=depth_topic, every=every, max_skew_ms=max_skew_ms,
+                       overwrite=overwrite, image_format=image_format)
+    typer.echo(f"wrote {len(rows)} colour frames with depth from {bag} to {out}")
 
 
 @common.config_options(RefineSettings, rename={"n_init": "--inits"}, panel="Refinement")

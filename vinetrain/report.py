@@ -1,0 +1,164 @@
+"""OUT/report.html of `vinetrain demo`: one self-contained page (images as data URIs, no network) to send around.
+
+Sections: the summary table (ours beside the paper's), training curves, segmentation overlays of the best and
+worst test frames, the export sizes and the latency/size chart (Table I), Table II, the closed-loop paths against
+the midline (like the paper's Fig. 4/5) and vegetation maps. Each figure has a one-line caption saying what it
+shows and what the paper reported. On load, a small script counts the images that decoded and writes the count
+into the page (`data-images-loaded` on <body>), which the report's browser test reads.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+
+from vinetrain.io import atomic_write_text
+
+STYLE = """
+body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; color: #222; line-height: 1.4; }
+h1 { font-size: 1.6em; } h2 { font-size: 1.25em; margin-top: 2em; border-bottom: 1px solid #ccc; }
+table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
+td, th { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
+td:first-child, th:first-child { text-align: left; }
+figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { font-size: 0.9em; color: #555; }
+.grid { display: flex; flex-wrap: wrap; gap: 1em; } .grid figure { flex: 1 1 300px; }
+"""
+
+PAPER_MAE = {"straight": 0.0767, "curved": 0.1947}  # closed loop in Gazebo, metres to the midline
+COUNT_IMAGES = """
+window.addEventListener("load", function () {
+  var images = document.images, loaded = 0;
+  for (var i = 0; i < images.length; i++) { if (images[i].complete && images[i].naturalWidth > 0) loaded++; }
+  document.body.setAttribute("data-images-loaded", loaded + "/" + images.length);
+});
+"""
+
+
+def data_uri(path: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def figure(path: Path, caption: str) -> str:
+    if not path.is_file():
+        return f"<p><em>missing: {html.escape(str(path.name))}</em></p>"
+    return (f'<figure><img src="{data_uri(path)}" alt="{html.escape(path.stem)}">'
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+
+def table(header: list[str], rows: list[list[str]]) -> str:
+    head = "".join(f"<th>{html.escape(cell)}</th>" for cell in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(cell))}</td>" for cell in row) + "</tr>" for row in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _overlays(out: Path) -> str:
+    pictures = sorted((out / "evaluate").glob("best*.png")) + sorted((out / "evaluate").glob("worst*.png"))
+    return '<div class="grid">' + "".join(
+        figure(p, f"{p.stem.split('_')[0]}: left the frame, right green = canopy found, red = false canopy, blue = "
+                  "missed canopy") for p in pictures) + "</div>"
+
+
+def _exports(results: dict) -> str:
+    rows = [[name, f"{entry['size_mb']:.2f}", f"{entry['parity']['max_abs_diff']:.1e}",
+             f"{entry['parity']['mask_iou']:.4f}", "n/a" if entry["test_iou"] is None else f"{entry['test_iou']:.3f}"]
+            for name, entry in results["export"].items()]
+    return table(["file", "MB", "max |p - p_torch|", "mask IoU vs PyTorch", "test IoU"], rows)
+
+
+def _table2(results: dict) -> str:
+    def pair(mean: float | None, std: float | None, digits: int) -> str:
+        return "n/a" if mean is None else f"{mean:.{digits}f} / {std:.{digits}f}"
+
+    rows = [[name, pair(row["abscissa_mean"], row["abscissa_std"], 2), pair(row["v_x_mean"], row["v_x_std"], 4),
+             pair(row["w_z_mean"], row["w_z_std"], 4), f"{100 * row['fault_rate']:.2f}"]
+            for name, row in results["control"].items()]
+    return table(["class", "abscissa", "v_x [m/s]", "w_z [rad/s]", "fault rate [%]"], rows)
+
+
+def summary_rows(results: dict) -> list[tuple[str, str, str]]:
+    """(figure, ours, the paper's) for the terminal table and the report."""
+    test, reference = results["evaluate"], results["paper"]
+
+    def share(value: float | None) -> str:
+        return "n/a" if value is None else f"{value:.1%}"
+
+    rows = [("test IoU (unseen site, threshold 0.9)", f"{test['iou']:.3f}", f"{reference['iou']:.2f}"),
+            ("pixel accuracy", share(test["pixel_accuracy"]), share(reference["pixel_accuracy"]))]
+    rows += [(f"precision at IoU > {key}", share(test["precision_at_iou"][key]), share(value))
+             for key, value in reference["precision_at_iou"].items()]
+    quality = results["annotate"]
+    rows.append(("annotation IoU, rough -> refined", f"{quality['rough']:.3f} -> {quality['refined']:.3f}", ""))
+    training = results["train"]
+    rows.append(("training", f"{training['epochs']} epochs, {results['seconds_per_stage']['train'] / 60:.1f} min, "
+                 f"{training['images_per_second']:.1f} img/s", "~3 min on an RTX 2080"))
+    pruned = results["prune"]
+    rows.append(("pruned (structured 0.3): MACs, test IoU",
+                 f"{pruned['after']['macs'] / pruned['before']['macs']:.2f} x, {pruned['test_iou']:.3f}", ""))
+    sizes = {name: entry["size_mb"] for name, entry in results["export"].items()}
+    rows.append(("ONNX size FP32 / FP16 / INT8 / pruned FP16 (MB)",
+                 f"{sizes['fp32.onnx']:.2f} / {sizes['fp16.onnx']:.2f} / {sizes['int8.onnx']:.2f} / "
+                 f"{sizes['pruned_fp16.onnx']:.2f}", "4.2 / 2.2 (TFLite)"))
+    for row in results["bench"]["rows"]:
+        if row["graph_optimization"] == "Y" and row["latency_ms_mean"] is not None:
+            rows.append((f"latency {row['provider']} GO Y, {row['model']} (ms)",
+                         f"{row['latency_ms_mean']:.2f} +- {row['latency_ms_std']:.2f}",
+                         "55.4 (Cortex-A76), 111 (A57)" if row["model"] == "fp32.onnx" else ""))
+    table2 = results["control"]
+    paper_abscissa = {"centre": "111.15", "left": "44.42", "right": "184.93"}
+    paper_w = {"centre": "0.0052", "left": "0.3566", "right": "-0.4026"}
+    for name, row in table2.items():
+        if row["abscissa_mean"] is not None:
+            rows.append((f"Table II {name}: abscissa, w_z, fault rate",
+                         f"{row['abscissa_mean']:.1f}, {row['w_z_mean']:+.3f}, {row['fault_rate']:.1%}",
+                         f"{paper_abscissa[name]}, {paper_w[name]}"))
+    for world, paper_mae in (("straight", "0.0767"), ("curved", "0.1947")):
+        sim = results["simulate"][f"{world}_model"]
+        oracle = results["simulate"][f"{world}_oracle"]
+        rows.append((f"closed loop, {world} rows: MAE (m), completed",
+                     f"{sim['mae_m']:.4f} ({oracle['mae_m']:.4f} with true masks), {sim['completed']}/{sim['trials']}",
+                     f"{paper_mae} (Gazebo)"))
+    return rows
+
+
+def write_report(out: Path, results: dict) -> Path:
+    sim = results["simulate"]
+    sections = [
+        f"<h1>vinetrain demo: trained on {html.escape(results['train_site'])}, tested on the unseen "
+        f"{html.escape(results['test_site'])}</h1>",
+        "<p>The pipeline of Aghi et al. (2021) on the built-in synthetic vineyard: synthetic RGB-D drives, rough VIA "
+        "polygons refined by a Gaussian mixture, a 224x224 data set, the paper's network trained from scratch, "
+        "pruning and export, the device benchmark, the SPC controller (Table II) and the closed loop. The synthetic "
+        "vineyard is easier than real footage: the figures show that the pipeline works, not that the network beats "
+        "the paper's.</p>",
+        "<h2>Summary</h2>",
+        table(["figure", "vinetrain (synthetic)", "paper (real vineyards)"], [list(r) for r in summary_rows(results)]),
+        "<h2>Training</h2>",
+        figure(out / "train" / "run" / "curves.png", "Loss and validation IoU per epoch, from no pretrained weights "
+               "(the paper fine-tuned ImageNet weights for about 3 minutes on an RTX 2080)."),
+        "<h2>Segmentation of the unseen site</h2>",
+        _overlays(out),
+        "<p>The paper reports IoU 0.62 and pixel accuracy 92.7% at threshold 0.9 on its unseen vineyard.</p>",
+        "<h2>Export and device benchmark (Table I)</h2>",
+        _exports(results),
+        figure(out / "bench" / "plot.png", "Latency and file size per benchmark row on this machine; grey: the "
+               "paper's Table I (RTX 2080, Cortex-A57, Cortex-A76; FP32 4.2 MB, FP16 2.2 MB)."),
+        "<h2>Controller on the test drives (Table II)</h2>",
+        _table2(results),
+        "<p>The paper: centre 111.15 px, w_z 0.0052; left 44.42 px, w_z 0.3566; right 184.93 px, w_z -0.4026.</p>",
+        "<h2>Closed loop</h2>",
+        '<div class="grid">',
+        *(figure(out / "simulate" / f"{world}_model.png",
+                 f"{world} rows with the trained network: MAE {sim[f'{world}_model']['mae_m']:.3f} m to the midline "
+                 f"(paper, Gazebo: {paper_mae} m).") for world, paper_mae in PAPER_MAE.items()),
+        "</div>",
+        "<h2>Vegetation maps</h2>",
+        '<div class="grid">',
+        *(figure(p, "Vegetation index on the canopy pixels only (outliers clipped, min-max scaled), as the "
+                    "paper's notebook maps (G - R) / (G + R - B).") for p in sorted((out / "vegindex").glob("*.png"))),
+        "</div>",
+    ]
+    page = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>vinetrain demo report</title>"
+            f"<style>{STYLE}</style><script>{COUNT_IMAGES}</script></head><body>{''.join(sections)}</body></html>\n")
+    return atomic_write_text(out / "report.html", page)

@@ -1,0 +1,193 @@
+"""Vegetation index maps on the canopy the network segments (the paper's "Vegetation assessment").
+
+    canopy = network output > threshold, at the network's input size, resized (nearest) to the image's size
+    raw    = index_map(rgb, name)                       # per pixel, float64
+    shown  = raw on canopy, clipped to its 2nd-98th percentile, min-max scaled to [0, 1]; the rest dimmed grey
+
+Indices, on RGB in [0, 1] (0 where a denominator is 0):
+
+    gr    (G - R) / (G + R)              normalised green-red difference (NGRDI)
+    exg   (2G - R - B) / (R + G + B)     excess green on chromatic coordinates (as the mask refinement uses)
+    vari  (G - R) / (G + R - B)          Visible Atmospherically Resistant Index: the authors' notebook index
+    gli   (2G - R - B) / (2G + R + B)    Green Leaf Index
+
+The authors' (G - R) / (G + R - B) is VARI, so it is `vari` (the default), and `gr` is the plain green-red ratio.
+Per image, OUT/<stem>.png shows the image beside the map with a colour bar, and OUT/stats.csv holds the raw
+(unscaled) index over the canopy pixels: its mean, std and 10th / 50th / 90th percentiles.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from vinetrain.annotations.refine import excess_green
+from vinetrain.config import one_of
+from vinetrain.control.pipeline import resize_nearest, to_network_input
+from vinetrain.errors import VinetrainError
+from vinetrain.io import atomic_write_bytes, list_images, read_rgb, refuse_overlap, staged_dir, write_csv
+from vinetrain.progress import track
+from vinetrain.runtime import Predictor, load_model
+
+STATS_COLUMNS = ("image", "canopy_share", "index", "mean", "std", "p10", "p50", "p90")
+OUTLIER_PERCENTILES = (2.0, 98.0)  # the authors remove outliers before min-max scaling
+COLORMAP = "RdYlGn"  # red (low) to green (high), the usual palette of vegetation maps
+DIM = 0.35  # brightness of the grey background: dark enough that the coloured canopy stands out
+# On [0, 1] values of 8-bit images the smallest non-zero denominator is 1/255; anything below this is the rounding
+# of a sum that is 0 exactly (e.g. G + R - B of 0.2 + 0.3 - 0.5), which would otherwise give a value of ~1e16.
+ZERO = 1e-9
+
+LABELS = {
+    "gr": "GR (G - R) / (G + R)",
+    "exg": "ExG 2g - r - b",
+    "vari": "VARI (G - R) / (G + R - B)",
+    "gli": "GLI (2G - R - B) / (2G + R + B)",
+}
+INDICES: tuple[str, ...] = tuple(LABELS)
+
+
+def _ratio(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
+    return np.divide(numerator, denominator, out=np.zeros_like(numerator), where=np.abs(denominator) > ZERO)
+
+
+def _as_unit_rgb(rgb: np.ndarray) -> np.ndarray:
+    """float64 RGB in [0, 1]: uint8 images are divided by 255, floats taken as they are."""
+    array = np.asarray(rgb)
+    if array.ndim < 1 or array.shape[-1] != 3:
+        raise VinetrainError(f"expected RGB values (..., 3), got shape {array.shape}")
+    return array.astype(np.float64) / 255.0 if array.dtype == np.uint8 else array.astype(np.float64)
+
+
+_FORMULAS: dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]] = {
+    "gr": lambda r, g, b: _ratio(g - r, g + r),
+    "vari": lambda r, g, b: _ratio(g - r, g + r - b),
+    "gli": lambda r, g, b: _ratio(2 * g - r - b, 2 * g + r + b),
+}
+
+
+def index_map(rgb: np.ndarray, name: str) -> np.ndarray:
+    """Index `name` (gr, exg, vari, gli) per pixel of RGB values (..., 3), uint8 or float in [0, 1]: float64 (...)."""
+    one_of("vegindex", "index", name, INDICES)
+    unit = _as_unit_rgb(rgb)
+    if name == "exg":
+        return excess_green(unit)
+    return _FORMULAS[name](unit[..., 0], unit[..., 1], unit[..., 2])
+
+
+def canopy_mask(predictor: Predictor, rgb: np.ndarray) -> np.ndarray:
+    """The network's thresholded output at its input size, resized (nearest) to the image: bool H x W."""
+    size = tuple(predictor.input_size)
+    probabilities = predictor.predict(to_network_input(rgb, size))  # type: ignore[arg-type]
+    return resize_nearest(probabilities[0, 0] > predictor.threshold, rgb.shape[:2])
+
+
+def outlier_range(values: np.ndarray) -> tuple[float, float]:
+    """The 2nd and 98th percentile of `values` (the canopy pixels' index)."""
+    low, high = np.percentile(values, OUTLIER_PERCENTILES)
+    return float(low), float(high)
+
+
+def scale_canopy(raw: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The canopy's index clipped to its outlier range and min-max scaled to [0, 1]; NaN off the canopy.
+
+    A canopy of one value throughout has no range to scale: it is shown at 0.5, the middle of the colour map.
+    """
+    scaled = np.full(raw.shape, np.nan)
+    if not mask.any():
+        return scaled
+    low, high = outlier_range(raw[mask])
+    clipped = np.clip(raw[mask], low, high)
+    scaled[mask] = (clipped - low) / (high - low) if high > low else 0.5
+    return scaled
+
+
+def colour_map(rgb: np.ndarray, scaled: np.ndarray) -> np.ndarray:
+    """RGB uint8: the colour map of `scaled` on the canopy (finite values), the image dimmed grey elsewhere."""
+    import matplotlib
+
+    unit = _as_unit_rgb(rgb)
+    grey = DIM * (unit @ np.array([0.299, 0.587, 0.114]))  # ITU-R 601 luma
+    shown = np.repeat(grey[..., None], 3, axis=-1)
+    canopy = np.isfinite(scaled)
+    shown[canopy] = matplotlib.colormaps[COLORMAP](scaled[canopy])[:, :3]
+    return np.clip(np.rint(shown * 255.0), 0, 255).astype(np.uint8)
+
+
+def canopy_stats(image: str, raw: np.ndarray, mask: np.ndarray, name: str) -> dict[str, object]:
+    """One row of stats.csv: the raw index over the canopy pixels (None, an empty cell, without canopy)."""
+    row: dict[str, object] = {"image": image, "canopy_share": round(float(mask.mean()), 6), "index": name}
+    values = raw[mask]
+    summary = dict.fromkeys(STATS_COLUMNS[3:])
+    if values.size:
+        p10, p50, p90 = np.percentile(values, (10, 50, 90))
+        summary = {"mean": values.mean(), "std": values.std(), "p10": p10, "p50": p50, "p90": p90}
+    return row | {key: None if value is None else round(float(value), 6) for key, value in summary.items()}
+
+
+def render(path: Path, rgb: np.ndarray, raw: np.ndarray, mask: np.ndarray, name: str) -> Path:
+    """The image and its index map side by side, the colour bar in raw index units over the outlier range."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    height, width = rgb.shape[:2]
+    figure, (left, right) = plt.subplots(1, 2, figsize=(11, max(2.5, 5.5 * height / width)))
+    left.imshow(rgb)
+    left.set_title(path.stem)
+    right.imshow(colour_map(rgb, scale_canopy(raw, mask)))
+    # The map is linear in the clipped index, so the bar can give the raw values its colours stand for.
+    low, high = outlier_range(raw[mask]) if mask.any() else (0.0, 1.0)
+    high = high if high > low else low + 1e-6  # one value throughout: a bar of (almost) no width, still valid
+    right.set_title(f"{LABELS[name]} on canopy ({100 * mask.mean():.1f}% of pixels)" if mask.any() else "no canopy")
+    bar = figure.colorbar(ScalarMappable(Normalize(low, high), matplotlib.colormaps[COLORMAP]), ax=right,
+                          fraction=0.046, pad=0.04)
+    bar.set_label(f"{name}, clipped to p{OUTLIER_PERCENTILES[0]:g}-p{OUTLIER_PERCENTILES[1]:g}")
+    for axes in (left, right):
+        axes.set_axis_off()
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=100)
+    plt.close(figure)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def _images(folder: Path) -> list[Path]:
+    if not folder.is_dir():
+        raise VinetrainError(f"{folder}: images folder not found")
+    files = list_images(folder)
+    if not files:
+        raise VinetrainError(f"{folder}: no image files in this images folder")
+    stems: dict[str, Path] = {}
+    for path in files:
+        # OUT/<stem>.png: a.jpg and a.png would write the same file.
+        if path.stem in stems:
+            raise VinetrainError(f"{folder}: {stems[path.stem].name} and {path.name} would both be written to "
+                                 f"{path.stem}.png; rename one")
+        stems[path.stem] = path
+    return files
+
+
+def vegindex(model: str | Path, images: str | Path, out: str | Path, index: str = "vari", overwrite: bool = False,
+             device: str = "auto") -> list[dict[str, object]]:
+    """Write OUT/<stem>.png per image of `images` and OUT/stats.csv; returns the stats rows."""
+    one_of("vegindex", "index", index, INDICES)
+    images, out = Path(images), Path(out)
+    files = _images(images)
+    refuse_overlap(out, [images, model])
+    predictor = load_model(model, device)
+    rows = []
+    with staged_dir(out, overwrite) as staging:
+        for path in track(files, f"{index} maps", total=len(files)):
+            rgb = read_rgb(path)
+            mask = canopy_mask(predictor, rgb)
+            raw = index_map(rgb, index)
+            render(staging / f"{path.stem}.png", rgb, raw, mask, index)
+            rows.append(canopy_stats(path.name, raw, mask, index))
+        write_csv(staging / "stats.csv", rows, STATS_COLUMNS)
+    return rows
