@@ -14,6 +14,7 @@ from vinetrain.cli import app
 from vinetrain.errors import VinetrainError, VinetrainWarning
 from vinetrain.io import read_csv, read_depth, read_rgb
 
+
 def _install_rosbags() -> None:
     """The optional `bags` extra is not in the dev install: get it from the package index when it is missing."""
     import importlib.util
