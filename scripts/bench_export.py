@@ -1,6 +1,6 @@
 """Sizes, latency and test IoU of every export of one checkpoint, as ratios to FP32 measured in the same run.
 
-    python scripts/bench_export.py [--checkpoint runs/demo/train/best.pt] [--data runs/demo/dataset]
+    python scripts/bench_export.py [--checkpoint runs/demo/train/run/best.pt] [--data runs/demo/dataset/data]
                                    [--finetune-epochs 3] [--threads 2] [--rounds 5] [--runs 200]
 
 Exports FP32, FP16 (weights and full modes), INT8 and a structured-pruned network (ratio 0.3, fine-tuned on the
@@ -64,8 +64,8 @@ def op_profile(path: Path, threads: int, runs: int = 100) -> Counter:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--checkpoint", type=Path, default=Path("runs/demo/train/best.pt"))
-    parser.add_argument("--data", type=Path, default=Path("runs/demo/dataset"))
+    parser.add_argument("--checkpoint", type=Path, default=Path("runs/demo/train/run/best.pt"))
+    parser.add_argument("--data", type=Path, default=Path("runs/demo/dataset/data"))
     parser.add_argument("--finetune-epochs", type=int, default=3)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--rounds", type=int, default=5)
