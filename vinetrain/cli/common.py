@@ -32,7 +32,7 @@ from vinetrain.errors import VinetrainError, VinetrainWarning
 F = TypeVar("F", bound=Callable[..., Any])
 
 # One module per pipeline stage; each defines `register(app)`.
-STAGE_MODULES = ("synth", "data", "train", "export", "bench", "control", "sim", "vegindex", "demo")
+STAGE_MODULES = ("synth", "data", "train", "export", "bench", "control", "sim", "vegindex", "ros", "demo")
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:
