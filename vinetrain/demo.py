@@ -111,6 +111,7 @@ class Stages:
             result, seconds = record["result"], record["seconds"]  # the time it took when it ran
         else:
             self.console.rule(f"[bold]{name}")
+            shutil.rmtree(folder, ignore_errors=True)  # the stage owns its folder: nothing stale survives a redo
             start = time.perf_counter()
             try:
                 result = work(folder)
