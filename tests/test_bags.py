@@ -250,3 +250,24 @@ def test_cli(tmp_path):
     assert result.exit_code == 2 and "--rgb-topic: only a bag has topics" in result.output
     result = runner.invoke(app, ["extract-frames", str(bag), "--rgb-topic", "/nope", "--out", str(tmp_path / "g")])
     assert result.exit_code == 2 and "error:" in result.output and COLOUR_RS in result.output
+
+
+def test_control_and_control_eval_take_a_bag_directly(tmp_path, monkeypatch):
+    from test_control import GreenPredictor
+
+    from vinetrain.control import sequence, table2
+
+    monkeypatch.setattr(sequence, "load_model", lambda model, device: GreenPredictor())
+    monkeypatch.setattr(table2, "load_model", lambda model, device: GreenPredictor())
+    bag = realsense_bag(tmp_path, name="row_7_left.bag")
+    direct = sequence.control(tmp_path / "direct.csv", model="green", rgb=bag)
+    extract_bag(bag, tmp_path / "site")
+    extracted = sequence.control(tmp_path / "extracted.csv", model="green", rgb=tmp_path / "site" / "images",
+                                 depth=tmp_path / "site" / "depth")
+    assert [r["frame"] for r in direct] == [r["frame"] for r in extracted] and len(direct) == 5
+    assert [(r["v_x"], r["w_z"], r["fault"]) for r in direct] == [(r["v_x"], r["w_z"], r["fault"])
+                                                                   for r in extracted]
+    results = table2.control_eval("green", bag)
+    assert list(results) == ["left"] and results["left"]["frames"] == 5
+    with pytest.raises(VinetrainError, match="name the bag after it"):
+        table2.control_eval("green", realsense_bag(tmp_path, name="row_8.bag"))

@@ -20,7 +20,8 @@ def control_command(
     model: Path = typer.Option(None, "--model", help="Checkpoint or ONNX file that segments --rgb."),
     masks: Path = typer.Option(None, "--masks", help="Folder of masks used as the network's thresholded output "
                                "(instead of --model; tests the controller alone)."),
-    rgb: Path = typer.Option(None, "--rgb", help="Folder of RGB frames (name order) or a video."),
+    rgb: Path = typer.Option(None, "--rgb", help="Folder of RGB frames (name order), a video, or a ROS 1/2 or "
+                             "RealSense bag (its colour and aligned depth topics)."),
     depth: Path = typer.Option(None, "--depth", help="Folder of aligned depth PNGs (uint16 millimetres), one per "
                                "frame; without it the depth cut is skipped."),
     on_fault: str = typer.Option("stop", help=f"On a frame without a usable corridor: {' or '.join(FAULT_POLICIES)} "
@@ -40,7 +41,8 @@ def control_command(
 def control_eval_command(
     model: Path = typer.Option(..., "--model", help="Checkpoint or ONNX file."),
     data: Path = typer.Option(..., "--data", help="Site folder: images/, depth/ and manifest.csv with orientation "
-                              "and sequence_index (a site of `vinetrain synth`)."),
+                              "and sequence_index (a site of `vinetrain synth`), or a bag of one drive named after "
+                              "its orientation (e.g. row3_left.bag)."),
     json_path: Path = typer.Option(None, "--json", help="Write the results as JSON."),
     markdown: Path = typer.Option(None, "--markdown", help="Write our Table II beside the paper's as Markdown."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),

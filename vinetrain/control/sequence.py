@@ -9,6 +9,8 @@ given, pair with the colour frames by position and must be as many and of the sa
 
 from __future__ import annotations
 
+import contextlib
+import tempfile
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -17,6 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from vinetrain.bags import extract_bag, is_bag
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.spc import Command, FaultPolicy, SPCConfig
 from vinetrain.errors import VinetrainError, VinetrainWarning
@@ -129,18 +132,34 @@ def control(out: str | Path, model: str | Path | None = None, masks: str | Path 
     if out.suffix.lower() != ".csv":
         raise VinetrainError(f"--out {out}: the commands file must be a .csv")
     predictor = load_model(model, device) if model is not None else None
-    sequence, total = frames(Path(rgb) if rgb else None, Path(depth) if depth else None,
-                             Path(masks) if masks else None)
-    if depth is None:
-        warnings.warn("no --depth: the depth cut is skipped, so canopy of far rows counts as obstacle",
-                      VinetrainWarning, stacklevel=2)
-    pipeline = FramePipeline(predictor, config, on_fault)
-    rows = []
-    for frame in track(sequence, "controlling", total=total):
-        if frame.mask is not None:
-            command, _ = pipeline.step_mask(frame.mask, frame.depth)
-        else:
-            command, _ = pipeline.step(frame.rgb, frame.depth)
-        rows.append(command_row(frame.name, command))
+    with from_bag(rgb, depth) as (rgb, depth):
+        sequence, total = frames(Path(rgb) if rgb else None, Path(depth) if depth else None,
+                                 Path(masks) if masks else None)
+        if depth is None:
+            warnings.warn("no --depth: the depth cut is skipped, so canopy of far rows counts as obstacle",
+                          VinetrainWarning, stacklevel=2)
+        pipeline = FramePipeline(predictor, config, on_fault)
+        rows = []
+        for frame in track(sequence, "controlling", total=total):
+            if frame.mask is not None:
+                command, _ = pipeline.step_mask(frame.mask, frame.depth)
+            else:
+                command, _ = pipeline.step(frame.rgb, frame.depth)
+            rows.append(command_row(frame.name, command))
     write_csv(out, rows, COLUMNS)
     return rows
+
+
+@contextlib.contextmanager
+def from_bag(rgb: str | Path | None, depth: str | Path | None) -> Iterator[tuple[Path | None, Path | None]]:
+    """A recording given as --rgb (a ROS 1/2 or RealSense bag): its colour and aligned depth frames, extracted
+    into a temporary folder for the run (every frame; the default topics of `vinetrain extract-frames`)."""
+    if rgb is None or not is_bag(rgb):
+        yield (Path(rgb) if rgb is not None else None), (Path(depth) if depth is not None else None)
+        return
+    if depth is not None:
+        raise VinetrainError(f"--rgb {rgb} is a bag, which holds its own depth: leave out --depth")
+    with tempfile.TemporaryDirectory(prefix="vinetrain-bag-") as folder:
+        site = Path(folder) / Path(rgb).stem
+        extract_bag(rgb, site)
+        yield site / "images", site / "depth"

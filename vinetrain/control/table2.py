@@ -12,16 +12,18 @@ fault_rate, frames}}.
 
 from __future__ import annotations
 
+import tempfile
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
 from vinetrain import paper
+from vinetrain.bags import extract_bag, is_bag
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.spc import SPCConfig
 from vinetrain.errors import VinetrainError
-from vinetrain.io import read_csv, read_depth, read_rgb, refuse_overlap, write_json
+from vinetrain.io import read_csv, read_depth, read_rgb, refuse_overlap, write_csv, write_json
 from vinetrain.progress import track
 from vinetrain.runtime import load_model
 
@@ -54,6 +56,17 @@ def sequences(site: Path) -> dict[str, list[dict[str, str]]]:
             if name in groups}
 
 
+def _orientation_from_name(site: Path, bag: Path) -> None:
+    """A bag holds one drive; its camera orientation comes from its name (e.g. row3_left.bag), as Table II needs."""
+    found = [name for name in paper.ORIENTATIONS if name in bag.stem.lower()]
+    if len(found) != 1:
+        raise VinetrainError(f"{bag}: control-eval needs each frame's camera orientation; name the bag after it "
+                             f"(containing one of {', '.join(paper.ORIENTATIONS)}), or extract it with "
+                             "`vinetrain extract-frames` and fill the manifest's orientation column")
+    rows = read_csv(site / "manifest.csv")
+    write_csv(site / "manifest.csv", [{**row, "orientation": found[0]} for row in rows], list(rows[0]))
+
+
 def _stats(values: list[float]) -> tuple[float | None, float | None]:
     if not values:
         return None, None
@@ -63,6 +76,12 @@ def _stats(values: list[float]) -> tuple[float | None, float | None]:
 def control_eval(model: str | Path, data: str | Path, json_path: str | Path | None = None,
                  config: SPCConfig = SPCConfig(), device: str = "auto") -> dict[str, dict]:
     """Table II of `model` on the site folder `data`; written to `json_path` when given."""
+    if is_bag(data):
+        with tempfile.TemporaryDirectory(prefix="vinetrain-bag-") as folder:
+            site = Path(folder) / Path(data).stem
+            extract_bag(data, site)
+            _orientation_from_name(site, Path(data))
+            return control_eval(model, site, json_path, config, device)
     site = Path(data)
     if json_path is not None:
         refuse_overlap(json_path, [site, model], replaces_out=False)
