@@ -14,9 +14,11 @@ from vinetrain.cli import common
 app = typer.Typer(
     name="vinetrain",
     cls=common.OneLineErrors,
-    help="The pipeline of Aghi et al. (2021) for vineyard-row canopy segmentation: synthetic RGB-D vineyard, "
-    "VIA import and GMM mask refinement, 224x224 data sets, IoU-loss training and the paper's evaluation. "
-    "Run `vinetrain demo` for all of it on the built-in synthetic vineyard.",
+    help="The pipeline of Aghi et al. (2021) for vineyard-row navigation: synthetic RGB-D vineyard, VIA import "
+    "and GMM mask refinement, 224x224 data sets, IoU-loss training and evaluation, pruning, ONNX export (FP32, FP16, "
+    "INT8), per-device benchmarks (Table I), the SPC controller (Table II), the closed loop and a ROS node. Run "
+    "`vinetrain demo` for all of it on the built-in synthetic vineyard.",
+    rich_markup_mode="markdown",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,

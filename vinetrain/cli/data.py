@@ -41,7 +41,7 @@ def extract_frames_command(
     ),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
 ) -> None:
-    """Extract one frame in EVERY from each video, named <video stem>_<frame index>.<format>.
+    """Extract one frame in EVERY from each video as VIDEOSTEM_FRAMEINDEX.FORMAT, or the frames of a bag.
 
     From a bag: one colour frame in EVERY, each with the depth frame nearest in time, as OUT/images/, OUT/depth/
     (uint16 mm) and OUT/manifest.csv, the layout of one `vinetrain synth` site.
@@ -78,7 +78,7 @@ def _extract_bag(bag: Path, out: Path, every: int, image_format: str, rgb_topic:
 def annotate_refine_command(
     via: Path = typer.Argument(..., help="VIA file: a VIA 1/2 annotation export, a VIA 2 project or a VIA 3 project."),
     images: Path = typer.Option(..., "--images", help="Folder the VIA file's image names are relative to."),
-    out: Path = typer.Option(..., "--out", help="Output folder: <image>.png masks, report.csv, previews/."),
+    out: Path = typer.Option(..., "--out", help="Output folder: IMAGE.png masks, report.csv, previews/."),
     refine: bool = typer.Option(
         True, "--refine/--no-refine", help="Refine the rough masks with a Gaussian mixture, or keep them as drawn."
     ),
@@ -97,7 +97,7 @@ def annotate_refine_command(
         None, min=0.5, help="Draw point regions as discs of this radius in pixels (by default points are skipped)."
     ),
     workers: int = typer.Option(1, min=0, help="Worker processes, one image at a time each (0: all cores)."),
-    preview: bool = typer.Option(False, help="Also write previews/<image>.jpg: refined mask over the image."),
+    preview: bool = typer.Option(False, help="Also write previews/IMAGE.jpg: refined mask over the image."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
     overrides: dict[str, Any] | None = None,
 ) -> None:

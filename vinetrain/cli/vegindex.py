@@ -16,7 +16,7 @@ def register(app: typer.Typer) -> None:
 def vegindex_command(
     model: Path = typer.Option(..., "--model", help="Checkpoint or ONNX file that segments the canopy."),
     images: Path = typer.Option(..., "--images", help="Folder of RGB images."),
-    out: Path = typer.Option(..., "--out", help="Folder to write: <stem>.png per image and stats.csv."),
+    out: Path = typer.Option(..., "--out", help="Folder to write: STEM.png per image and stats.csv."),
     index: str = typer.Option("vari", "--index", help="gr: (G-R)/(G+R); exg: 2g-r-b on chromatic coordinates; "
                               "vari: (G-R)/(G+R-B), the authors' index; gli: (2G-R-B)/(2G+R+B)."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
