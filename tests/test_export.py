@@ -128,7 +128,7 @@ def test_bad_input_is_refused_before_anything_is_written(checkpoint, ds, tmp_pat
         (["export", str(checkpoint), "-o", out, "--int8"], "--int8 needs --data"),
         (["export", str(checkpoint), "-o", out, "--fp16", "--int8", "--data", str(ds)], "not both"),
         (["export", str(checkpoint), "-o", str(tmp_path / "exists.onnx")], "pass --overwrite"),
-        (["export", str(checkpoint), "-o", str(tmp_path / "model.txt")], "must be an .onnx file"),
+        (["export", str(checkpoint), "-o", str(tmp_path / "model.txt")], "must be a .onnx file"),
     ]
     for args, message in cases:
         result = runner.invoke(app, args)

@@ -19,6 +19,7 @@ import contextlib
 import fnmatch
 import math
 import struct
+import tempfile
 import warnings
 from collections import Counter, defaultdict
 from collections.abc import Callable, Iterator, Sequence
@@ -474,3 +475,13 @@ def _write(bag: Path, out: Path, reader: _Reader, colour: Topic, depth: Topic, j
         rows.sort(key=lambda row: row["sequence_index"])
         write_csv(staging / "manifest.csv", rows, MANIFEST_COLUMNS)
     return rows
+
+
+@contextlib.contextmanager
+def extracted(bag: str | Path) -> Iterator[Path]:
+    """The bag's frames extracted (every frame, the default topics) into a temporary site folder, for one run of
+    a command that takes a site: `control`, `control-eval`."""
+    with tempfile.TemporaryDirectory(prefix="vinetrain-bag-") as folder:
+        site = Path(folder) / bag_stem(Path(bag))
+        extract_bag(bag, site)
+        yield site

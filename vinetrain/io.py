@@ -287,3 +287,20 @@ def refuse_overlap(out: str | Path, inputs: Iterable[str | Path], replaces_out: 
         if replaces_out and target in resolved.parents:
             raise VinetrainError(f"{out}: the output folder contains the input {path}, which replacing it would "
                                  "delete; choose another output")
+
+
+def check_new_file(out: Path, suffix: str, inputs: Iterable[str | Path], overwrite: bool) -> None:
+    """Refuse, before any work, an output file of the wrong kind, one that exists without `overwrite`, a folder,
+    or one that would touch an input."""
+    if out.suffix.lower() != suffix:
+        raise VinetrainError(f"-o {out}: the output must be a {suffix} file")
+    if out.is_dir():
+        raise VinetrainError(f"{out}: is a folder")
+    if out.exists() and not overwrite:
+        raise VinetrainError(f"{out}: exists (pass --overwrite to replace it)")
+    refuse_overlap(out, inputs, replaces_out=False)
+
+
+def check_data_folder(data: str | Path | None) -> None:
+    if data is not None and not Path(data).is_dir():
+        raise VinetrainError(f"--data {data}: data set folder not found")

@@ -41,7 +41,7 @@ from vinetrain.evaluate import score_images
 from vinetrain.export import graph
 from vinetrain.export.metadata import sha256_of
 from vinetrain.export.timing import ort_latency
-from vinetrain.io import refuse_overlap, write_json
+from vinetrain.io import check_data_folder, check_new_file, write_json
 from vinetrain.model.checkpoint import channel_spec, load_checkpoint, restore_model, save_checkpoint
 from vinetrain.model.info import count_macs, count_parameters
 from vinetrain.progress import console
@@ -117,15 +117,10 @@ def prune(checkpoint: str | Path, out: str | Path, settings: PruneSettings = Pru
 
 def _check_paths(checkpoint: Path, out: Path, data: str | Path | None, settings: PruneSettings,
                  overwrite: bool) -> None:
-    if out.suffix != ".pt":
-        raise VinetrainError(f"--out {out}: the pruned checkpoint must be a .pt file")
-    if out.exists() and not overwrite:
-        raise VinetrainError(f"{out}: exists (pass --overwrite to replace it)")
-    refuse_overlap(out, [checkpoint] + ([data] if data is not None else []), replaces_out=False)
+    check_new_file(out, ".pt", [checkpoint] + ([data] if data is not None else []), overwrite)
     if settings.finetune_epochs and data is None:
         raise VinetrainError("--finetune-epochs needs --data: fine-tuning trains on a data set")
-    if data is not None and not Path(data).is_dir():
-        raise VinetrainError(f"--data {data}: data set folder not found")
+    check_data_folder(data)
 
 
 # --- pruning -----------------------------------------------------------------------------------------------

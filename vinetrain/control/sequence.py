@@ -10,7 +10,6 @@ given, pair with the colour frames by position and must be as many and of the sa
 from __future__ import annotations
 
 import contextlib
-import tempfile
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -19,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vinetrain.bags import extract_bag, is_bag
+from vinetrain.bags import extracted, is_bag
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.spc import Command, FaultPolicy, SPCConfig
 from vinetrain.errors import VinetrainError, VinetrainWarning
@@ -159,7 +158,5 @@ def from_bag(rgb: str | Path | None, depth: str | Path | None) -> Iterator[tuple
         return
     if depth is not None:
         raise VinetrainError(f"--rgb {rgb} is a bag, which holds its own depth: leave out --depth")
-    with tempfile.TemporaryDirectory(prefix="vinetrain-bag-") as folder:
-        site = Path(folder) / Path(rgb).stem
-        extract_bag(rgb, site)
+    with extracted(rgb) as site:
         yield site / "images", site / "depth"

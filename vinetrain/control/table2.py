@@ -12,14 +12,13 @@ fault_rate, frames}}.
 
 from __future__ import annotations
 
-import tempfile
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
 from vinetrain import paper
-from vinetrain.bags import extract_bag, is_bag
+from vinetrain.bags import extracted, is_bag
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.spc import SPCConfig
 from vinetrain.errors import VinetrainError
@@ -77,9 +76,7 @@ def control_eval(model: str | Path, data: str | Path, json_path: str | Path | No
                  config: SPCConfig = SPCConfig(), device: str = "auto") -> dict[str, dict]:
     """Table II of `model` on the site folder `data`; written to `json_path` when given."""
     if is_bag(data):
-        with tempfile.TemporaryDirectory(prefix="vinetrain-bag-") as folder:
-            site = Path(folder) / Path(data).stem
-            extract_bag(data, site)
+        with extracted(data) as site:
             _orientation_from_name(site, Path(data))
             return control_eval(model, site, json_path, config, device)
     site = Path(data)

@@ -14,11 +14,11 @@ from typing import Any, Literal
 import onnx
 
 from vinetrain import __version__, paper
-from vinetrain.config import one_of, setting
+from vinetrain.config import at_least, one_of, setting
 from vinetrain.errors import VinetrainError
 from vinetrain.export import graph, parity, precision
 from vinetrain.export.metadata import set_metadata, sha256_of
-from vinetrain.io import atomic_write_bytes, refuse_overlap
+from vinetrain.io import atomic_write_bytes, check_data_folder, check_new_file
 from vinetrain.model.checkpoint import load_checkpoint, restore_model, validation_metrics
 
 SOURCE = "export settings"
@@ -44,8 +44,7 @@ class ExportSettings:
         one_of(SOURCE, "fp16_mode", self.fp16_mode, precision.FP16_MODES)
         one_of(SOURCE, "target", self.target, ("cpu", "cuda"))
         graph.check_opset(self.opset)
-        if self.frames < 1:
-            raise VinetrainError(f"{SOURCE}: frames = {self.frames} is out of range (at least 1)")
+        at_least(SOURCE, "frames", self.frames, 1)
 
     @property
     def precision(self) -> str:
@@ -122,15 +121,8 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
 
 def _check_paths(checkpoint: Path, out: Path, data: str | Path | None, settings: ExportSettings,
                  overwrite: bool) -> None:
-    if out.suffix.lower() != ".onnx":
-        raise VinetrainError(f"-o {out}: the output must be an .onnx file")
-    if out.exists() and not overwrite:
-        raise VinetrainError(f"{out}: exists (pass --overwrite to replace it)")
-    if out.exists() and out.is_dir():
-        raise VinetrainError(f"{out}: is a folder")
-    refuse_overlap(out, [checkpoint] + ([data] if data is not None else []), replaces_out=False)
+    check_new_file(out, ".onnx", [checkpoint] + ([data] if data is not None else []), overwrite)
     if settings.int8 and data is None:
         raise VinetrainError("--int8 needs --data: INT8 quantization is calibrated on real frames (a data set "
                              "from `vinetrain build-dataset` at the model's size)")
-    if data is not None and not Path(data).is_dir():
-        raise VinetrainError(f"--data {data}: data set folder not found")
+    check_data_folder(data)
