@@ -187,3 +187,25 @@ def test_every_config_key_can_be_overridden_on_the_command_line(ds, tmp_path):
     generated = CliRunner().invoke(app, ["train", "--help"], env={"COLUMNS": "250"}).output
     for field in TrainConfig.__dataclass_fields__:
         assert "--" + field.replace("_", "-") in generated, field
+
+
+def test_free_cores_counts_the_idle_share_of_the_machine(tmp_path, monkeypatch):
+    import os
+
+    stat = tmp_path / "stat"
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+
+    def window(idle_ticks: int):
+        # cpu  user nice system idle iowait ...: 200 ticks pass on 2 cores; `idle_ticks` of them idle.
+        stat.write_text("cpu  100 0 0 1000 0 0 0 0 0 0\n")
+
+        def sleep(_seconds):
+            stat.write_text(f"cpu  {100 + 200 - idle_ticks} 0 0 {1000 + idle_ticks} 0 0 0 0 0 0\n")
+
+        return loop.free_cores(0.0, stat, sleep)
+
+    assert window(200) == 2  # a quiet machine: both cores
+    assert window(100) == 1  # another process holds one core
+    assert window(0) == 1  # all busy: still one thread
+    assert loop.free_cores(0.0, tmp_path / "missing", lambda s: None) == 2  # no /proc: every usable core

@@ -34,7 +34,8 @@ class TrainConfig:
     augment: bool = setting(True, "Flips and photometric jitter on training images.")
     seed: int = setting(0, "Seed of the initial weights, shuffling, dropout and augmentation.")
     workers: int = setting(0, "DataLoader worker processes (0: load in the training process).")
-    threads: int | None = setting(None, "PyTorch CPU threads (unset: PyTorch's default, one per usable core).")
+    threads: int | None = setting(None, "PyTorch CPU threads; 0: the cores free when training starts (usable cores "
+                                  "minus the load of the last minute); unset: PyTorch's default, one per core.")
     max_minutes: float | None = setting(None, "Wall-clock budget of one invocation: no epoch starts that would "
                                         "end past it.")
     amp: bool = setting(True, "Mixed precision on CUDA (ignored on the CPU).")
@@ -52,6 +53,6 @@ class TrainConfig:
         if self.bn_momentum is not None:
             in_range(SOURCE, "bn_momentum", self.bn_momentum, 0.0, 1.0, low_open=True)
         if self.threads is not None:
-            at_least(SOURCE, "threads", self.threads, 1)
+            at_least(SOURCE, "threads", self.threads, 0)
         if self.max_minutes is not None:
             in_range(SOURCE, "max_minutes", self.max_minutes, 0.0, float("inf"), low_open=True)

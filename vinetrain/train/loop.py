@@ -15,8 +15,10 @@ uninterrupted run).
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -61,6 +63,29 @@ class NonFiniteLoss(Exception):
 
 
 RUN_FILES = ("config.yaml", "metrics.csv", "curves.png")
+
+
+def free_cores(window_s: float = 0.5, stat: Path = Path("/proc/stat"),
+               sleep: Callable[[float], None] = time.sleep) -> int:
+    """The cores other processes leave idle, measured over `window_s` while this process sleeps; at least 1.
+
+    Two PyTorch threads on a 2-core machine whose other core is taken run far slower than one (measured: 1 img/s
+    against 17), since each step waits for the thread that shares its core; on a quiet machine two are faster.
+    """
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+    def idle_and_total() -> tuple[int, int]:
+        fields = [int(v) for v in stat.read_text().splitlines()[0].split()[1:]]
+        return fields[3] + fields[4], sum(fields)  # idle + iowait, all
+
+    try:
+        idle_before, total_before = idle_and_total()
+        sleep(window_s)
+        idle_after, total_after = idle_and_total()
+    except (OSError, ValueError, IndexError):  # no /proc (not Linux): take every usable core
+        return usable
+    idle_share = (idle_after - idle_before) / max(1, total_after - total_before)
+    return max(1, min(usable, round(idle_share * (os.cpu_count() or usable))))
 
 
 def _is_unstarted_run(folder: Path) -> bool:
@@ -146,7 +171,10 @@ class Trainer:
         self.memory_format = torch.channels_last if self.cfg.channels_last else torch.contiguous_format
         self.loss_fn = LOSSES[self.cfg.loss]
         if self.cfg.threads is not None:
-            torch.set_num_threads(self.cfg.threads)
+            threads = free_cores() if self.cfg.threads == 0 else self.cfg.threads
+            torch.set_num_threads(threads)
+            if self.cfg.threads == 0:
+                self.say(f"training on {threads} thread(s): the cores free now")
 
     def _initial_model(self, fresh: bool, initial: dict[str, Any] | None) -> nn.Module:
         """The network, seeded; for a new run with its pretrained backbone or the weights of `initial` (a resumed
