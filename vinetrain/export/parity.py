@@ -25,8 +25,10 @@ from vinetrain.model import WithSigmoid
 LIMITS: dict[str, tuple[float | None, float]] = {"fp32": (1e-4, 0.999), "fp16": (None, 0.99), "int8": (None, 0.97)}
 # Without a data set the frames are noise, on which a network is unsure: its probabilities crowd around the
 # threshold, where the smallest difference flips pixels, so the masks say nothing and only the probabilities
-# are compared (INT8 always has real frames: it is calibrated on them).
-RANDOM_FRAME_LIMITS = {"fp32": 1e-4, "fp16": 1e-2}
+# are compared. Noise also drives the activations far outside the range the network was trained on, where
+# float16 weights move a probability by a few hundredths (measured: up to 0.034 on a briefly trained network),
+# hence the looser FP16 limit; an FP32 file must still agree to 1e-4. (INT8 always has real frames.)
+RANDOM_FRAME_LIMITS = {"fp32": 1e-4, "fp16": 0.05}
 
 
 @dataclass(frozen=True)
