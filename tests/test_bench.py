@@ -9,8 +9,8 @@ import pytest
 from dsfixture import make_dataset, train_small
 from typer.testing import CliRunner
 
-from vinetrain.bench.run import JSON_KEYS, BenchSettings, bench
-from vinetrain.bench.table import markdown, merge
+from vinetrain.bench.run import BenchSettings, bench
+from vinetrain.bench.table import JSON_KEYS, markdown, merge
 from vinetrain.cli import app
 from vinetrain.errors import VinetrainError
 from vinetrain.export.exporter import ExportSettings, export

@@ -30,10 +30,6 @@ from vinetrain.export.timing import Latency
 from vinetrain.progress import console
 
 SOURCE = "bench settings"
-JSON_KEYS = ("device", "provider", "graph_optimization", "precision", "model", "latency_ms_mean", "latency_ms_std",
-             "latency_ms_p50", "latency_ms_p90", "throughput_fps", "energy_mj", "energy_source", "size_mb",
-             "peak_rss_mb")
-
 
 @dataclass(frozen=True)
 class BenchSettings:

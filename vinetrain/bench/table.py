@@ -13,6 +13,10 @@ from vinetrain.errors import VinetrainError
 from vinetrain.io import atomic_write_bytes, atomic_write_text, read_json, write_json
 
 ORDER = ("device", "provider", "graph_optimization", "precision", "model")
+# The keys of every row of `vinetrain bench --json`, which `bench-table` reads back.
+JSON_KEYS = ("device", "provider", "graph_optimization", "precision", "model", "latency_ms_mean", "latency_ms_std",
+             "latency_ms_p50", "latency_ms_p90", "throughput_fps", "energy_mj", "energy_source", "size_mb",
+             "peak_rss_mb")
 
 
 def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
@@ -20,8 +24,6 @@ def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
 
 
 def read_rows(path: str | Path) -> list[dict[str, Any]]:
-    from vinetrain.bench.run import JSON_KEYS
-
     rows = read_json(path)
     if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
         raise VinetrainError(f"{path}: expected a list of rows, as `vinetrain bench --json` writes")
