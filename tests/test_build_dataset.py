@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 from vinetrain.cli import app
 from vinetrain.dataset.build import build_dataset
 from vinetrain.dataset.layout import MANIFEST_COLUMNS, read_info, read_manifest
-from vinetrain.dataset.segmentation import SegmentationDataset
+from vinetrain.dataset.segmentation import SegmentationDataset, augment
 from vinetrain.errors import VinetrainError, VinetrainWarning
 from vinetrain.io import read_csv, read_depth, read_mask, read_rgb, write_csv, write_depth, write_mask, write_rgb
 
@@ -150,3 +150,22 @@ def test_cli_build_dataset_and_existing_output(tmp_path):
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 2 and "error:" in result.output and "--overwrite" in result.output
     assert CliRunner().invoke(app, [*args, "--overwrite"]).exit_code == 0
+
+
+def test_augmentation_moves_image_and_mask_together_and_keeps_the_mask_binary():
+    # A bright canopy disc on dark ground: after every augmentation the mask must still cover the bright pixels.
+    yy, xx = np.mgrid[:64, :64]
+    mask = (yy - 30) ** 2 + (xx - 22) ** 2 < 15 ** 2
+    image = np.where(mask[..., None], np.float32(0.8), np.float32(0.15)) * np.ones(3, np.float32)
+    changed = 0
+    for seed in range(20):
+        out_image, out_mask = augment(image, mask, np.random.default_rng(seed))
+        assert out_mask.dtype == bool and out_mask.shape == mask.shape
+        assert out_image.dtype == np.float32 and 0.0 <= out_image.min() and out_image.max() <= 1.0
+        brightness = out_image.mean(axis=2)
+        bright = brightness > (brightness[out_mask].mean() + brightness[~out_mask].mean()) / 2
+        assert (bright == out_mask).mean() > 0.97, seed  # only resampled edge pixels may disagree
+        changed += not np.array_equal(out_mask, mask)
+    assert changed >= 15  # geometry does change (zoom and roll on nearly every draw)
+    first, second = (augment(image, mask, np.random.default_rng(3)) for _ in range(2))
+    np.testing.assert_array_equal(first[0], second[0])

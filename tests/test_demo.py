@@ -31,7 +31,7 @@ def demo_run(tmp_path_factory):
 
 def test_every_stage_leaves_its_output(demo_run):
     out, results, _ = demo_run
-    for path in ("synth/grugliasco/via.json", "annotate/refined/report.csv", "dataset/data/manifest.csv",
+    for path in ("synth/grugliasco/via.json", "annotate/refined/grugliasco/report.csv", "dataset/data/manifest.csv",
                  "train/run/best.pt", "train/run/curves.png", "evaluate/metrics.json", "prune/pruned.pt",
                  "prune/pruned.report.json", *(f"export/{name}" for name in EXPORTS), "bench/rows.json",
                  "bench/table.md", "bench/plot.png", "control/table2.json", "simulate/straight_model.json",

@@ -1,9 +1,9 @@
 """`vinetrain demo`: the whole pipeline on the built-in synthetic vineyard, ending with our figures beside the paper's.
 
-OUT/synth/            vinetrain synth (two sites, three camera orientations)
-OUT/annotate/         refined/ (annotate-refine of the training site's rough VIA polygons) and rough/ (the same
-                      polygons unrefined, to measure what refinement gains)
-OUT/dataset/          data/ (build-dataset, the second site held out with its true masks) and sources/ (links)
+OUT/synth/            vinetrain synth (the training sites and the test site, three camera orientations)
+OUT/annotate/         refined/SITE/ (annotate-refine of each training site's rough VIA polygons) and rough/SITE/
+                      (the same polygons unrefined, to measure what refinement gains)
+OUT/dataset/          data/ (build-dataset, the test site held out with its true masks) and sources/ (links)
 OUT/train/            run/ (vinetrain train with configs/train_demo.yaml)
 OUT/evaluate/         vinetrain evaluate on the held-out site (metrics.json, best and worst overlays)
 OUT/prune/            vinetrain prune (structured, ratio 0.3, fine-tuned)
@@ -52,7 +52,8 @@ PAPER_FIGURES = {
 
 @dataclass(frozen=True)
 class DemoConfig:
-    train_site: str = setting("grugliasco", "Synthetic site to annotate, refine and train on.")
+    train_site: str = setting("grugliasco", "Synthetic site(s) to annotate, refine and train on "
+                              "(comma-separated for several).")
     test_site: str = setting("baone", "Synthetic site held out for testing (with its true masks).")
     frames: int = setting(SynthConfig.frames, "Frames per site and camera orientation.")
     seed: int = setting(SynthConfig.seed, "Seed of the synthetic worlds and of the data split.")
@@ -67,8 +68,14 @@ class DemoConfig:
     sim_row_length: float = setting(20.0, "Metres driven in each closed-loop trial.")
 
     def __post_init__(self) -> None:
-        if self.train_site == self.test_site:
-            raise VinetrainError("demo: the demo trains on one site and tests on another: give two different sites")
+        if not all(self.train_sites) or not self.test_site:
+            raise VinetrainError(f"demo: empty site name in train_site {self.train_site!r} / test_site "
+                                 f"{self.test_site!r}")
+        if self.test_site in self.train_sites:
+            raise VinetrainError("demo: the demo tests on a site it did not train on: give a test site that is "
+                                 "not a training site")
+        if len(set(self.train_sites)) != len(self.train_sites):
+            raise VinetrainError(f"demo: train_site {self.train_site!r} names a site twice")
         # The sizes and the seed are checked by SynthConfig when the demo builds it.
         for name in ("workers", "finetune_epochs"):
             at_least("demo", name, getattr(self, name), 0)
@@ -83,6 +90,10 @@ class DemoConfig:
         tiny = {"frames": 2, "width": 160, "height": 120, "workers": 1, "epochs": 1, "finetune_epochs": 1,
                 "bench_seconds": 0.0, "sim_trials": 1, "sim_row_length": 3.0}
         return cls(**{**tiny, **changes})
+
+    @property
+    def train_sites(self) -> list[str]:
+        return [name.strip() for name in self.train_site.split(",")]
 
     @property
     def is_quick(self) -> bool:
@@ -131,12 +142,7 @@ def demo(out: str | Path, config: DemoConfig = DemoConfig(), overwrite: bool = F
     console = console or shared_console
     if out.exists() and not out.is_dir():
         raise VinetrainError(f"{out}: exists and is not a folder")
-    train_config = find_config(config.train_config)
-    stages = Stages(out, overwrite, console)
-    for stage in _STAGES:
-        stage(stages, config, out, train_config)
-    results = {"train_site": config.train_site, "test_site": config.test_site, "config": dataclasses.asdict(config),
-               **stages.results, "seconds_per_stage": stages.seconds, "paper": PAPER_FIGURES}
+    results = run_stages(out, config, overwrite, console)
     write_json(out / "results.json", results)
     report = write_report(out, results)
     print_results(results, console)
@@ -144,12 +150,28 @@ def demo(out: str | Path, config: DemoConfig = DemoConfig(), overwrite: bool = F
     return results
 
 
+def run_stages(out: Path, config: DemoConfig, overwrite: bool, console: Console, last: str = "vegindex") -> dict:
+    """Run (or reuse) the stages up to and including `last`; returns their results, without report or summary.
+
+    scripts/site_pairs.py stops after "evaluate" to measure segmentation on many pairs of sites.
+    """
+    names = [stage.__name__.lstrip("_") for stage in _STAGES]
+    if last not in names:
+        raise VinetrainError(f"demo: no stage {last!r}; the stages are {', '.join(names)}")
+    train_config = find_config(config.train_config)
+    stages = Stages(out, overwrite, console)
+    for stage in _STAGES[: names.index(last) + 1]:
+        stage(stages, config, out, train_config)
+    return {"train_site": config.train_site, "test_site": config.test_site, "config": dataclasses.asdict(config),
+            **stages.results, "seconds_per_stage": stages.seconds, "paper": PAPER_FIGURES}
+
+
 # --- the stages ----------------------------------------------------------------------------------------------
 
 def _synth(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.synth import synth
 
-    settings = SynthConfig(sites=[config.train_site, config.test_site], frames=config.frames, seed=config.seed,
+    settings = SynthConfig(sites=[*config.train_sites, config.test_site], frames=config.frames, seed=config.seed,
                            width=config.width, height=config.height)
     def work(folder: Path) -> dict[str, Any]:
         synth(folder, settings, overwrite=True)
@@ -162,16 +184,20 @@ def _annotate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.annotations.annotate import annotate_refine
     from vinetrain.metrics import mean_mask_iou
 
-    site = out / "synth" / config.train_site
-
     def work(folder: Path) -> dict[str, Any]:
-        rows = annotate_refine(site / "via.json", site / "images", folder / "refined", workers=config.workers,
-                               overwrite=True)
-        # The unrefined polygons too, only to measure what refinement gains against the synthetic truth.
-        annotate_refine(site / "via.json", site / "images", folder / "rough", refine=False, overwrite=True)
-        names = [row["mask"] for row in rows]
-        return {"rough": mean_mask_iou(folder / "rough", site / "masks", names),
-                "refined": mean_mask_iou(folder / "refined", site / "masks", names), "images": len(rows)}
+        rough_iou, refined_iou, images = 0.0, 0.0, 0
+        for name in config.train_sites:
+            site = out / "synth" / name
+            rows = annotate_refine(site / "via.json", site / "images", folder / "refined" / name,
+                                   workers=config.workers, overwrite=True)
+            # The unrefined polygons too, only to measure what refinement gains against the synthetic truth.
+            annotate_refine(site / "via.json", site / "images", folder / "rough" / name, refine=False,
+                            overwrite=True)
+            masks = [row["mask"] for row in rows]
+            rough_iou += mean_mask_iou(folder / "rough" / name, site / "masks", masks) * len(rows)
+            refined_iou += mean_mask_iou(folder / "refined" / name, site / "masks", masks) * len(rows)
+            images += len(rows)
+        return {"rough": rough_iou / images, "refined": refined_iou / images, "images": images}
 
     stages.run("annotate", {"workers": config.workers}, ("synth",), work)
 
@@ -182,10 +208,11 @@ def _dataset(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     synth_root = out / "synth"
 
     def work(folder: Path) -> dict[str, Any]:
-        source = _link_source(folder / "sources" / config.train_site, synth_root / config.train_site,
-                              out / "annotate" / "refined")
-        samples = build_dataset([source, synth_root / config.test_site], folder / "data", test_site=config.test_site,
-                                seed=config.seed, workers=config.workers, overwrite=True)
+        sources = [_link_source(folder / "sources" / name, synth_root / name, out / "annotate" / "refined" / name)
+                   for name in config.train_sites]
+        samples = build_dataset([*sources, synth_root / config.test_site], folder / "data",
+                                test_site=config.test_site, seed=config.seed, workers=config.workers,
+                                overwrite=True)
         return {split: sum(s.split == split for s in samples) for split in ("train", "val", "test")}
 
     stages.run("dataset", {"seed": config.seed}, ("synth", "annotate"), work)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
@@ -14,20 +15,53 @@ from vinetrain.io import read_mask, read_rgb
 
 
 def augment(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Photometric jitter and horizontal flips: vineyards differ in light and colour, and rows are symmetric.
+    """Flips, a small zoom and roll, and photometric changes as wide as those between vineyards.
 
-    `image` is float32 HxWx3 in [0, 1]; geometry changes apply to the mask as well.
+    `image` is float32 HxWx3 in [0, 1]; geometry changes apply to the mask as well (nearest neighbour, so it stays
+    binary). The photometric ranges follow what differs from site to site (vinetrain.world.appearance draws
+    foliage and soil colours within +-30% per channel, exposure, haze, sensor noise and motion blur): a network
+    that saw only its own site's colours loses canopy on a site whose leaves are yellower or darker.
     """
     if rng.random() < 0.5:
         image, mask = image[:, ::-1], mask[:, ::-1]
-    gain = rng.uniform(0.7, 1.3)
-    offset = rng.uniform(-0.08, 0.08)
-    channel_gain = rng.uniform(0.9, 1.1, size=3).astype(np.float32)
-    image = image * (gain * channel_gain) + offset
+    image, mask = _zoom_and_roll(image, mask, rng)
+    image = _shift_hue(image, rng.uniform(-12.0, 12.0))
+    gain = rng.uniform(0.65, 1.35) * rng.uniform(0.8, 1.2, size=3)
+    image = image * gain.astype(np.float32) + np.float32(rng.uniform(-0.08, 0.08))
     mean = image.mean(axis=2, keepdims=True)
-    saturation = rng.uniform(0.7, 1.3)
-    image = mean + (image - mean) * saturation
+    image = mean + (image - mean) * np.float32(rng.uniform(0.6, 1.4))
+    image = np.clip(image, 0.0, 1.0) ** np.float32(rng.uniform(0.75, 1.35))
+    if rng.random() < 0.3:
+        image = image + (np.float32(rng.uniform(0.6, 0.9)) - image) * np.float32(rng.uniform(0.05, 0.3))  # haze
+    if rng.random() < 0.3:
+        image = cv2.GaussianBlur(image, (0, 0), rng.uniform(0.4, 1.2))
+    if rng.random() < 0.5:
+        image = image + rng.normal(0.0, rng.uniform(0.005, 0.03), image.shape).astype(np.float32)
     return np.clip(image, 0.0, 1.0).astype(np.float32), mask
+
+
+def _zoom_and_roll(image: np.ndarray, mask: np.ndarray,
+                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Up to 20% closer and +-6 degrees of camera roll about a point near the centre: rows seen from another
+    distance and a rover on uneven ground. Zooming in only, so no border has to be invented."""
+    height, width = mask.shape
+    scale = rng.uniform(1.0, 1.2)
+    angle = rng.uniform(-6.0, 6.0)
+    centre = (width / 2 * rng.uniform(0.9, 1.1), height / 2 * rng.uniform(0.9, 1.1))
+    # Rolling needs a little zoom of its own to keep the corners inside the frame.
+    scale *= 1.0 + abs(np.sin(np.radians(angle))) * (width + height) / min(width, height) / 2
+    matrix = cv2.getRotationMatrix2D(centre, angle, scale)
+    image = cv2.warpAffine(np.ascontiguousarray(image), matrix, (width, height), flags=cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REFLECT)
+    mask = cv2.warpAffine(np.ascontiguousarray(mask.astype(np.uint8)), matrix, (width, height),
+                          flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REFLECT)
+    return image, mask > 0
+
+
+def _shift_hue(image: np.ndarray, degrees: float) -> np.ndarray:
+    hsv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)  # float input: hue in degrees
+    hsv[..., 0] = (hsv[..., 0] + degrees) % 360.0
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
 
 
 class SegmentationDataset(Dataset):

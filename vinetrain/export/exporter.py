@@ -17,6 +17,7 @@ from vinetrain import __version__, paper
 from vinetrain.config import at_least, one_of, setting
 from vinetrain.errors import VinetrainError
 from vinetrain.export import graph, parity, precision
+from vinetrain.export.inference import inference_form
 from vinetrain.export.metadata import set_metadata, sha256_of
 from vinetrain.io import atomic_write_bytes, check_data_folder, check_new_file
 from vinetrain.model.checkpoint import load_checkpoint, restore_model, validation_metrics
@@ -74,7 +75,7 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
     threshold = float(state.get("config", {}).get("threshold", paper.SEG_THRESHOLD))
     frames = parity.sample_frames(data, input_size, settings.frames)
 
-    exported = graph.to_onnx(model, input_size, settings.opset, settings.dynamic_batch)
+    exported = graph.to_onnx(inference_form(model), input_size, settings.opset, settings.dynamic_batch)
     if settings.optimize:
         exported = graph.optimize(exported)
     if settings.simplify:

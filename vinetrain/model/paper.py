@@ -20,6 +20,7 @@ from torchvision.models import mobilenet_v3_large
 
 from vinetrain import paper
 from vinetrain.model.normalize import ImageNetNormalize
+from vinetrain.model.upsample import Bilinear
 
 LOW_TAP = "features[7].block[0]"
 HIGH_TAP = "features[13].block[0]"
@@ -78,6 +79,7 @@ class PaperHead(nn.Module):
         self.dropout = nn.Dropout2d(dropout)
         self.high_classifier = nn.Conv2d(inter_channels, 1, 1)
         self.low_classifier = nn.Conv2d(low_channels, 1, 1)
+        self.upsample: nn.Module = Bilinear()  # no weights; an export swaps in its matrix form (same function)
 
     def forward(self, low: torch.Tensor, high: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
         # Whole pixels: an exported graph (ONNX tracing) then holds the pooling of its fixed input size.
@@ -86,13 +88,13 @@ class PaperHead(nn.Module):
         # At 224 x 224 the pooled gate is 1 x 1, and bilinear upsampling of a single value is that value
         # everywhere: broadcasting it is the same and spares the exported graph a Resize.
         if gate.shape[-2:] != (1, 1):
-            gate = F.interpolate(gate, size=high.shape[-2:], mode="bilinear", align_corners=False)
+            gate = self.upsample(gate, high.shape[-2:])
         # The paper upsamples the gated features x2, then applies the 1-class 1x1 conv. Both are linear and the
         # interpolation weights sum to 1, so classifying first and upsampling the 1-channel map computes the same
         # function (to float rounding) with a 128x smaller upsampling.
         x = self.high_classifier(self.dropout(self.cbr(high) * gate))
-        x = F.interpolate(x, size=low.shape[-2:], mode="bilinear", align_corners=False) + self.low_classifier(low)
-        return F.interpolate(x, size=size, mode="bilinear", align_corners=False)
+        x = self.upsample(x, low.shape[-2:]) + self.low_classifier(low)
+        return self.upsample(x, size)
 
 
 class PaperSegmenter(nn.Module):
