@@ -1,13 +1,13 @@
-# `make demo`: the paper's network trained from scratch (no downloads) on ~120 synthetic frames of one site,
-# within 10 minutes on 2 CPU cores, tested on the other site. Measured (synth --frames 40 --seed 1, grugliasco
-# trains, baone tests, true masks): 40 epochs in 4.1 min at 18 img/s on a busy 2-core machine; test IoU 0.899 and
-# pixel accuracy 96.5% at threshold 0.9. Differences from the paper's config, and why: no pretrained weights
-# (offline); Adam + cosine over more epochs, since from scratch the network needs many more steps than a
-# fine-tune; small batches for more steps per epoch; faster BatchNorm statistics (bn_momentum).
+# `make demo`: the paper's network trained from scratch (no downloads) on the synthetic frames of three sites
+# (the named training site and two random companions, 120 frames each), within 10 minutes on 2 CPU cores, tested
+# on an unseen site. Differences from the paper's config, and why: no pretrained weights (offline); Adam + cosine
+# over more epochs, since from scratch the network needs many more steps than a fine-tune; small batches for more
+# steps per epoch; faster BatchNorm statistics (bn_momentum); wide colour and geometry augmentation, so that what
+# is learnt holds on a vineyard of other colours. Measured figures per pair of sites: README, "Beyond the presets".
 model: paper
 pretrained: none
 freeze_backbone_epochs: 0
-epochs: 40
+epochs: 20  # ~320 training frames an epoch: 1.5 times the steps of 40 epochs over one site
 batch_size: 8
 optimizer: adam
 lr: 0.002

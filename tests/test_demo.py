@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 from vinetrain.cli import app
 from vinetrain.dataset.layout import read_manifest
 from vinetrain.demo import EXPORTS, DemoConfig, demo
+from vinetrain.errors import VinetrainError
 from vinetrain.io import read_json
 
 pytestmark = pytest.mark.slow
@@ -46,8 +47,9 @@ def test_test_site_is_held_out_with_true_masks(demo_run):
     out, _, _ = demo_run
     samples = read_manifest(out / "dataset" / "data")
     assert {s.site for s in samples if s.split == "test"} == {"baone"}
-    assert {s.site for s in samples if s.split in ("train", "val")} == {"grugliasco"}
-    assert len(samples) == 2 * 3 * 2
+    # The named training site and its two companions (random sites drawn from its name).
+    assert {s.site for s in samples if s.split in ("train", "val")} == {"grugliasco", "grugliasco2", "grugliasco3"}
+    assert len(samples) == 4 * 3 * 2
 
 
 def test_results_hold_every_stages_figures(demo_run):
@@ -109,3 +111,19 @@ def test_the_report_renders_in_chromium_with_every_image(demo_run, tmp_path):
     assert match, result.stdout[-500:] + result.stderr[-500:]
     loaded, total = int(match.group(1)), int(match.group(2))
     assert total >= 6 and loaded == total
+
+
+@pytest.mark.parametrize(("changes", "message"), [
+    ({"train_site": "vigna", "test_site": "vigna2"}, "'vigna2' is one of the training sites (vigna, vigna2, vigna3)"),
+    ({"train_site": "a,b,a"}, "names a site twice"),
+    ({"train_site": "a,,b"}, "empty site name"),
+    ({"companion_sites": -1}, "companion_sites"),
+])
+def test_site_choices_are_checked(changes, message):
+    with pytest.raises(VinetrainError, match=re.escape(message)):
+        DemoConfig(**changes)
+
+
+def test_companion_sites_follow_the_first_named_site():
+    assert DemoConfig(train_site="a,b", companion_sites=1).train_sites == ["a", "b", "a2"]
+    assert DemoConfig(train_site="a", companion_sites=0).train_sites == ["a"]

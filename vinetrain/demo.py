@@ -54,6 +54,9 @@ PAPER_FIGURES = {
 class DemoConfig:
     train_site: str = setting("grugliasco", "Synthetic site(s) to annotate, refine and train on "
                               "(comma-separated for several).")
+    companion_sites: int = setting(2, "Random sites drawn from the first training site's name (SITE2, SITE3, ...) "
+                                   "trained on too: canopy seen in more than one vineyard's colours and light "
+                                   "holds better on an unseen site (0: the named sites alone).")
     test_site: str = setting("baone", "Synthetic site held out for testing (with its true masks).")
     frames: int = setting(SynthConfig.frames, "Frames per site and camera orientation.")
     seed: int = setting(SynthConfig.seed, "Seed of the synthetic worlds and of the data split.")
@@ -72,12 +75,12 @@ class DemoConfig:
             raise VinetrainError(f"demo: empty site name in train_site {self.train_site!r} / test_site "
                                  f"{self.test_site!r}")
         if self.test_site in self.train_sites:
-            raise VinetrainError("demo: the demo tests on a site it did not train on: give a test site that is "
-                                 "not a training site")
+            raise VinetrainError(f"demo: the test site {self.test_site!r} is one of the training sites "
+                                 f"({', '.join(self.train_sites)}): the demo tests on a site it did not train on")
         if len(set(self.train_sites)) != len(self.train_sites):
             raise VinetrainError(f"demo: train_site {self.train_site!r} names a site twice")
         # The sizes and the seed are checked by SynthConfig when the demo builds it.
-        for name in ("workers", "finetune_epochs"):
+        for name in ("workers", "finetune_epochs", "companion_sites"):
             at_least("demo", name, getattr(self, name), 0)
         at_least("demo", "sim_trials", self.sim_trials, 1)
         at_least("demo", "bench_seconds", self.bench_seconds, 0.0)
@@ -93,7 +96,8 @@ class DemoConfig:
 
     @property
     def train_sites(self) -> list[str]:
-        return [name.strip() for name in self.train_site.split(",")]
+        named = [name.strip() for name in self.train_site.split(",")]
+        return named + [f"{named[0]}{k}" for k in range(2, 2 + self.companion_sites)]
 
     @property
     def is_quick(self) -> bool:
@@ -162,7 +166,8 @@ def run_stages(out: Path, config: DemoConfig, overwrite: bool, console: Console,
     stages = Stages(out, overwrite, console)
     for stage in _STAGES[: names.index(last) + 1]:
         stage(stages, config, out, train_config)
-    return {"train_site": config.train_site, "test_site": config.test_site, "config": dataclasses.asdict(config),
+    return {"train_site": ", ".join(config.train_sites), "test_site": config.test_site,
+            "config": dataclasses.asdict(config),
             **stages.results, "seconds_per_stage": stages.seconds, "paper": PAPER_FIGURES}
 
 

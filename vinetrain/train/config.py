@@ -31,7 +31,8 @@ class TrainConfig:
     # MobileNetV3's BatchNorm momentum is 0.01 (Keras' 0.99): fine for fine-tuning, but from scratch with few
     # steps its running statistics lag far behind the weights and validation sees a different network.
     bn_momentum: float | None = setting(None, "BatchNorm momentum (unset: the model's own, 0.01).")
-    augment: bool = setting(True, "Flips and photometric jitter on training images.")
+    augment: bool = setting(True, "Flips, zoom and roll, and wide colour, light and noise changes on training "
+                                  "images.")
     seed: int = setting(0, "Seed of the initial weights, shuffling, dropout and augmentation.")
     workers: int = setting(0, "DataLoader worker processes (0: load in the training process).")
     threads: int | None = setting(None, "PyTorch CPU threads; 0: the cores free when training starts (usable cores "
