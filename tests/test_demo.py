@@ -127,3 +127,12 @@ def test_site_choices_are_checked(changes, message):
 def test_companion_sites_follow_the_first_named_site():
     assert DemoConfig(train_site="a,b", companion_sites=1).train_sites == ["a", "b", "a2"]
     assert DemoConfig(train_site="a", companion_sites=0).train_sites == ["a"]
+
+
+def test_an_unknown_last_stage_is_refused_before_anything_runs(tmp_path):
+    from vinetrain.demo import run_stages
+    from vinetrain.progress import console
+
+    with pytest.raises(VinetrainError, match="no stage 'trian'; the stages are synth, annotate"):
+        run_stages(tmp_path / "out", DemoConfig.quick(), False, console, last="trian")
+    assert not (tmp_path / "out").exists()

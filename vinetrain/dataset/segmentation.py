@@ -19,12 +19,15 @@ def augment(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> tu
 
     `image` is float32 HxWx3 in [0, 1]; geometry changes apply to the mask as well (nearest neighbour, so it stays
     binary). The photometric ranges follow what differs from site to site (vinetrain.world.appearance draws
-    foliage and soil colours within +-30% per channel, exposure, haze, sensor noise and motion blur): a network
-    that saw only its own site's colours loses canopy on a site whose leaves are yellower or darker.
+    foliage, grass and soil colours within +-25-30% per channel, exposure, haze, sensor noise and motion blur): a
+    network that saw only its own site's colours loses canopy on a site whose leaves are yellower or darker, and
+    takes for canopy grass as green as its leaves (scripts/site_pairs.py measures both).
     """
     if rng.random() < 0.5:
         image, mask = image[:, ::-1], mask[:, ::-1]
     image, mask = _zoom_and_roll(image, mask, rng)
+    if rng.random() < 0.5:
+        image = _recolour_background(image, mask, rng)
     image = _shift_hue(image, rng.uniform(-12.0, 12.0))
     gain = rng.uniform(0.65, 1.35) * rng.uniform(0.8, 1.2, size=3)
     image = image * gain.astype(np.float32) + np.float32(rng.uniform(-0.08, 0.08))
@@ -56,6 +59,17 @@ def _zoom_and_roll(image: np.ndarray, mask: np.ndarray,
     mask = cv2.warpAffine(np.ascontiguousarray(mask.astype(np.uint8)), matrix, (width, height),
                           flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REFLECT)
     return image, mask > 0
+
+
+def _recolour_background(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Soil, grass and sky in other hues, green ones included: grass as green as the leaves must stay
+    background. Blended through a blurred mask, so no artificial edge marks the canopy's outline."""
+    alpha = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), 1.5)[..., None]
+    hsv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)
+    hsv[..., 0] = (hsv[..., 0] + rng.uniform(-60.0, 60.0)) % 360.0
+    hsv[..., 1] = np.clip(hsv[..., 1] * rng.uniform(0.8, 1.6), 0.0, 1.0)
+    recoloured = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+    return alpha * image + (1.0 - alpha) * recoloured
 
 
 def _shift_hue(image: np.ndarray, degrees: float) -> np.ndarray:
