@@ -48,15 +48,15 @@ def make_dataset(root: Path, per_split: dict[str, int] | None = None, size: int 
     return root
 
 
-def train_small(ds: Path, run: Path) -> Path:
-    """best.pt of a briefly trained paper network whose masks at its threshold (0.5) are not empty.
+def train_small(ds: Path, run: Path, model: str = "paper") -> Path:
+    """best.pt of a briefly trained network (the paper's by default) whose masks at its threshold (0.5) are not empty.
 
     Fast BatchNorm statistics (momentum 0.5): with a few steps, the default's running statistics lag behind the
     weights and the network in eval mode predicts nothing.
     """
     from vinetrain.train.loop import train
 
-    train(ds, run, overrides={"pretrained": "none", "epochs": 8, "batch_size": 4, "freeze_backbone_epochs": 0,
-                              "optimizer": "adam", "lr": 0.005, "threshold": 0.5, "bn_momentum": 0.5,
-                              "patience": 8}, device="cpu", overwrite=True)
+    train(ds, run, overrides={"model": model, "pretrained": "none", "epochs": 8, "batch_size": 4,
+                              "freeze_backbone_epochs": 0, "optimizer": "adam", "lr": 0.005, "threshold": 0.5,
+                              "bn_momentum": 0.5, "patience": 8}, device="cpu", overwrite=True)
     return run / "best.pt"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 
+import cv2
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -11,7 +12,7 @@ from typer.testing import CliRunner
 from vinetrain.cli import app
 from vinetrain.dataset.build import build_dataset
 from vinetrain.dataset.layout import MANIFEST_COLUMNS, read_info, read_manifest
-from vinetrain.dataset.segmentation import SegmentationDataset, augment
+from vinetrain.dataset.segmentation import SegmentationDataset, _recolour_background, augment
 from vinetrain.errors import VinetrainError, VinetrainWarning
 from vinetrain.io import read_csv, read_depth, read_mask, read_rgb, write_csv, write_depth, write_mask, write_rgb
 
@@ -169,3 +170,29 @@ def test_augmentation_moves_image_and_mask_together_and_keeps_the_mask_binary():
     assert changed >= 15  # geometry does change (zoom and roll on nearly every draw)
     first, second = (augment(image, mask, np.random.default_rng(3)) for _ in range(2))
     np.testing.assert_array_equal(first[0], second[0])
+
+
+def test_recolouring_turns_and_lightens_the_background_and_may_pale_the_canopy_but_keeps_its_hue():
+    mask = np.zeros((40, 40), bool)
+    mask[:, :20] = True
+    image = np.where(mask[..., None], np.float32([0.2, 0.5, 0.1]), np.float32([0.45, 0.35, 0.25]))
+    inner_canopy, inner_background = np.s_[:, :12], np.s_[:, 28:]  # beyond the blurred seam
+
+    def hsv(rgb):
+        return cv2.cvtColor(np.ascontiguousarray(rgb, dtype=np.float32), cv2.COLOR_RGB2HSV)
+
+    before = hsv(image)
+    hue_shifts, saturation_ratios = [], []
+    for seed in range(30):
+        after = hsv(_recolour_background(image, mask, np.random.default_rng(seed)))
+        # The canopy keeps its HSV value (the largest channel); the background's is scaled by 0.85-1.3.
+        np.testing.assert_allclose(after[inner_canopy][..., 2], before[inner_canopy][..., 2], atol=1e-5)
+        value_ratio = after[inner_background][..., 2] / before[inner_background][..., 2]
+        assert np.ptp(value_ratio) < 1e-5 and 0.85 - 1e-5 <= value_ratio.mean() <= 1.3 + 1e-5
+        np.testing.assert_allclose(after[inner_canopy][..., 0], before[inner_canopy][..., 0], atol=0.01)
+        saturation_ratios.append(after[inner_canopy][..., 1].mean() / before[inner_canopy][..., 1].mean())
+        hue_shifts.append((after[inner_background][..., 0].mean() - before[inner_background][..., 0].mean()
+                           + 180.0) % 360.0 - 180.0)
+    assert 0.6 - 1e-6 <= min(saturation_ratios) and max(saturation_ratios) <= 1.1 + 1e-6
+    assert min(saturation_ratios) < 0.75  # the canopy does pale on some draws
+    assert max(np.abs(hue_shifts)) <= 60.0 + 1e-3 and min(hue_shifts) < -30.0 and max(hue_shifts) > 30.0

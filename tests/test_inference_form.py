@@ -40,7 +40,7 @@ def _randomised(name: str) -> torch.nn.Module:
     return model
 
 
-@pytest.mark.parametrize("name", ["paper", "lraspp"])
+@pytest.mark.parametrize("name", ["paper", "paper-fine", "lraspp"])
 def test_inference_form_computes_the_same_function(name):
     model = _randomised(name)
     form = inference_form(model)

@@ -2,6 +2,7 @@ import urllib.error
 
 import pytest
 import torch
+import torch.nn.functional as F
 import torchvision
 from typer.testing import CliRunner
 
@@ -40,6 +41,33 @@ def test_paper_model_shapes(height, width, low, high):
     assert out.shape == (2, 1, height, width)
     probabilities = WithSigmoid(model)(x)
     assert probabilities.min() >= 0 and probabilities.max() <= 1
+
+
+def test_fine_variant_adds_a_1x1_classifier_on_the_quarter_resolution_expansion():
+    torch.manual_seed(0)
+    model = build_model("paper-fine").eval()
+    # One 72 -> 1 conv with its bias on top of the paper's network, and nothing else.
+    assert count_parameters(model) == paper.PARAMETERS + 72 + 1
+    x = torch.rand(2, 3, 64, 96)
+    captured = {}
+    features = model.backbone.features
+    for name, layer in (("fine", features[4].block[0]), ("low", features[7].block[0]), ("high", features[13])):
+        layer.register_forward_hook(lambda _module, _input, output, name=name: captured.__setitem__(name, output))
+    head = model.head
+    with torch.no_grad():
+        out = model(x)
+        assert captured["fine"].shape == (2, 72, 16, 24)
+        # The head by hand from the taps torchvision's own layers produced: the paper's sum at 1/8, then x2 to
+        # 1/4 plus the fine branch, then x4 to the input.
+        kernel, stride = pool_geometry(4, 6)
+        gate = F.interpolate(torch.sigmoid(head.scale(F.avg_pool2d(captured["high"], kernel, stride))), (4, 6),
+                             mode="bilinear", align_corners=False)
+        coarse = head.high_classifier(head.cbr(captured["high"]) * gate)
+        eighth = F.interpolate(coarse, (8, 12), mode="bilinear") + head.low_classifier(captured["low"])
+        quarter = F.interpolate(eighth, (16, 24), mode="bilinear") + head.fine_classifier(captured["fine"])
+        expected = F.interpolate(quarter, (64, 96), mode="bilinear")
+    torch.testing.assert_close(out, expected)
+    assert not torch.allclose(out, F.interpolate(eighth, (64, 96), mode="bilinear"), atol=1e-3)
 
 
 def test_pool_geometry_is_the_papers_at_224_and_scales_with_the_map():

@@ -57,6 +57,18 @@ def test_structured_pruning_writes_a_checkpoint_every_command_takes(structured, 
     assert exported.parity.passed and exported.metadata["pruned"]
 
 
+def test_the_fine_variant_prunes_its_quarter_resolution_branch_with_the_backbone(ds, tmp_path):
+    checkpoint = train_small(ds, tmp_path / "run", model="paper-fine")
+    pruned = prune(checkpoint, tmp_path / "pruned.pt", PruneSettings(ratio=0.3, latency_runs=0), device="cpu")
+    model = restore_model(load_checkpoint(pruned.path), pruned.path).eval()
+    # The expansion that feeds both block 4's depthwise conv and the fine classifier shrank for both.
+    expansion = model.backbone.features[4].block[0][0]
+    assert expansion.out_channels < 72
+    assert model.head.fine_classifier.in_channels == expansion.out_channels
+    exported = export(pruned.path, tmp_path / "pruned.onnx", ds, ExportSettings(frames=8))
+    assert exported.parity.passed
+
+
 def test_the_report_states_before_and_after(structured, checkpoint):
     report = read_json(structured.report_path)
     assert report == structured.report

@@ -12,6 +12,7 @@ from vinetrain.annotations.refine import (
     excess_green,
     features,
     fit_canopy_model,
+    grow_canopy,
     pixel_sample,
     refine_mask,
 )
@@ -98,7 +99,7 @@ def test_shared_model_fitted_on_several_images_refines_each():
     samples = [pixel_sample(img, features(img, "lab"), rough, 1000, rng) for img, rough, _ in scenes]
     model = fit_canopy_model(np.concatenate([s[0] for s in samples]), np.concatenate([s[1] for s in samples]), settings)
     for image, rough, truth in scenes:
-        refined = apply_model(features(image, "lab"), rough, model, cleanup=0)
+        refined = apply_model(image, features(image, "lab"), rough, model, RefineSettings(grow_steps=0))
         assert iou(refined, truth) > 0.97
 
 
@@ -122,6 +123,27 @@ def test_clean_up_removes_specks_and_fills_pinholes():
     np.testing.assert_array_equal(clean_up(mask, 0), mask)
 
 
+def test_edge_growth_takes_the_greenish_fringe_connected_to_the_canopy_and_stops_at_the_rough_mask():
+    # One row, repeated: canopy, a fringe blurred towards the sky (leaf:sky 80:20, 60:40, 20:80), then sky.
+    leaf, mix80, mix60, mix20, sky = [40, 140, 30], [66, 152, 71], [92, 164, 112], [144, 188, 194], [170, 200, 235]
+    rgb = np.array([[leaf, leaf, mix80, mix60, mix20, sky, sky]] * 3, np.uint8)
+    refined = np.zeros((3, 7), bool)
+    refined[:, :2] = True
+    rough = np.ones((3, 7), bool)
+    # Excess green by hand: leaf 210 / 210 = 1, mix80 167 / 289 = 0.578, mix60 124 / 368 = 0.337,
+    # mix20 38 / 526 = 0.072, sky -5 / 605 = -0.008. Background median (of the five removed pixels) 0.072, so the
+    # cut is 0.072 + 0.25 * (1 - 0.072) = 0.304: mix80 and mix60 join, mix20 does not.
+    np.testing.assert_allclose(excess_green(rgb[0].astype(np.float64))[1:5], [1, 167 / 289, 124 / 368, 38 / 526])
+    grown = grow_canopy(refined, rough, rgb, steps=10, level=0.25)
+    assert (grown == grown[0]).all() and list(np.flatnonzero(grown[0])) == [0, 1, 2, 3]
+    # One step reaches the first fringe pixel only; no step, nothing.
+    assert list(np.flatnonzero(grow_canopy(refined, rough, rgb, steps=1, level=0.25)[0])) == [0, 1, 2]
+    np.testing.assert_array_equal(grow_canopy(refined, rough, rgb, steps=0, level=0.25), refined)
+    # Outside the rough mask nothing joins, and growth does not jump over it.
+    rough[:, 2] = False
+    np.testing.assert_array_equal(grow_canopy(refined, rough, rgb, steps=10, level=0.25), refined)
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
@@ -129,6 +151,8 @@ def test_clean_up_removes_specks_and_fills_pinholes():
         ({"color_space": "xyz"}, "color_space"),
         ({"sample": 5}, "sample"),
         ({"cleanup": -1}, "cleanup"),
+        ({"grow_steps": -1}, "grow_steps"),
+        ({"grow_level": 1.5}, "grow_level"),
     ],
 )
 def test_bad_settings_are_refused(kwargs, message):

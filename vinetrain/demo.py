@@ -28,7 +28,7 @@ import os
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -187,6 +187,7 @@ def _synth(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 def _annotate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.annotations.annotate import annotate_refine
+    from vinetrain.annotations.refine import RefineSettings
     from vinetrain.metrics import mean_mask_iou
 
     def work(folder: Path) -> dict[str, Any]:
@@ -204,7 +205,8 @@ def _annotate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
             images += len(rows)
         return {"rough": rough_iou / images, "refined": refined_iou / images, "images": images}
 
-    stages.run("annotate", {"workers": config.workers}, ("synth",), work)
+    # The refinement defaults are part of the fingerprint: a change of them redoes the masks.
+    stages.run("annotate", {"workers": config.workers, "refine": asdict(RefineSettings())}, ("synth",), work)
 
 
 def _dataset(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
@@ -224,12 +226,15 @@ def _dataset(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 
 def _train(stages: Stages, config: DemoConfig, out: Path, train_config: Path) -> None:
+    from vinetrain.config import load_config
+    from vinetrain.train.config import TrainConfig
     from vinetrain.train.loop import train
 
     def work(folder: Path) -> dict[str, Any]:
         result = train(out / "dataset" / "data", folder / "run", train_config, {"epochs": config.epochs},
                        overwrite=True)
-        return {"epochs": result.epochs, "best_epoch": result.best_epoch, "stopped": result.stopped,
+        network = load_config(TrainConfig, train_config).model
+        return {"model": network, "epochs": result.epochs, "best_epoch": result.best_epoch, "stopped": result.stopped,
                 "images_per_second": result.images_per_s, "best": str(result.best)}
 
     stages.run("train", {"config": train_config.read_text(), "epochs": config.epochs}, ("dataset",), work)

@@ -3,8 +3,8 @@
 structured    channel pruning with torch-pruning's dependency graph. The channels whose BatchNorm scale is
               smallest go (they contribute least to the next layer: "network slimming"), the same share `ratio`
               of every prunable layer, rounded to multiples of `round_to`. The graph ties together what must
-              shrink together: depthwise convs and their expansions, the squeeze-excitation convs, both head
-              taps (the 1/8 expansion feeds the backbone and the head's 1/8 classifier). The 1-channel
+              shrink together: depthwise convs and their expansions, the squeeze-excitation convs, the head
+              taps (each tapped expansion feeds both the backbone and a head classifier). The 1-channel
               classifiers are kept, so the output stays N x 1 x H x W. The result is fewer MACs and a faster
               dense runtime. Measured on the demo (ratio 0.3, 3 fine-tuning epochs, channels in multiples of 8):
               test IoU 0.860 with BatchNorm scales, 0.854 with group L2 and 0.845 with L1 magnitudes, from 0.872.

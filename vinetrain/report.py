@@ -91,7 +91,9 @@ def summary_rows(results: dict) -> list[tuple[str, str, str]]:
     quality = results["annotate"]
     rows.append(("annotation IoU, rough -> refined", f"{quality['rough']:.3f} -> {quality['refined']:.3f}", ""))
     training = results["train"]
-    rows.append(("training", f"{training['epochs']} epochs, {results['seconds_per_stage']['train'] / 60:.1f} min, "
+    minutes = results["seconds_per_stage"]["train"] / 60
+    network = f"{training['model']}, " if "model" in training else ""  # absent from an older vinetrain's stage
+    rows.append(("training", f"{network}{training['epochs']} epochs, {minutes:.1f} min, "
                  f"{training['images_per_second']:.1f} img/s", "~3 min on an RTX 2080"))
     pruned = results["prune"]
     rows.append(("pruned (structured 0.3): MACs, test IoU",

@@ -220,7 +220,7 @@ def _process(task: tuple[_Job, _Options, Path, CanopyModel | None]) -> tuple[dic
         feats = features(rgb, settings.color_space)
         if model is None:
             model = fit_canopy_model(*pixel_sample(rgb, feats, rough, settings.sample, _rng(settings, job)), settings)
-        refined = apply_model(feats, rough, model, settings.cleanup)
+        refined = apply_model(rgb, feats, rough, model, settings)
     write_mask(staging / job.mask, refined)
     if options.preview:
         preview = paint(rgb, [(refined, MAGENTA)], 0.5, outlines=[(rough, YELLOW)])

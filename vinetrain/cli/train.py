@@ -19,7 +19,8 @@ def register(app: typer.Typer) -> None:
 
 
 def info_command(
-    model: str = typer.Argument("paper", help="Model name: paper (the paper's head) or lraspp (torchvision's)."),
+    model: str = typer.Argument("paper", help="Model name: paper (the paper's head), paper-fine (the same with "
+                                "a 1/4-resolution classifier) or lraspp (torchvision's)."),
     size: int = typer.Option(paper.INPUT_SIZE, help="Square input size for the MAC count."),
 ) -> None:
     """Print a model's parameter count, multiply-accumulates per image and the layers its head taps."""

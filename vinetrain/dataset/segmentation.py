@@ -62,14 +62,18 @@ def _zoom_and_roll(image: np.ndarray, mask: np.ndarray,
 
 
 def _recolour_background(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Soil, grass and sky in other hues, green ones included: grass as green as the leaves must stay
-    background. Blended through a blurred mask, so no artificial edge marks the canopy's outline."""
+    """Soil, grass and sky in other hues, green ones included, often more saturated and lighter, while the canopy
+    may pale: grass greener and brighter than hazy leaves must stay background (on one measured site, `est`, the
+    grass was both, the reverse of every training site). Blended through a blurred mask, so no artificial edge
+    marks the canopy's outline."""
     alpha = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), 1.5)[..., None]
     hsv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)
-    hsv[..., 0] = (hsv[..., 0] + rng.uniform(-60.0, 60.0)) % 360.0
-    hsv[..., 1] = np.clip(hsv[..., 1] * rng.uniform(0.8, 1.6), 0.0, 1.0)
-    recoloured = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
-    return alpha * image + (1.0 - alpha) * recoloured
+    background, canopy = hsv.copy(), hsv
+    background[..., 0] = (background[..., 0] + rng.uniform(-60.0, 60.0)) % 360.0
+    background[..., 1] = np.clip(background[..., 1] * rng.uniform(0.8, 1.6), 0.0, 1.0)
+    background[..., 2] = np.clip(background[..., 2] * rng.uniform(0.85, 1.3), 0.0, 1.0)
+    canopy[..., 1] = np.clip(canopy[..., 1] * rng.uniform(0.6, 1.1), 0.0, 1.0)
+    return alpha * cv2.cvtColor(canopy, cv2.COLOR_HSV2RGB) + (1.0 - alpha) * cv2.cvtColor(background, cv2.COLOR_HSV2RGB)
 
 
 def _shift_hue(image: np.ndarray, degrees: float) -> np.ndarray:

@@ -9,6 +9,7 @@ torchvision's MobileNetV3-Large `features.*` keys, and a `taps` tuple naming the
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 
 import torch
 from torch import nn
@@ -19,6 +20,7 @@ from vinetrain.model.paper import PaperSegmenter
 
 MODELS: dict[str, Callable[[], nn.Module]] = {
     "paper": PaperSegmenter,
+    "paper-fine": partial(PaperSegmenter, fine=True),
     "lraspp": LRASPPSegmenter,
 }
 DEFAULT_MODEL = "paper"

@@ -14,7 +14,8 @@ SOURCE = "train config"
 
 @dataclass(frozen=True)
 class TrainConfig:
-    model: str = setting(DEFAULT_MODEL, f"Network: {', '.join(MODELS)} (paper: the paper's Lite R-ASPP head).")
+    model: str = setting(DEFAULT_MODEL, f"Network: {', '.join(MODELS)} (paper: the paper's Lite R-ASPP head; "
+                         "paper-fine: the same with a 1/4-resolution classifier, a sharper mask).")
     pretrained: str = setting("imagenet", "Backbone weights: imagenet (torchvision's, downloaded once), none, or "
                               "a state-dict file.")
     freeze_backbone_epochs: int = setting(paper.EPOCHS, "Epochs that train the head only before all layers "
