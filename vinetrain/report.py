@@ -130,7 +130,8 @@ def write_report(out: Path, results: dict) -> Path:
         f"<h1>vinetrain demo: trained on {html.escape(results['train_site'])}, tested on the unseen "
         f"{html.escape(results['test_site'])}</h1>",
         "<p>The pipeline of Aghi et al. (2021) on the built-in synthetic vineyard: synthetic RGB-D drives, rough VIA "
-        "polygons refined by a Gaussian mixture, a 224x224 data set, the paper's network trained from scratch, "
+        "polygons refined by a Gaussian mixture, a 224x224 data set, the paper's network (as the summary's training "
+        "row names it: paper-fine draws the mask at 1/4 resolution instead of 1/8) trained from scratch, "
         "pruning and export, the device benchmark, the SPC controller (Table II) and the closed loop. The synthetic "
         "vineyard is easier than real footage: the figures show that the pipeline works, not that the network beats "
         "the paper's.</p>",
