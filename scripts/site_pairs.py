@@ -1,7 +1,7 @@
 """The demo's segmentation figures on several pairs of sites: how far they hold beyond the two presets.
 
     python scripts/site_pairs.py [--pairs vigna:colle,nord:sud,grugliasco:baone] [--out runs/site-pairs]
-                                 [--train-config train_demo] [--frames 40] [--retrain]
+                                 [--train-config train_demo] [--frames 40] [--companion-sites 2] [--retrain]
 
 Each pair runs the demo's stages synth -> annotate -> dataset -> train -> evaluate into OUT/TRAIN-TEST/ (stages
 whose inputs did not change are reused, as in `vinetrain demo`; `--retrain` redoes training and evaluation, for a
@@ -28,6 +28,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/site-pairs"))
     parser.add_argument("--train-config", default="train_demo")
     parser.add_argument("--frames", type=int, default=DemoConfig.frames)
+    parser.add_argument("--companion-sites", type=int, default=DemoConfig.companion_sites)
     parser.add_argument("--retrain", action="store_true")
     args = parser.parse_args()
     table = Table(title=f"unseen-site segmentation, training config {args.train_config}")
@@ -40,7 +41,8 @@ def main() -> None:
             for stage in ("train", "evaluate"):
                 shutil.rmtree(out / stage, ignore_errors=True)
         config = DemoConfig(train_site=train_site.replace("+", ","), test_site=test_site,
-                            train_config=args.train_config, frames=args.frames)
+                            train_config=args.train_config, frames=args.frames,
+                            companion_sites=args.companion_sites)
         results = run_stages(out, config, overwrite=False, console=console, last="evaluate")
         metrics, train = results["evaluate"], results["train"]
         table.add_row(train_site, test_site, f"{metrics['iou']:.3f}", f"{metrics['pixel_accuracy']:.1%}",
