@@ -1,5 +1,5 @@
-# `make demo`: the paper's network trained from scratch (no downloads) on the synthetic frames of three sites
-# (the named training site and two random companions, 120 frames each), within 10 minutes on 2 CPU cores, tested
+# `make demo`: the paper's network trained from scratch (no downloads) on the synthetic frames of four sites
+# (the named training site and three random companions, 120 frames each), within 10 minutes on 2 CPU cores, tested
 # on an unseen site. Differences from the paper's config, and why: one more 1x1 classifier at 1/4 resolution
 # (paper-fine: the paper's x8 mask cannot draw leaf gaps finer than 8 pixels, which caps pixel accuracy near 96%
 # on open canopy, scripts/mask_resolution.py); no pretrained weights (offline); Adam + cosine over more epochs,
@@ -9,7 +9,7 @@
 model: paper-fine
 pretrained: none
 freeze_backbone_epochs: 0
-epochs: 20  # ~320 training frames an epoch: 1.5 times the steps of 40 epochs over one site
+epochs: 20  # 432 training frames an epoch: twice the steps of 40 epochs over one site
 batch_size: 8
 optimizer: adam
 lr: 0.002

@@ -1,7 +1,7 @@
 """The demo's segmentation figures on several pairs of sites: how far they hold beyond the two presets.
 
     python scripts/site_pairs.py [--pairs vigna:colle,nord:sud,grugliasco:baone] [--out runs/site-pairs]
-                                 [--train-config train_demo] [--frames 40] [--companion-sites 2] [--retrain]
+                                 [--train-config train_demo] [--frames 40] [--companion-sites 3] [--retrain]
 
 Each pair runs the demo's stages synth -> annotate -> dataset -> train -> evaluate into OUT/TRAIN-TEST/ (stages
 whose inputs did not change are reused, as in `vinetrain demo`; `--retrain` redoes training and evaluation, for a

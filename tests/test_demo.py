@@ -47,9 +47,10 @@ def test_test_site_is_held_out_with_true_masks(demo_run):
     out, _, _ = demo_run
     samples = read_manifest(out / "dataset" / "data")
     assert {s.site for s in samples if s.split == "test"} == {"baone"}
-    # The named training site and its two companions (random sites drawn from its name).
-    assert {s.site for s in samples if s.split in ("train", "val")} == {"grugliasco", "grugliasco2", "grugliasco3"}
-    assert len(samples) == 4 * 3 * 2
+    # The named training site and its three companions (random sites drawn from its name).
+    assert {s.site for s in samples if s.split in ("train", "val")} == {
+        "grugliasco", "grugliasco2", "grugliasco3", "grugliasco4"}
+    assert len(samples) == 5 * 3 * 2
 
 
 def test_results_hold_every_stages_figures(demo_run):
@@ -114,7 +115,8 @@ def test_the_report_renders_in_chromium_with_every_image(demo_run, tmp_path):
 
 
 @pytest.mark.parametrize(("changes", "message"), [
-    ({"train_site": "vigna", "test_site": "vigna2"}, "'vigna2' is one of the training sites (vigna, vigna2, vigna3)"),
+    ({"train_site": "vigna", "test_site": "vigna2"},
+     "'vigna2' is one of the training sites (vigna, vigna2, vigna3, vigna4)"),
     ({"train_site": "a,b,a"}, "names a site twice"),
     ({"train_site": "a,,b"}, "empty site name"),
     ({"companion_sites": -1}, "companion_sites"),

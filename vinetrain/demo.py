@@ -54,7 +54,7 @@ PAPER_FIGURES = {
 class DemoConfig:
     train_site: str = setting("grugliasco", "Synthetic site(s) to annotate, refine and train on "
                               "(comma-separated for several).")
-    companion_sites: int = setting(2, "Random sites drawn from the first training site's name (SITE2, SITE3, ...) "
+    companion_sites: int = setting(3, "Random sites drawn from the first training site's name (SITE2, SITE3, ...) "
                                    "trained on too: canopy seen in more than one vineyard's colours and light "
                                    "holds better on an unseen site (0: the named sites alone).")
     test_site: str = setting("baone", "Synthetic site held out for testing (with its true masks).")
