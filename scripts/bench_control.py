@@ -28,10 +28,11 @@ from pathlib import Path
 import numpy as np
 
 from vinetrain.control import SPCController
-from vinetrain.control.pipeline import FramePipeline, resize_nearest, to_network_input
+from vinetrain.control.pipeline import FramePipeline, resize_nearest
 from vinetrain.control.spc import Command
-from vinetrain.io import read_depth, read_rgb
-from vinetrain.paper import INPUT_SIZE
+from vinetrain.core.io import read_depth, read_rgb
+from vinetrain.core.paper import INPUT_SIZE
+from vinetrain.runtime.preprocess import to_network_input
 
 GOAL_MS = 0.2
 LOOP_GOAL_FPS = 150.0  # on 2 cores
@@ -111,7 +112,7 @@ def untrained_onnx(folder: Path) -> Path:
 def load_predictor(path: Path, threads: int | None):  # noqa: ANN201 (a vinetrain.runtime.Predictor)
     import torch
 
-    from vinetrain.runtime import OnnxPredictor, load_model
+    from vinetrain.runtime.predictor import OnnxPredictor, load_model
 
     if threads is None:  # ONNX Runtime's default: one thread per core
         return load_model(path, "cpu")

@@ -21,8 +21,9 @@ import numpy as np
 
 from vinetrain.evaluate import evaluate
 from vinetrain.export.exporter import ExportSettings, export
-from vinetrain.export.timing import ort_latency
 from vinetrain.prune import PruneSettings, prune
+from vinetrain.runtime.sessions import ort_session
+from vinetrain.runtime.timing import ort_latency
 
 
 def variants(checkpoint: Path, data: Path, folder: Path, finetune_epochs: int) -> dict[str, Path]:
@@ -44,13 +45,8 @@ def variants(checkpoint: Path, data: Path, folder: Path, finetune_epochs: int) -
 
 def op_profile(path: Path, threads: int, runs: int = 100) -> Counter:
     """Microseconds per run spent in each op type, from ONNX Runtime's profiler."""
-    import onnxruntime
-
-    options = onnxruntime.SessionOptions()
-    options.enable_profiling = True
-    options.profile_file_prefix = str(path.with_suffix(""))  # beside the model, in the temporary folder
-    options.intra_op_num_threads = threads
-    session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    # The profile goes beside the model, in the temporary folder.
+    session = ort_session(path, threads=threads, profile_prefix=path.with_suffix(""))
     feed = {"images": np.random.default_rng(0).random((1, 3, 224, 224), dtype=np.float32)}
     for _ in range(runs):
         session.run(None, feed)

@@ -30,10 +30,11 @@ import numpy as np
 import torch
 
 from vinetrain.export.exporter import ExportSettings, export
-from vinetrain.export.timing import ort_session, time_calls
 from vinetrain.model import WithSigmoid
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
 from vinetrain.model.lraspp import LRASPPSegmenter
+from vinetrain.runtime.sessions import ort_session
+from vinetrain.runtime.timing import time_calls
 
 PEERS = Path(__file__).resolve().parent.parent.parent / "shared" / "peers" / "paper_fp32.tflite"
 
@@ -46,7 +47,7 @@ def plain_export(model: torch.nn.Module, path: Path) -> Path:
 
 
 def ort_call(path: Path, threads: int | None, optimize: bool = True) -> Callable[[], object]:
-    session = ort_session(path, threads, optimize)
+    session = ort_session(path, threads=threads, optimization="all" if optimize else "none")
     feed = {session.get_inputs()[0].name: np.random.default_rng(0).random((1, 3, 224, 224), dtype=np.float32)}
     return lambda: session.run(None, feed)
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vinetrain.io import read_depth, read_json, read_mask, read_rgb, write_rgb
+from vinetrain.core.io import read_depth, read_json, read_mask, read_rgb, write_rgb
 from vinetrain.synth import SynthConfig, synth
 
 TILE = (320, 240)

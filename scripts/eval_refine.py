@@ -19,7 +19,7 @@ from pathlib import Path
 
 from vinetrain.annotations.annotate import annotate_refine
 from vinetrain.annotations.refine import RefineSettings
-from vinetrain.metrics import mean_mask_iou
+from vinetrain.core.metrics import mean_mask_iou
 
 MIN_GAIN, MIN_IOU = 0.10, 0.85
 

@@ -19,10 +19,10 @@ import torch
 import torch.nn.functional as F
 from rich.table import Table
 
+from vinetrain.core.parallel import free_cores
+from vinetrain.core.progress import console
 from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.model.upsample import Bilinear
-from vinetrain.progress import console
-from vinetrain.train.loop import free_cores
 
 
 def fitted_logit_accuracy(masks: torch.Tensor, factor: int, steps: int) -> float:

@@ -18,8 +18,8 @@ from pathlib import Path
 
 from rich.table import Table
 
-from vinetrain.demo import DemoConfig, run_stages
-from vinetrain.progress import console
+from vinetrain.core.progress import console
+from vinetrain.demo.stages import DemoConfig, run_stages
 
 
 def main() -> None:

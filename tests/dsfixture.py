@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vinetrain.core.io import write_csv, write_json, write_mask, write_rgb
 from vinetrain.dataset.layout import MANIFEST_COLUMNS
-from vinetrain.io import write_csv, write_json, write_mask, write_rgb
 
 ORIENTATIONS = ("centre", "left", "right")
 

@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from vinetrain.bags import MANIFEST_COLUMNS, MISSING_ROSBAGS, extract_bag, is_bag
 from vinetrain.cli import app
-from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import read_csv, read_depth, read_rgb
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.io import read_csv, read_depth, read_rgb
+from vinetrain.frames.bag_reader import MISSING_ROSBAGS
+from vinetrain.frames.bags import MANIFEST_COLUMNS, extract_bag, is_bag
+from vinetrain.frames.pairing import Job, match, paired
 
 
 def _install_rosbags() -> None:
@@ -164,6 +166,31 @@ def test_mcap_compressed_colour_and_float_depth_and_guessed_topics(tmp_path):
     assert len(rows) == 3
     for i in range(3):
         assert_frame(tmp_path / "out", f"b_{i:06d}", i)
+
+
+def test_match_pairs_every_nth_colour_frame_in_stamp_order_with_the_nearest_depth_frame():
+    colour = np.array([30, 10, 20, 40], np.int64)  # ordinals 1, 2, 0, 3 in stamp order
+    depth = np.array([41, 9, 26], np.int64)
+    # Frame 1 (stamp 20) is 6 away from its nearest depth frame (26): left out.
+    assert match(colour, depth, 1, 5) == [Job(0, 1, 1, 10, 1), Job(2, 0, 2, 30, 4), Job(3, 3, 0, 40, 1)]
+    assert match(colour, depth, 1, 6)[1] == Job(1, 2, 2, 20, 6)
+    assert [job.frame for job in match(colour, depth, 2, 0)] == []
+    assert [job.frame for job in match(colour, depth, 3, 5)] == [0, 3]
+
+
+def test_paired_waits_for_the_partner_and_shares_a_slow_depth_frame():
+    """Depth at half the colour rate, arriving after the colour frames that need it; only jobs are decoded."""
+    jobs = [Job(0, 0, 0, 0, 0), Job(1, 1, 0, 0, 0), Job(3, 3, 1, 0, 0)]
+    stream = [(True, "c0"), (True, "c1"), (False, "d0"), (True, "c2"), (True, "c3"), (False, "d1")]
+    decoded = []
+
+    def decode(ordinal, msg):
+        decoded.append(msg)
+        return msg.upper()
+
+    assert list(paired(stream, jobs, decode, decode)) == [(jobs[0], "C0", "D0"), (jobs[1], "C1", "D0"),
+                                                          (jobs[2], "C3", "D1")]
+    assert decoded == ["c0", "c1", "d0", "c3", "d1"]
 
 
 def test_frames_without_depth_near_enough_are_skipped_with_a_warning(tmp_path):

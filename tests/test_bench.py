@@ -9,11 +9,13 @@ import pytest
 from dsfixture import make_dataset, train_small
 from typer.testing import CliRunner
 
+from vinetrain.bench import runners
 from vinetrain.bench.run import BenchSettings, bench
 from vinetrain.bench.table import JSON_KEYS, markdown, merge
 from vinetrain.cli import app
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 from vinetrain.export.exporter import ExportSettings, export
+from vinetrain.runtime.timing import time_until
 
 runner = CliRunner()
 FAST = BenchSettings(providers="cpu", runs=5, warmup=1, min_seconds=0.0, energy="none", threads=1)
@@ -27,6 +29,25 @@ def models(tmp_path_factory):
     fp32 = export(checkpoint, root / "fp32.onnx", ds).path
     fp16 = export(checkpoint, root / "fp16.onnx", ds, ExportSettings(fp16=True)).path
     return checkpoint, fp32, fp16
+
+
+def test_latency_loop_runs_at_least_runs_and_min_seconds():
+    now = [0.0]
+
+    def call():  # 1/64 s per call, exact in binary, on a clock that moves only when called
+        now[0] += 1 / 64
+
+    latency = time_until(call, runs=3, min_seconds=0.25, clock=lambda: now[0])
+    assert latency.runs == 16 and latency.mean_ms == 15.625 and latency.std_ms == 0.0
+    assert latency.p50_ms == latency.p90_ms == 15.625
+    assert time_until(call, runs=20, min_seconds=0.25, clock=lambda: now[0]).runs == 20
+
+
+def test_a_model_onnxruntime_cannot_load_is_unavailable_with_the_reason(tmp_path):
+    broken = tmp_path / "broken.onnx"
+    broken.write_bytes(b"not a protobuf")
+    with pytest.raises(runners.Unavailable, match=r"^CPUExecutionProvider: broken\.onnx: ONNX Runtime cannot load"):
+        runners.onnxruntime_runner(broken, "cpu", True, threads=1, batch=1, input_size=(64, 64))
 
 
 def test_rows_per_model_and_provider(models):

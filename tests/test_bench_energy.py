@@ -1,14 +1,14 @@
-"""Energy meters on fake sysfs trees, a fake NVML and hand-made meter logs; device names on fake /proc trees."""
+"""Energy meters on fake sysfs trees, a fake NVML and hand-made meter logs."""
 
 from __future__ import annotations
 
 import sys
+import threading
 from pathlib import Path
 
 import pytest
 
 from vinetrain.bench import energy
-from vinetrain.bench.device_info import cpu_name, device_name
 from vinetrain.bench.energy import (
     CsvMeter,
     EnergyReading,
@@ -17,8 +17,9 @@ from vinetrain.bench.energy import (
     open_meter,
     open_nvml,
     open_rapl,
+    sysfs,
 )
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 
 MAX_RANGE = 262_143_328_850
 
@@ -104,14 +105,14 @@ def test_rapl_nested_layout_counted_once(tmp_path):
 def test_rapl_root_only_counter_says_so(tmp_path, monkeypatch):
     domain = rapl_domain(tmp_path / "sys/class/powercap/intel-rapl:0", "package-0", 0)
     (domain / "energy_uj").chmod(0o400)
-    real_read = energy._read_text
+    real_read = sysfs.read_text
 
     def read(path: Path) -> str:  # tests run as root, who can read a 0400 file: simulate a user
         if path.name == "energy_uj":
             raise PermissionError(13, "Permission denied", str(path))
         return real_read(path)
 
-    monkeypatch.setattr(energy, "_read_text", read)
+    monkeypatch.setattr(sysfs, "read_text", read)
     meter, reason = open_rapl(tmp_path)
     assert meter is None
     assert "root-only" in reason and "mode 0400" in reason and "chmod a+r" in reason
@@ -226,6 +227,22 @@ def test_nvml_pre_volta_samples_power():
     assert meter.source == "nvml:Tesla P100-PCIE-16GB (power sampling)"
     assert window(meter, clock, 0.0, 4.0) == EnergyReading(joules=300.0, seconds=4.0)
     assert nvml.inits == nvml.shutdowns == 2
+
+
+def test_power_read_failing_mid_window_fails_the_window():
+    nvml = FakeNVML(name="Tesla P100-PCIE-16GB", power_mw=75_000)
+    meter, _ = open_nvml(nvml, interval=0.001, clock=FakeClock())
+    failed = threading.Event()
+    def lost(handle):
+        failed.set()
+        raise nvml.NVMLError("GPU is lost")
+
+    meter.start()
+    nvml.nvmlDeviceGetPowerUsage = lost  # the sampling thread's next read fails
+    assert failed.wait(10)
+    with pytest.raises(VinetrainError, match="power sensor read failed during the measurement: GPU is lost"):
+        meter.stop()
+    assert nvml.inits == nvml.shutdowns == 2  # the failed window still closed its NVML session
 
 
 def test_nvml_unavailable(monkeypatch):
@@ -381,37 +398,3 @@ def test_named_meter_unavailable_and_none(tmp_path):
 def test_unknown_spec():
     with pytest.raises(VinetrainError, match=r"--energy: unknown meter 'joules'; expected one of auto, nvml, rapl"):
         open_meter("joules")
-
-
-# --- device names ------------------------------------------------------------------------------------------------
-
-ARM_CPUINFO = "".join(
-    f"processor\t: {i}\nBogoMIPS\t: 48.00\nCPU implementer\t: 0x41\nCPU architecture: 8\nCPU part\t: 0xd0b\n\n"
-    for i in range(4)
-) + "Hardware\t: BCM2712\n"
-
-X86_CPUINFO = "processor\t: 0\nvendor_id\t: GenuineIntel\nmodel name\t: Intel(R) Core(TM) i7-8700 CPU @ 3.20GHz\n"
-
-
-def test_board_model_from_device_tree(tmp_path):
-    write(tmp_path / "proc/cpuinfo", ARM_CPUINFO)
-    (tmp_path / "proc/device-tree").mkdir()
-    (tmp_path / "proc/device-tree/model").write_bytes(b"NVIDIA Jetson Nano Developer Kit\x00")
-    assert device_name(tmp_path) == "NVIDIA Jetson Nano Developer Kit"
-    (tmp_path / "proc/device-tree/model").write_bytes(b"Raspberry Pi 4 Model B Rev 1.4\x00")
-    assert device_name(tmp_path) == "Raspberry Pi 4 Model B Rev 1.4"
-    assert device_name(tmp_path, gpu_name="NVIDIA H100 80GB HBM3") == "NVIDIA H100 80GB HBM3"
-
-
-def test_cpu_model_x86_and_arm(tmp_path):
-    write(tmp_path / "x86/proc/cpuinfo", X86_CPUINFO)
-    assert device_name(tmp_path / "x86") == "Intel(R) Core(TM) i7-8700 CPU @ 3.20GHz"
-    write(tmp_path / "arm/proc/cpuinfo", ARM_CPUINFO)
-    assert device_name(tmp_path / "arm") == "BCM2712 (4x Cortex-A76)"
-
-
-def test_cpu_model_big_little_and_foreign_parts(tmp_path):
-    cores = [("0x41", "0xd05")] * 4 + [("0x41", "0xd0b")] * 2 + [("0x4e", "0x004")]  # Carmel is NVIDIA's
-    text = "".join(f"CPU implementer\t: {impl}\nCPU part\t: {part}\n\n" for impl, part in cores)
-    write(tmp_path / "proc/cpuinfo", "model name\t: ARMv8 Processor rev 0 (v8l)\n" + text)
-    assert cpu_name(tmp_path) == "4x Cortex-A55 + 2x Cortex-A76 + 1x CPU part 0x004"

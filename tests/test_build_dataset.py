@@ -10,11 +10,11 @@ import pytest
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.io import read_csv, read_depth, read_mask, read_rgb, write_csv, write_depth, write_mask, write_rgb
 from vinetrain.dataset.build import build_dataset
 from vinetrain.dataset.layout import MANIFEST_COLUMNS, read_info, read_manifest
 from vinetrain.dataset.segmentation import SegmentationDataset, _recolour_background, augment
-from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import read_csv, read_depth, read_mask, read_rgb, write_csv, write_depth, write_mask, write_rgb
 
 
 def make_site(root, name, count, size=(80, 60), depth=True, manifest=True):

@@ -15,8 +15,8 @@ from via_files import via1_json, via2_json
 from vinetrain.annotations import write
 from vinetrain.annotations.annotate import annotate_refine
 from vinetrain.cli import app
-from vinetrain.errors import VinetrainWarning
-from vinetrain.io import read_csv, read_mask, write_json, write_rgb
+from vinetrain.core.errors import VinetrainWarning
+from vinetrain.core.io import read_csv, read_mask, write_json, write_rgb
 
 WIDTH, HEIGHT = 160, 120
 BAND = np.array([[16, 32], [144, 32], [144, 88], [16, 88]])  # the rough polygon: 128 x 56 = 7168 px
@@ -270,7 +270,7 @@ CONFIG = Path(__file__).resolve().parents[1] / "configs" / "refine.yaml"
 
 def test_refine_config_file_holds_the_defaults_and_options_override_it(site, tmp_path):
     from vinetrain.annotations.refine import RefineSettings
-    from vinetrain.config import load_config
+    from vinetrain.core.config import load_config
 
     assert load_config(RefineSettings, CONFIG) == RefineSettings()
     root, _ = site

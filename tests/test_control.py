@@ -11,7 +11,7 @@ from vinetrain.cli import app
 from vinetrain.control import table2
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.sequence import COLUMNS
-from vinetrain.io import read_csv, write_depth, write_mask
+from vinetrain.core.io import read_csv, write_depth, write_mask
 from vinetrain.synth import SynthConfig, synth
 
 runner = CliRunner()
@@ -89,7 +89,7 @@ def test_a_fault_row_has_empty_raw_values(tmp_path):
 
 
 def test_the_pipeline_resizes_frames_to_the_network(site):
-    from vinetrain.io import read_depth, read_rgb
+    from vinetrain.core.io import read_depth, read_rgb
 
     pipeline = FramePipeline(GreenPredictor())
     rgb = read_rgb(site / "images" / "baone_centre_0000.jpg")

@@ -18,9 +18,9 @@ from via_files import via2_json
 
 from vinetrain.annotations.annotate import annotate_refine
 from vinetrain.annotations.refine import RefineSettings
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.io import read_csv, staged_dir, write_json, write_mask, write_rgb
 from vinetrain.dataset.build import build_dataset
-from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import read_csv, staged_dir, write_json, write_mask, write_rgb
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,12 +35,12 @@ def run_python(code: str, cwd: Path) -> subprocess.CompletedProcess:
 
 
 def test_written_files_and_staged_folders_follow_the_umask(tmp_path):
-    # In a fresh process: the umask is read once, when vinetrain.io is imported.
+    # In a fresh process: the umask is read once, when vinetrain.core.io is imported.
     result = run_python("""
         import importlib, os, stat
         for umask in (0o022, 0o077):
             os.umask(umask)
-            import vinetrain.io as vio
+            import vinetrain.core.io as vio
             vio = importlib.reload(vio)
             vio.atomic_write_text(f"file_{umask:o}.txt", "x")
             with vio.staged_dir(f"out_{umask:o}") as stage:
@@ -59,7 +59,7 @@ def test_written_files_and_staged_folders_follow_the_umask(tmp_path):
 def test_sigterm_and_sigint_inside_staged_dir_remove_the_staging_folder(tmp_path):
     result = run_python("""
         import os, signal, time
-        from vinetrain.io import staged_dir
+        from vinetrain.core.io import staged_dir
         try:
             with staged_dir("out") as stage:
                 (stage / "half.txt").write_text("x")

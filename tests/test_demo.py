@@ -12,10 +12,10 @@ import pytest
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_json
 from vinetrain.dataset.layout import read_manifest
-from vinetrain.demo import EXPORTS, DemoConfig, demo
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_json
+from vinetrain.demo.stages import EXPORTS, DemoConfig, demo
 
 pytestmark = pytest.mark.slow
 
@@ -132,8 +132,8 @@ def test_companion_sites_follow_the_first_named_site():
 
 
 def test_an_unknown_last_stage_is_refused_before_anything_runs(tmp_path):
-    from vinetrain.demo import run_stages
-    from vinetrain.progress import console
+    from vinetrain.core.progress import console
+    from vinetrain.demo.stages import run_stages
 
     with pytest.raises(VinetrainError, match="no stage 'trian'; the stages are synth, annotate"):
         run_stages(tmp_path / "out", DemoConfig.quick(), False, console, last="trian")

@@ -9,7 +9,7 @@ import pytest
 import torch
 from dsfixture import make_dataset
 
-from vinetrain.io import read_csv
+from vinetrain.core.io import read_csv
 from vinetrain.model.checkpoint import load_checkpoint
 
 

@@ -8,11 +8,11 @@ from typer.testing import CliRunner
 
 from vinetrain import evaluate as evaluate_module
 from vinetrain.cli import app
+from vinetrain.core.errors import VinetrainError
 from vinetrain.dataset.segmentation import SegmentationDataset
-from vinetrain.errors import VinetrainError
 from vinetrain.evaluate import evaluate
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
-from vinetrain.runtime import load_model
+from vinetrain.runtime.predictor import load_model
 from vinetrain.train.loop import train
 
 KEYS = ["iou", "pixel_accuracy", "precision_at_iou", "per_site", "per_orientation", "n_images", "empty_truth"]

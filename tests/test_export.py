@@ -12,13 +12,13 @@ from dsfixture import make_dataset, train_small
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 from vinetrain.evaluate import evaluate
 from vinetrain.export import parity
 from vinetrain.export.exporter import ExportSettings, export
 from vinetrain.export.metadata import read_metadata, sha256_of
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
-from vinetrain.runtime import load_model
+from vinetrain.runtime.predictor import load_model
 
 runner = CliRunner()
 

@@ -8,9 +8,9 @@ import pytest
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
-from vinetrain.errors import VinetrainError
-from vinetrain.frames import extract_frames
-from vinetrain.io import read_rgb
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.io import read_rgb
+from vinetrain.frames.video import extract_frames, kept_count, read_video
 
 
 def write_video(path, frames=60, size=(32, 24)):
@@ -39,6 +39,30 @@ def test_png_and_every_frame(tmp_path):
     written = extract_frames([write_video(tmp_path / "v.avi", frames=5)], tmp_path / "f", every=1, image_format="png")
     assert [p.name for p in written] == [f"v_{i:06d}.png" for i in range(5)]
     assert read_rgb(written[0]).shape == (24, 32, 3)
+
+
+def test_read_video_gives_rgb_frames_with_their_index_in_the_video(tmp_path):
+    video = write_video(tmp_path / "v.avi", frames=12)
+    frames = list(read_video(video, every=5))
+    assert [index for index, _ in frames] == [0, 5, 10] and kept_count(video, 5) == 3
+    for index, rgb in frames:
+        assert rgb.shape == (24, 32, 3) and abs(float(rgb.mean()) - 4 * index) < 6
+    assert [index for index, _ in read_video(video)] == list(range(12))
+    (tmp_path / "junk.avi").write_bytes(b"\x00" * 100)
+    with pytest.raises(VinetrainError, match="junk.avi: OpenCV cannot open this video|junk.avi: the video has no"):
+        list(read_video(tmp_path / "junk.avi"))
+
+
+def test_control_runs_on_a_video_naming_frames_as_extract_frames_does(tmp_path, monkeypatch):
+    from test_control import GreenPredictor
+
+    from vinetrain.control import sequence
+
+    video = write_video(tmp_path / "row.avi", frames=3)
+    monkeypatch.setattr(sequence, "load_model", lambda model, device: GreenPredictor())
+    with pytest.warns(VinetrainWarning, match="no --depth"):
+        rows = sequence.control(tmp_path / "c.csv", model="green", rgb=video)
+    assert [r["frame"] for r in rows] == ["row_000000", "row_000001", "row_000002"]
 
 
 def test_cli(tmp_path):

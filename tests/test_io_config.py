@@ -8,9 +8,9 @@ from typing import Literal
 import numpy as np
 import pytest
 
-from vinetrain.config import load_config
-from vinetrain.errors import VinetrainError
-from vinetrain.io import (
+from vinetrain.core.config import load_config
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import (
     atomic_write_text,
     read_depth,
     read_json,

@@ -21,7 +21,7 @@ def lint_imports(tree: Path) -> subprocess.CompletedProcess:
 def test_the_source_tree_keeps_its_layers():
     result = lint_imports(ROOT)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "1 kept, 0 broken" in result.stdout
+    assert "2 kept, 0 broken" in result.stdout
 
 
 def test_a_back_import_breaks_the_contract(tmp_path):

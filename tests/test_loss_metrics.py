@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from vinetrain.metrics import per_image_scores, summarize
+from vinetrain.core.metrics import per_image_scores, summarize
 from vinetrain.train.loss import bce_iou_loss, soft_iou_loss
 
 

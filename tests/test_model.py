@@ -6,9 +6,9 @@ import torch.nn.functional as F
 import torchvision
 from typer.testing import CliRunner
 
-from vinetrain import paper
 from vinetrain.cli import app
-from vinetrain.errors import VinetrainError
+from vinetrain.core import paper
+from vinetrain.core.errors import VinetrainError
 from vinetrain.model import MODELS, WithSigmoid, build_model
 from vinetrain.model.info import count_macs, count_parameters
 from vinetrain.model.paper import pool_geometry

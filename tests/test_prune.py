@@ -10,14 +10,14 @@ from torch import nn
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
+from vinetrain.core.io import read_json
 from vinetrain.evaluate import evaluate
 from vinetrain.export import parity
 from vinetrain.export.exporter import ExportSettings, export
-from vinetrain.io import read_json
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
 from vinetrain.model.info import count_macs, count_parameters
 from vinetrain.prune import PruneSettings, prune
-from vinetrain.runtime import load_model
+from vinetrain.runtime.predictor import load_model
 
 runner = CliRunner()
 

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from vinetrain.annotations.raster import rasterise, reaches_outside
 from vinetrain.annotations.via import Ellipse, Point, Polygon, Polyline, Region
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 
 
 def region(shape) -> Region:

@@ -16,7 +16,7 @@ from vinetrain.annotations.refine import (
     pixel_sample,
     refine_mask,
 )
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 
 FOLIAGE_SUNLIT, FOLIAGE_SHADED = (70, 150, 40), (30, 80, 20)
 SKY, SOIL = (170, 200, 235), (140, 110, 80)

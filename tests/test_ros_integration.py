@@ -21,9 +21,9 @@ import pytest
 from dsfixture import make_dataset, train_small
 
 from vinetrain.control.sequence import control
+from vinetrain.core.io import read_mask, read_rgb, write_depth, write_rgb
 from vinetrain.dataset.layout import read_manifest
 from vinetrain.export.exporter import ExportSettings, export
-from vinetrain.io import read_mask, read_rgb, write_depth, write_rgb
 
 pytestmark = pytest.mark.slow
 

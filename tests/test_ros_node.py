@@ -6,6 +6,7 @@ subscriptions, the timer and every Twist published.
 
 from __future__ import annotations
 
+import array
 from types import SimpleNamespace
 
 import cv2
@@ -15,7 +16,9 @@ from test_control import GreenPredictor
 
 from vinetrain.control import sequence
 from vinetrain.control.pipeline import FramePipeline
-from vinetrain.io import read_rgb
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_rgb
+from vinetrain.frames.messages import MM, decode_colour, decode_depth, stamp_ns
 from vinetrain.ros_node import NodeCore, NodeSettings, run_ros1
 from vinetrain.synth import SynthConfig, synth
 
@@ -120,9 +123,26 @@ def test_no_frame_yet_and_a_fault_give_zero_velocity():
     assert output.reason == "fault" and (output.v_x, output.w_z) == (0.0, 0.0)
 
 
-def test_settings_are_checked():
-    from vinetrain.errors import VinetrainError
+def test_live_and_recorded_messages_decode_alike():
+    """rospy's bytes, rclpy's array.array and rosbags' numpy data; ROS 1 (secs, nsecs) and ROS 2 stamps."""
+    rgb = np.arange(4 * 6 * 3, dtype=np.uint8).reshape(4, 6, 3)
+    rospy_msg = image_message(np.ascontiguousarray(rgb[:, :, ::-1]), "bgr8", 12.5)
+    ros2_stamp = SimpleNamespace(stamp=SimpleNamespace(sec=12, nanosec=500_000_000))
+    rclpy_msg = SimpleNamespace(**{**vars(rospy_msg), "header": ros2_stamp, "data": array.array("B", rospy_msg.data)})
+    rosbags_msg = SimpleNamespace(**{**vars(rospy_msg), "data": np.frombuffer(rospy_msg.data, np.uint8)})
+    for msg in (rospy_msg, rclpy_msg, rosbags_msg):
+        np.testing.assert_array_equal(decode_colour(msg, "/rgb"), rgb)
+        assert stamp_ns(msg) == 12_500_000_000
+    mm = np.array([[0, 1500], [2000, 65535]], np.uint16)
+    np.testing.assert_allclose(decode_depth(image_message(mm, "16UC1", 0.0), MM, "/d"), mm / 1000, rtol=1e-6)
+    metres = np.array([[np.nan, 1.5], [np.inf, -1.0]], np.float32)
+    assert decode_depth(image_message(metres, "32FC1", 0.0), MM, "/d").tolist() == [[0.0, 1.5], [0.0, 0.0]]
+    short = SimpleNamespace(**{**vars(rospy_msg), "data": rospy_msg.data[:10]})
+    with pytest.raises(VinetrainError, match="/rgb: 10 bytes do not hold a 6x4 bgr8 image of step 18"):
+        decode_colour(short, "/rgb")
 
+
+def test_settings_are_checked():
     with pytest.raises(VinetrainError, match="rate = 0.0 is out of range"):
         NodeSettings(rate=0.0)
     with pytest.raises(VinetrainError, match="on_fault = 'drive on'"):

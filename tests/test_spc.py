@@ -23,7 +23,7 @@ from vinetrain.control import (
     free_clusters,
     fuse,
 )
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 
 W = 224
 

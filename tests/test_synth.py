@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from vinetrain import paper
 from vinetrain.annotations.raster import rasterise
 from vinetrain.annotations.via import read_via
 from vinetrain.cli import app
-from vinetrain.io import read_csv, read_depth, read_json, read_mask, read_rgb
+from vinetrain.core import paper
+from vinetrain.core.io import read_csv, read_depth, read_json, read_mask, read_rgb
 from vinetrain.synth import WALKING_SPEED, SynthConfig, synth
 
 runner = CliRunner()

@@ -6,11 +6,11 @@ import yaml
 from dsfixture import make_dataset
 from typer.testing import CliRunner
 
-from vinetrain import paper
 from vinetrain.cli import app
-from vinetrain.config import load_config
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_csv, write_csv
+from vinetrain.core import paper
+from vinetrain.core.config import load_config
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_csv, write_csv
 from vinetrain.model.checkpoint import load_checkpoint
 from vinetrain.train import loop
 from vinetrain.train.config import TrainConfig

@@ -9,8 +9,8 @@ from typer.testing import CliRunner
 
 from vinetrain import vegindex as vi
 from vinetrain.cli.vegindex import register
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_csv, read_rgb, write_rgb
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_csv, read_rgb, write_rgb
 
 runner = CliRunner()
 app = typer.Typer()

@@ -13,19 +13,18 @@ from hypothesis import strategies as st
 from via_files import FLAVOURS, area, via2_json, via3_project
 
 from vinetrain.annotations import write
+from vinetrain.annotations.labels import parse_label_filter, region_matches
 from vinetrain.annotations.raster import rasterise
 from vinetrain.annotations.via import (
     Ellipse,
     Point,
     Polygon,
     Polyline,
-    parse_label_filter,
     parse_via,
     read_via,
-    region_matches,
     resolve_image,
 )
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 
 BALLOON = Path(__file__).resolve().parents[2] / "shared" / "via-samples" / "balloon_via1_export.json"
 

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from vinetrain import paper
-from vinetrain.errors import VinetrainError
+from vinetrain.core import paper
+from vinetrain.core.errors import VinetrainError
 from vinetrain.world import Camera, Pose, make_world, render
 from vinetrain.world.geometry import make_layout
 

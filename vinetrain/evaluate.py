@@ -18,15 +18,35 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
+from vinetrain.core import paper
+from vinetrain.core.config import at_least, in_range, one_of, setting
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.io import refuse_overlap, write_json, write_rgb
+from vinetrain.core.metrics import per_image_scores, summarize
+from vinetrain.core.overlay import paint
+from vinetrain.core.progress import console as shared_console
 from vinetrain.dataset.segmentation import SegmentationDataset
-from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import refuse_overlap, write_json, write_rgb
-from vinetrain.metrics import per_image_scores, summarize
-from vinetrain.overlay import paint
-from vinetrain.progress import console as shared_console
-from vinetrain.runtime import Predictor, load_model
+from vinetrain.runtime.predictor import Predictor, load_model
 
 OVERLAY_COLOURS = {"tp": (0, 200, 0), "fp": (230, 0, 0), "fn": (0, 90, 255)}
+SPLITS = ("train", "val", "test")
+SOURCE = "evaluate settings"
+
+
+@dataclass(frozen=True)
+class EvaluateSettings:
+    split: str = setting("test", "train, val or test (test: the held-out site).")
+    threshold: float | None = setting(None, "Threshold on the sigmoid output (unset: the model's own, from training "
+                                      f"or the ONNX file's metadata; the paper's {paper.SEG_THRESHOLD}).")
+    batch_size: int = setting(16, "Images per inference.")
+    overlays: int = setting(3, "Overlays written of the best and of the worst frames each.")
+
+    def __post_init__(self) -> None:
+        one_of(SOURCE, "split", self.split, SPLITS)
+        if self.threshold is not None:
+            in_range(SOURCE, "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
+        at_least(SOURCE, "batch_size", self.batch_size, 1)
+        at_least(SOURCE, "overlays", self.overlays, 0)
 
 
 @dataclass(frozen=True)
@@ -80,10 +100,7 @@ def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold
     Files go to `out` (default: MODEL's folder / eval-SPLIT); the JSON to `json_path` (default out/metrics.json),
     and when only `json_path` is given the overlays go next to it.
     """
-    if threshold is not None and not 0.0 < threshold < 1.0:
-        raise VinetrainError(f"--threshold {threshold}: must be between 0 and 1")
-    if batch_size < 1:
-        raise VinetrainError(f"batch size must be at least 1, got {batch_size}")
+    EvaluateSettings(split, threshold, batch_size, n_overlays)  # the same checks as on the command line
     if out is None:
         out = Path(json_path).parent if json_path is not None else Path(model).parent / f"eval-{split}"
     out = Path(out)

@@ -33,19 +33,20 @@ import torch
 from rich.table import Table
 from torch import nn
 
-from vinetrain.config import in_range, one_of, setting
+from vinetrain.core.config import in_range, one_of, setting
+from vinetrain.core.device import resolve_device
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import check_data_folder, check_new_file, write_json
+from vinetrain.core.progress import console
 from vinetrain.dataset.segmentation import SegmentationDataset
-from vinetrain.device import resolve_device
-from vinetrain.errors import VinetrainError
 from vinetrain.evaluate import score_images
 from vinetrain.export import graph
 from vinetrain.export.metadata import sha256_of
-from vinetrain.export.timing import ort_latency
-from vinetrain.io import check_data_folder, check_new_file, write_json
 from vinetrain.model.checkpoint import channel_spec, load_checkpoint, restore_model, save_checkpoint
 from vinetrain.model.info import count_macs, count_parameters
-from vinetrain.progress import console
-from vinetrain.runtime import TorchPredictor
+from vinetrain.runtime.metadata import checkpoint_threshold
+from vinetrain.runtime.predictor import TorchPredictor
+from vinetrain.runtime.timing import ort_latency
 
 SOURCE = "prune settings"
 METHODS = ("structured", "unstructured")
@@ -88,7 +89,7 @@ def prune(checkpoint: str | Path, out: str | Path, settings: PruneSettings = Pru
     state = load_checkpoint(checkpoint)
     model = restore_model(state, checkpoint).eval()
     input_size = tuple(state["input_size"])
-    threshold = float(state.get("config", {}).get("threshold", 0.9))
+    threshold = checkpoint_threshold(state)
     before = _measure(model, state, data, threshold, settings)
 
     zeros: dict[str, torch.Tensor] = {}

@@ -21,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from vinetrain.bags import decode_colour, decode_depth
-from vinetrain.config import at_least, setting
 from vinetrain.control.pipeline import FramePipeline
-from vinetrain.errors import VinetrainError
+from vinetrain.core.config import at_least, setting
+from vinetrain.core.errors import VinetrainError
+from vinetrain.frames.messages import MM, decode_colour, decode_depth, stamp_ns
 
 SOURCE = "ros-node settings"
 
@@ -53,23 +53,6 @@ class Output:
     w_z: float
     reason: str  # "command", "fault", "watchdog" or "waiting"
     mask: np.ndarray | None = None
-
-
-def _as_numpy_message(msg: Any) -> Any:
-    """rospy gives `data` as bytes, rclpy as an array: decode_* want an array of uint8."""
-    data = msg.data
-    if isinstance(data, bytes | bytearray):
-        data = np.frombuffer(data, dtype=np.uint8)
-    fields = {name: getattr(msg, name) for name in ("height", "width", "encoding", "step", "is_bigendian", "format")
-              if hasattr(msg, name)}
-    return SimpleNamespace(**fields, data=data)
-
-
-def _stamp(msg: Any) -> float:
-    stamp = msg.header.stamp
-    seconds = stamp.secs if hasattr(stamp, "secs") else stamp.sec  # ROS 1 / ROS 2
-    nanoseconds = stamp.nsecs if hasattr(stamp, "nsecs") else stamp.nanosec
-    return seconds + nanoseconds * 1e-9
 
 
 class NodeCore:
@@ -110,6 +93,18 @@ class NodeCore:
         return self.last
 
 
+def _callbacks(core: NodeCore, settings: NodeSettings) -> tuple[Callable[[Any], None], Callable[[Any], None]]:
+    """The colour and the depth topic's callbacks: rospy's and rclpy's messages decode as a bag's do."""
+
+    def on_colour(msg: Any) -> None:
+        core.on_rgb(stamp_ns(msg) * 1e-9, decode_colour(msg, settings.rgb_topic))
+
+    def on_depth(msg: Any) -> None:
+        core.on_depth(stamp_ns(msg) * 1e-9, decode_depth(msg, MM, settings.depth_topic))
+
+    return on_colour, on_depth
+
+
 def _mask_message(image_class: Any, mask: np.ndarray) -> Any:
     message = image_class()
     message.height, message.width = mask.shape
@@ -134,14 +129,11 @@ def run_ros1(core: NodeCore, settings: NodeSettings, rospy: Any = None, msgs: An
     publisher = rospy.Publisher(settings.cmd_topic, msgs.Twist, queue_size=1)
     mask_publisher = rospy.Publisher(settings.mask_topic, msgs.Image, queue_size=1) if settings.mask_topic else None
     compressed = settings.rgb_topic.endswith("/compressed")
-    rospy.Subscriber(settings.rgb_topic, msgs.CompressedImage if compressed else msgs.Image,
-                     lambda m: core.on_rgb(_stamp(m), decode_colour(_as_numpy_message(m), settings.rgb_topic)),
+    on_colour, on_depth = _callbacks(core, settings)
+    rospy.Subscriber(settings.rgb_topic, msgs.CompressedImage if compressed else msgs.Image, on_colour,
                      queue_size=1, buff_size=2**24)
     if settings.depth_topic:
-        rospy.Subscriber(settings.depth_topic, msgs.Image,
-                         lambda m: core.on_depth(_stamp(m), decode_depth(_as_numpy_message(m), 0.001,
-                                                                         settings.depth_topic)),
-                         queue_size=2, buff_size=2**24)
+        rospy.Subscriber(settings.depth_topic, msgs.Image, on_depth, queue_size=2, buff_size=2**24)
 
     def publish(_event: Any = None) -> None:
         output = core.tick()
@@ -167,13 +159,10 @@ def run_ros2(core: NodeCore, settings: NodeSettings) -> None:
     publisher = node.create_publisher(Twist, settings.cmd_topic, 1)
     mask_publisher = node.create_publisher(Image, settings.mask_topic, 1) if settings.mask_topic else None
     compressed = settings.rgb_topic.endswith("/compressed")
-    node.create_subscription(CompressedImage if compressed else Image, settings.rgb_topic,
-                             lambda m: core.on_rgb(_stamp(m), decode_colour(_as_numpy_message(m),
-                                                                            settings.rgb_topic)), 1)
+    on_colour, on_depth = _callbacks(core, settings)
+    node.create_subscription(CompressedImage if compressed else Image, settings.rgb_topic, on_colour, 1)
     if settings.depth_topic:
-        node.create_subscription(Image, settings.depth_topic,
-                                 lambda m: core.on_depth(_stamp(m), decode_depth(_as_numpy_message(m), 0.001,
-                                                                                 settings.depth_topic)), 2)
+        node.create_subscription(Image, settings.depth_topic, on_depth, 2)
 
     def publish() -> None:
         output = core.tick()

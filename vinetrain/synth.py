@@ -9,18 +9,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from vinetrain import __version__, paper
+from vinetrain import __version__
 from vinetrain.annotations.write import AnnotatedImage, via2_project
-from vinetrain.config import at_least, in_range, setting
-from vinetrain.errors import VinetrainError
-from vinetrain.io import staged_dir, write_csv, write_depth, write_json, write_mask, write_rgb
-from vinetrain.progress import track
+from vinetrain.core import paper
+from vinetrain.core.config import at_least, in_range, setting
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.figures import write_video
+from vinetrain.core.io import staged_dir, write_csv, write_depth, write_json, write_mask, write_rgb
+from vinetrain.core.progress import track
 from vinetrain.world import Pose, World, make_world, render
 from vinetrain.world.annotator import rough_polygons
 from vinetrain.world.appearance import site_seed
@@ -194,12 +196,8 @@ def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path
             write_json(stage / site / "via.json", via2_project(annotated[site], project_name=f"vinetrain synth {site}"))
         if config.video:
             for site, orientation in track(jobs, "writing videos", total=len(jobs)):
-                _write_video(
-                    stage / site / "videos" / f"{site}_{orientation}.mp4",
-                    worlds[site],
-                    drives[site, orientation],
-                    config,
-                )
+                write_video(stage / site / "videos" / f"{site}_{orientation}.mp4",
+                            _drive_frames(worlds[site], drives[site, orientation], config), paper.CAMERA_FPS)
         write_json(stage / "synth.json", {"vinetrain": __version__, **dataclasses.asdict(config)})
     return out
 
@@ -210,16 +208,10 @@ def _frame_rng(world: World, config: SynthConfig, orientation: str, video_frame:
     )
 
 
-def _write_video(path: Path, world: World, drive: Drive, config: SynthConfig) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+def _drive_frames(world: World, drive: Drive, config: SynthConfig) -> Iterator[np.ndarray]:
+    """Every frame of the 30 FPS camera along the drive (the data set keeps one in FRAME_STRIDE of them)."""
     size = (config.width, config.height)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), paper.CAMERA_FPS, size)
-    if not writer.isOpened():
-        raise VinetrainError(f"{path}: OpenCV cannot write MP4 video on this machine (no mp4v encoder)")
-    try:
-        for video_frame in range(config.frames * paper.FRAME_STRIDE):
-            pose, _, _ = drive.pose(world, video_frame)
-            rgb, _, _ = render(world, pose, size, rng=_frame_rng(world, config, drive.orientation, video_frame))
-            writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-    finally:
-        writer.release()
+    for video_frame in range(config.frames * paper.FRAME_STRIDE):
+        pose, _, _ = drive.pose(world, video_frame)
+        rgb, _, _ = render(world, pose, size, rng=_frame_rng(world, config, drive.orientation, video_frame))
+        yield rgb

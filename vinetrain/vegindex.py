@@ -18,19 +18,21 @@ Per image, OUT/<stem>.png shows the image beside the map with a colour bar, and 
 
 from __future__ import annotations
 
-import io
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from vinetrain.annotations.refine import excess_green
-from vinetrain.config import one_of
-from vinetrain.control.pipeline import resize_nearest, to_network_input
-from vinetrain.errors import VinetrainError
-from vinetrain.io import atomic_write_bytes, list_images, read_rgb, refuse_overlap, staged_dir, write_csv
-from vinetrain.progress import track
-from vinetrain.runtime import Predictor, load_model
+from vinetrain.control.pipeline import resize_nearest
+from vinetrain.core.config import one_of, setting
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.figures import pyplot, write_figure
+from vinetrain.core.io import list_images, read_rgb, refuse_overlap, staged_dir, write_csv
+from vinetrain.core.progress import track
+from vinetrain.runtime.predictor import Predictor, load_model
+from vinetrain.runtime.preprocess import to_network_input
 
 STATS_COLUMNS = ("image", "canopy_share", "index", "mean", "std", "p10", "p50", "p90")
 OUTLIER_PERCENTILES = (2.0, 98.0)  # the authors remove outliers before min-max scaling
@@ -47,6 +49,15 @@ LABELS = {
     "gli": "GLI (2G - R - B) / (2G + R + B)",
 }
 INDICES: tuple[str, ...] = tuple(LABELS)
+
+
+@dataclass(frozen=True)
+class VegindexSettings:
+    index: str = setting("vari", "gr: (G-R)/(G+R); exg: 2g-r-b on chromatic coordinates; vari: (G-R)/(G+R-B), the "
+                         "authors' index; gli: (2G-R-B)/(2G+R+B).")
+
+    def __post_init__(self) -> None:
+        one_of("vegindex", "index", self.index, INDICES)
 
 
 def _ratio(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
@@ -130,12 +141,10 @@ def canopy_stats(image: str, raw: np.ndarray, mask: np.ndarray, name: str) -> di
 def render(path: Path, rgb: np.ndarray, raw: np.ndarray, mask: np.ndarray, name: str) -> Path:
     """The image and its index map side by side, the colour bar in raw index units over the outlier range."""
     import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
 
+    plt = pyplot()
     height, width = rgb.shape[:2]
     figure, (left, right) = plt.subplots(1, 2, figsize=(11, max(2.5, 5.5 * height / width)))
     left.imshow(rgb)
@@ -151,10 +160,7 @@ def render(path: Path, rgb: np.ndarray, raw: np.ndarray, mask: np.ndarray, name:
     for axes in (left, right):
         axes.set_axis_off()
     figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100)
-    plt.close(figure)
-    return atomic_write_bytes(path, buffer.getvalue())
+    return write_figure(path, figure)
 
 
 def _images(folder: Path) -> list[Path]:
@@ -176,7 +182,7 @@ def _images(folder: Path) -> list[Path]:
 def vegindex(model: str | Path, images: str | Path, out: str | Path, index: str = "vari", overwrite: bool = False,
              device: str = "auto") -> list[dict[str, object]]:
     """Write OUT/<stem>.png per image of `images` and OUT/stats.csv; returns the stats rows."""
-    one_of("vegindex", "index", index, INDICES)
+    VegindexSettings(index)  # the same check as on the command line
     images, out = Path(images), Path(out)
     files = _images(images)
     refuse_overlap(out, [images, model])

@@ -21,6 +21,7 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
+from vinetrain.annotations.labels import parse_label_filter, region_matches
 from vinetrain.annotations.raster import bounds, lies_outside, rasterise, reaches_outside
 from vinetrain.annotations.refine import (
     CanopyModel,
@@ -34,15 +35,13 @@ from vinetrain.annotations.via import (
     ImageAnnotation,
     Region,
     ViaFile,
-    parse_label_filter,
     read_via,
-    region_matches,
     resolve_image,
 )
-from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import read_rgb, refuse_overlap, staged_dir, write_csv, write_mask, write_rgb
-from vinetrain.overlay import paint
-from vinetrain.parallel import map_ordered
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.io import read_rgb, refuse_overlap, staged_dir, write_csv, write_mask, write_rgb
+from vinetrain.core.overlay import paint
+from vinetrain.core.parallel import map_ordered
 
 REPORT = "report.csv"
 PREVIEWS = "previews"

@@ -12,7 +12,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from vinetrain.annotations.via import Ellipse, Point, Polygon, Polyline, Region, Shape
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 
 
 def rasterise(

@@ -41,8 +41,8 @@ from typing import TYPE_CHECKING, Literal
 import cv2
 import numpy as np
 
-from vinetrain.config import at_least, in_range, one_of, setting
-from vinetrain.errors import VinetrainError
+from vinetrain.core.config import at_least, in_range, one_of, setting
+from vinetrain.core.errors import VinetrainError
 
 if TYPE_CHECKING:
     from sklearn.mixture import GaussianMixture

@@ -24,8 +24,8 @@ from pathlib import Path, PurePosixPath, PureWindowsPath
 
 import numpy as np
 
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_json
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_json
 
 
 @dataclass(frozen=True, eq=False)
@@ -358,33 +358,7 @@ def _circumcircle(points: np.ndarray) -> Ellipse:
     return _ellipse(ux, uy, r, r)
 
 
-# --- class filter and file names ---------------------------------------------------------------------------
-
-
-def parse_label_filter(specs: Iterable[str]) -> dict[str, frozenset[str]]:
-    """["type=vine", "type=canopy", "q=good"] -> {"type": {"vine", "canopy"}, "q": {"good"}}.
-
-    A region passes when, for every key, its value is one of that key's values (OR within a key, AND across).
-    """
-    wanted: dict[str, set[str]] = {}
-    for spec in specs:
-        key, sep, value = spec.partition("=")
-        if not sep or not key.strip() or not value.strip():
-            raise VinetrainError(f"--label {spec!r}: expected KEY=VALUE, e.g. type=vine")
-        wanted.setdefault(key.strip(), set()).add(value.strip())
-    return {key: frozenset(values) for key, values in wanted.items()}
-
-
-def region_matches(region: Region, wanted: Mapping[str, frozenset[str]]) -> bool:
-    return all(_value_matches(region.attributes.get(key), values) for key, values in wanted.items())
-
-
-def _value_matches(value: object, wanted: frozenset[str]) -> bool:
-    if isinstance(value, dict):  # checkbox: {"vine": true, "grass": false}
-        return any(bool(checked) and str(option).strip() in wanted for option, checked in value.items())
-    if isinstance(value, list):
-        return any(str(item).strip() in wanted for item in value)
-    return value is not None and str(value).strip() in wanted
+# --- file names ---------------------------------------------------------------------------------------------
 
 
 _URL = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*://")

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import tempfile
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,12 +21,12 @@ from typing import Any
 
 from vinetrain.bench import energy, runners
 from vinetrain.bench.device_info import device_name
-from vinetrain.config import at_least, setting
-from vinetrain.errors import VinetrainError
+from vinetrain.core.config import at_least, setting
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.progress import console
 from vinetrain.export.exporter import ExportSettings, export
 from vinetrain.export.metadata import read_metadata
-from vinetrain.export.timing import Latency
-from vinetrain.progress import console
+from vinetrain.runtime.timing import time_until
 
 SOURCE = "bench settings"
 
@@ -212,23 +211,19 @@ def _measure(runner: runners.Runner, base: dict[str, Any], settings: BenchSettin
     except Exception as exc:  # a provider that loads a graph but fails to run it
         return _failed(base, f"{runner.provider} failed to run: {str(exc).strip().splitlines()[0][:160]}")
     meter, reason, idle_watts = meters.get(runner.device_kind)
-    durations: list[float] = []
     _reset_peak_rss()
+    latency = None
 
-    def run_for(seconds: float) -> int:
-        start = time.perf_counter()
-        while len(durations) < settings.runs or time.perf_counter() - start < seconds:
-            before = time.perf_counter()
-            runner.call()
-            durations.append(time.perf_counter() - before)
-        return len(durations)
+    def run_for(seconds: float) -> int:  # the busy window the energy meter wraps
+        nonlocal latency
+        latency = time_until(runner.call, settings.runs, seconds)
+        return latency.runs
 
     measured = None
     if meter is not None:
         measured = energy.measure_busy(meter, run_for, max(settings.min_seconds, 1e-3), idle_watts)
     else:
         run_for(settings.min_seconds)
-    latency = _latency(durations)
     per_frame = 1.0 / settings.batch
     return Row(**base, latency_ms_mean=latency.mean_ms, latency_ms_std=latency.std_ms,
                latency_ms_p50=latency.p50_ms, latency_ms_p90=latency.p90_ms,
@@ -237,14 +232,6 @@ def _measure(runner: runners.Runner, base: dict[str, Any], settings: BenchSettin
                energy_total_mj=measured.total_mj * per_frame if measured else None,
                energy_source=measured.source if measured else f"n/a: {reason}", peak_rss_mb=_peak_rss_mb(),
                runs=latency.runs, note=runner.note)
-
-
-def _latency(durations: list[float]) -> Latency:
-    import numpy as np
-
-    ms = np.asarray(durations) * 1e3
-    return Latency(float(ms.mean()), float(ms.std()), float(np.percentile(ms, 50)), float(np.percentile(ms, 90)),
-                   len(ms))
 
 
 def _reset_peak_rss() -> None:

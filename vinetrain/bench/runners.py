@@ -17,11 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
+from vinetrain.runtime.sessions import ORT_PROVIDERS, available_providers, ort_session
 
 PROVIDERS = ("cpu", "cuda", "tensorrt", "openvino")
-ORT_PROVIDERS = {"cpu": "CPUExecutionProvider", "cuda": "CUDAExecutionProvider",
-                 "tensorrt": "TensorrtExecutionProvider"}
 
 
 class Unavailable(Exception):
@@ -40,7 +39,7 @@ class Runner:
 def parse_providers(text: str) -> list[str]:
     """'auto' or a comma-separated list of PROVIDERS; auto: the CPU and every accelerator this machine has."""
     if text == "auto":
-        return ["cpu", *(name for name in ("cuda", "tensorrt") if ORT_PROVIDERS[name] in _ort_available()),
+        return ["cpu", *(name for name in ("cuda", "tensorrt") if ORT_PROVIDERS[name] in available_providers()),
                 *(["openvino"] if _has_openvino() else [])]
     names = [name.strip() for name in text.split(",") if name.strip()]
     unknown = [name for name in names if name not in PROVIDERS]
@@ -48,12 +47,6 @@ def parse_providers(text: str) -> list[str]:
         raise VinetrainError(f"--providers {text!r}: unknown provider(s) {', '.join(unknown) or '(none given)'}; "
                              f"choose auto or from {', '.join(PROVIDERS)}")
     return names
-
-
-def _ort_available() -> list[str]:
-    import onnxruntime
-
-    return onnxruntime.get_available_providers()
 
 
 def _has_openvino() -> bool:
@@ -70,21 +63,15 @@ def random_input(batch: int, input_size: tuple[int, int]) -> np.ndarray:
 
 def onnxruntime_runner(path: Path, provider: str, optimize: bool, threads: int | None, batch: int,
                        input_size: tuple[int, int]) -> Runner:
-    import onnxruntime
-
     name = ORT_PROVIDERS[provider]
-    if name not in _ort_available():
-        raise Unavailable(f"ONNX Runtime here has no {name} (installed: {', '.join(_ort_available())}); "
+    installed = available_providers()
+    if name not in installed:
+        raise Unavailable(f"ONNX Runtime here has no {name} (installed: {', '.join(installed)}); "
                           f"{'pip install onnxruntime-gpu' if provider != 'cpu' else ''}".rstrip("; "))
-    options = onnxruntime.SessionOptions()
-    options.graph_optimization_level = (onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL if optimize
-                                        else onnxruntime.GraphOptimizationLevel.ORT_DISABLE_ALL)
-    if threads is not None:
-        options.intra_op_num_threads = threads
     try:
-        session = onnxruntime.InferenceSession(str(path), options, providers=[name])
-    except Exception as exc:  # a provider that cannot build this graph
-        raise Unavailable(f"{name} cannot load {path.name}: {str(exc).strip().splitlines()[0][:160]}") from exc
+        session = ort_session(path, providers=(name,), threads=threads, optimization="all" if optimize else "none")
+    except VinetrainError as exc:  # a provider that cannot build this graph
+        raise Unavailable(f"{name}: {exc}") from exc
     model_input = session.get_inputs()[0]
     if model_input.shape[0] == 1 and batch != 1:
         raise Unavailable(f"{path.name} was exported at batch 1; export it with --dynamic-batch for --batch {batch}")
@@ -118,7 +105,7 @@ def openvino_runner(path: Path, threads: int | None, batch: int, input_size: tup
 def torch_runner(checkpoint: Path, threads: int | None, batch: int, device: str) -> tuple[Runner, tuple[int, int]]:
     import torch
 
-    from vinetrain.runtime import load_model
+    from vinetrain.runtime.predictor import load_model
 
     predictor = load_model(checkpoint, device)
     if threads is not None:

@@ -3,14 +3,14 @@ bar chart, and merged from several devices (`vinetrain bench-table`)."""
 
 from __future__ import annotations
 
-import io
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from vinetrain import paper
-from vinetrain.errors import VinetrainError
-from vinetrain.io import atomic_write_bytes, atomic_write_text, read_json, write_json
+from vinetrain.core import paper
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.figures import write_figure
+from vinetrain.core.io import atomic_write_text, read_json, write_json
 
 ORDER = ("device", "provider", "graph_optimization", "precision", "model")
 # The keys of every row of `vinetrain bench --json`, which `bench-table` reads back.
@@ -128,7 +128,4 @@ def plot(path: str | Path, rows: Sequence[dict[str, Any]], compare_paper: bool =
     right.set(xlabel="model size [MB]")
     figure.suptitle("vinetrain bench: latency and size per row (grey: the paper's Table I)")
     figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110)
-    plt.close(figure)
-    return atomic_write_bytes(path, buffer.getvalue())
+    return write_figure(path, figure, dpi=110)

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
-from typing import Any
 
 import typer
 
 from vinetrain.bench.run import BenchSettings
 from vinetrain.cli import common
+from vinetrain.core.config import SettingsInput
 
 
 def register(app: typer.Typer) -> None:
@@ -32,7 +31,7 @@ def _show(rows: list[dict], compare_paper: bool) -> None:
     from rich.table import Table
 
     from vinetrain.bench.table import COLUMNS, layout
-    from vinetrain.progress import console
+    from vinetrain.core.progress import console
 
     body, footnotes = layout(rows, compare_paper)
     table = Table(title="vinetrain bench (Table I layout; GO: graph optimisation, WP: weight precision)")
@@ -45,7 +44,7 @@ def _show(rows: list[dict], compare_paper: bool) -> None:
         console.print(line, markup=False)
 
 
-@common.config_options(BenchSettings, panel="Benchmark settings")
+@common.settings_options(BenchSettings, panel="Benchmark settings")
 def bench_command(
     models: list[Path] = typer.Argument(None, help="ONNX files from `vinetrain export` (or checkpoints, exported to "
                                         "a temporary FP32 file first)."),
@@ -56,7 +55,7 @@ def bench_command(
                                   "paper's Table I."),
     plot: Path = typer.Option(None, "--plot", help="Write a bar chart (PNG) of latency and size per row."),
     compare_paper: bool = typer.Option(False, help="Add the paper's Table I rows to the table and the plot."),
-    overrides: dict[str, Any] | None = None,
+    settings: SettingsInput | None = None,
 ) -> None:
     """Latency (mean +- std, p50, p90), throughput, energy per inference (measured, never estimated), size and
     peak memory of each model on this device: one row per provider and graph optimisation (GO N: PyTorch eager
@@ -64,8 +63,7 @@ def bench_command(
     """
     from vinetrain.bench.run import bench
 
-    settings = dataclasses.replace(BenchSettings(), **(overrides or {}))
-    rows = [row.as_dict() for row in bench(models or [], settings, torch_checkpoint, device)]
+    rows = [row.as_dict() for row in bench(models or [], settings.build(), torch_checkpoint, device)]
     _show(rows, compare_paper)
     _outputs(rows, json_path, markdown, plot, compare_paper)
 

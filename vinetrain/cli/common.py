@@ -1,6 +1,10 @@
 """What every command shares: one error-and-warning policy, options generated from the job dataclasses, and the
 registration of the per-stage command modules.
 
+Settings. A command with settings builds one dataclass of them (`settings_options`): from its defaults, a YAML
+file (`--config`), `--set KEY=VALUE` and one flag per field, all through the type and range checks of
+vinetrain.core.config.
+
 Errors. The library raises VinetrainError for bad input; every command shows it as one line `error: ...` on
 stderr with exit status 2, and so are usage errors (a bad option value). Warnings of the library
 (VinetrainWarning) are shown as `warning: ...`, without Python's file and line. Anything else is a bug and keeps
@@ -23,13 +27,18 @@ from typing import Any, TypeVar
 
 import typer
 from typer import Abort
-from typer._click.exceptions import UsageError  # Typer >= 0.29 vendors Click: its public names lack this one
 from typer.core import TyperGroup
 
-from vinetrain.config import field_help
-from vinetrain.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.config import SettingsInput, bundled_configs, field_help, parse_assignments
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
 
 F = TypeVar("F", bound=Callable[..., Any])
+# Typer vendors Click and exports BadParameter but not its base UsageError, which missing and unknown options
+# raise too.
+UsageError = next(base for base in typer.BadParameter.__mro__ if base.__name__ == "UsageError")
+
+# command name -> the settings dataclass it builds (for the settings reference in docs/)
+COMMAND_SETTINGS: dict[str, type] = {}
 
 # One module per pipeline stage; each defines `register(app)`.
 STAGE_MODULES = ("synth", "data", "train", "export", "bench", "control", "sim", "vegindex", "ros", "demo")
@@ -97,6 +106,8 @@ def handled(func: F) -> F:
 
 def command(app: typer.Typer, name: str, func: Callable[..., Any], **kwargs: Any) -> None:
     """Register `func` as command `name` under the shared error policy."""
+    if hasattr(func, "settings_class"):
+        COMMAND_SETTINGS[name] = func.settings_class
     app.command(name, **kwargs)(handled(func))
 
 
@@ -105,62 +116,80 @@ def register_all(app: typer.Typer) -> None:
         importlib.import_module(f"vinetrain.cli.{name}").register(app)
 
 
-# --- options generated from a job's dataclass --------------------------------------------------------------
+# --- a command's settings object: --config FILE, --set KEY=VALUE and one flag per field --------------------------
 
-def _option_type(annotation: Any) -> tuple[Any, str]:
-    """The Typer type of a field and a hint on its values (choices, lists)."""
+def _option_type(annotation: Any) -> tuple[Any, str, bool]:
+    """The Typer type of a field, a hint on its values, and whether it is a list (given comma-separated)."""
     origin, args = typing.get_origin(annotation), typing.get_args(annotation)
     if origin in (typing.Union, types.UnionType):
         return _option_type(next(a for a in args if a is not type(None)))
     if origin is typing.Literal:
-        return str, f" One of: {', '.join(map(str, args))}."
+        return str, f" One of: {', '.join(map(str, args))}.", False
     if origin in (list, tuple):
-        return str, " Comma-separated."
-    return annotation, ""
+        return str, " Comma-separated.", True
+    return annotation, "", False
 
 
-def config_options(cls: type, *, exclude: tuple[str, ...] = (), rename: dict[str, str] | None = None,
-                   panel: str = "Settings") -> Callable[[F], F]:
-    """Add one `--option` per field of dataclass `cls` to a command: help and default come from the field, so
-    they are written once. The command receives the given ones as `overrides` (a dict, unset options omitted).
+def settings_options(cls: type, *, exclude: tuple[str, ...] = (), rename: dict[str, str] | None = None,
+                     panel: str = "Settings") -> Callable[[F], F]:
+    """Give a command its settings object: `--config FILE`, `--set KEY=VALUE` and one `--option` per field of
+    dataclass `cls` (help and default come from the field, so they are written once). The command receives a
+    `settings` SettingsInput; its `build()` validates every value, from the file or the command line, alike.
+    Precedence: the defaults, then the file, then --set, then the flags.
     """
     rename = rename or {}
     hints = typing.get_type_hints(cls)
 
     def decorate(func: F) -> F:
         signature = inspect.signature(func)
-        own = [p for p in signature.parameters.values() if p.name != "overrides"]
+        own = [p for p in signature.parameters.values() if p.name != "settings"]
         generated, list_fields = [], set()
         for field in dataclasses.fields(cls):
             if field.name in exclude:
                 continue
-            kind, hint = _option_type(hints[field.name])
-            if kind is str and hint == " Comma-separated.":
+            kind, hint, is_list = _option_type(hints[field.name])
+            if is_list:
                 list_fields.add(field.name)
             default = field.default if field.default is not dataclasses.MISSING else field.default_factory()
-            shown = ",".join(default) if isinstance(default, list) else ("unset" if default is None else default)
+            shown = ",".join(map(str, default)) if isinstance(default, list | tuple) else \
+                ("unset" if default is None else default)
             flag = rename.get(field.name, "--" + field.name.replace("_", "-"))
             flags = (f"{flag}/--no-{flag[2:]}",) if kind is bool else (flag,)
             option = typer.Option(None, *flags, help=f"{field_help(field)}{hint} (default: {shown})",
                                   rich_help_panel=panel, show_default=False)
             generated.append(inspect.Parameter(field.name, inspect.Parameter.KEYWORD_ONLY, default=option,
                                                annotation=kind | None))
-        names = [p.name for p in generated]
+        example = dataclasses.fields(cls)[0]
+        bundled = ", ".join(name.removesuffix(".yaml") for name in bundled_configs())
+        generated += [
+            inspect.Parameter("config_file", inspect.Parameter.KEYWORD_ONLY, annotation=str | None,
+                              default=typer.Option(None, "--config", rich_help_panel=panel, show_default=False,
+                                                   help="YAML file of these settings, or a bundled config by name "
+                                                   f"({bundled}); --set and the flags override "
+                                                   "it.")),
+            inspect.Parameter("assignments", inspect.Parameter.KEYWORD_ONLY, annotation=list[str] | None,
+                              default=typer.Option(None, "--set", metavar="KEY=VALUE", rich_help_panel=panel,
+                                                   show_default=False, help="Set any setting above, the value read "
+                                                   f"as YAML (e.g. --set {example.name}=...); repeat it for "
+                                                   "several.")),
+        ]
+        names = [p.name for p in generated[:-2]]
 
         @functools.wraps(func)
         def wrapper(*args: Any, **kwargs: Any) -> Any:
-            overrides = {}
+            path, assignments = kwargs.pop("config_file"), kwargs.pop("assignments")
+            overrides = parse_assignments(assignments or [])
             for name in names:
                 value = kwargs.pop(name)
                 if value is not None:
-                    overrides[name] = [v.strip() for v in value.split(",") if v.strip()] if name in list_fields \
-                        else value
-            return func(*args, overrides=overrides, **kwargs)
+                    overrides[name] = parse_list(value) if name in list_fields else value
+            return func(*args, settings=SettingsInput(cls, path, overrides), **kwargs)
 
         ordered = sorted(own, key=lambda p: p.kind) + generated
         wrapper.__signature__ = signature.replace(parameters=ordered)  # type: ignore[attr-defined]
-        wrapper.__annotations__ = {**{k: v for k, v in func.__annotations__.items() if k != "overrides"},
+        wrapper.__annotations__ = {**{k: v for k, v in func.__annotations__.items() if k != "settings"},
                                    **{p.name: p.annotation for p in generated}}
+        wrapper.settings_class = cls  # type: ignore[attr-defined]
         return wrapper  # type: ignore[return-value]
 
     return decorate

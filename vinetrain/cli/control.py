@@ -7,7 +7,8 @@ from pathlib import Path
 import typer
 
 from vinetrain.cli import common
-from vinetrain.control.spc import FAULT_POLICIES
+from vinetrain.control.settings import ControlSettings, SPCSettings
+from vinetrain.core.config import SettingsInput
 
 
 def register(app: typer.Typer) -> None:
@@ -15,6 +16,7 @@ def register(app: typer.Typer) -> None:
     common.command(app, "control-eval", control_eval_command)
 
 
+@common.settings_options(ControlSettings, panel="Controller settings")
 def control_command(
     out: Path = typer.Option(..., "--out", help="Commands CSV: frame,abscissa,v_x_raw,w_z_raw,v_x,w_z,fault."),
     model: Path = typer.Option(None, "--model", help="Checkpoint or ONNX file that segments --rgb."),
@@ -24,20 +26,19 @@ def control_command(
                              "RealSense bag (its colour and aligned depth topics)."),
     depth: Path = typer.Option(None, "--depth", help="Folder of aligned depth PNGs (uint16 millimetres), one per "
                                "frame; without it the depth cut is skipped."),
-    on_fault: str = typer.Option("stop", help=f"On a frame without a usable corridor: {' or '.join(FAULT_POLICIES)} "
-                                 "(stop: zero velocity; hold: repeat the last command)."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
+    settings: SettingsInput | None = None,
 ) -> None:
     """Run the per-frame pipeline (network, threshold, temporal fusion, depth cut, SPC, EMA) over a sequence."""
-    from vinetrain.config import one_of
     from vinetrain.control.sequence import control
 
-    one_of("control", "on_fault", on_fault, FAULT_POLICIES)
-    rows = control(out, model, masks, rgb, depth, on_fault=on_fault, device=device)  # type: ignore[arg-type]
+    chosen = settings.build()
+    rows = control(out, model, masks, rgb, depth, on_fault=chosen.on_fault, config=chosen.spc(), device=device)
     faults = sum(int(r["fault"]) for r in rows)
     typer.echo(f"wrote {len(rows)} commands to {out} ({faults} fault frames)")
 
 
+@common.settings_options(SPCSettings, panel="Controller settings")
 def control_eval_command(
     model: Path = typer.Option(..., "--model", help="Checkpoint or ONNX file."),
     data: Path = typer.Option(..., "--data", help="Site folder: images/, depth/ and manifest.csv with orientation "
@@ -46,15 +47,16 @@ def control_eval_command(
     json_path: Path = typer.Option(None, "--json", help="Write the results as JSON."),
     markdown: Path = typer.Option(None, "--markdown", help="Write our Table II beside the paper's as Markdown."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
+    settings: SettingsInput | None = None,
 ) -> None:
     """The paper's Table II: per camera orientation, mean and std of the corridor abscissa, v_x and w_z, and the
     fault rate, beside the paper's figures."""
     from vinetrain.control.table2 import control_eval
     from vinetrain.control.table2 import markdown as table2_markdown
-    from vinetrain.io import atomic_write_text
-    from vinetrain.progress import console
+    from vinetrain.core.io import atomic_write_text
+    from vinetrain.core.progress import console
 
-    results = control_eval(model, data, json_path, device=device)
+    results = control_eval(model, data, json_path, config=settings.build().spc(), device=device)
     text = table2_markdown(results)
     console.print(text, markup=False)
     if markdown is not None:

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import typer
 
-from vinetrain import paper
 from vinetrain.annotations.refine import RefineSettings
 from vinetrain.cli import common
-from vinetrain.config import load_config
-from vinetrain.errors import VinetrainError
+from vinetrain.core.config import SettingsInput
+from vinetrain.core.errors import VinetrainError
+from vinetrain.dataset.build import DatasetSettings
+from vinetrain.frames.settings import ExtractSettings
 
 
 def register(app: typer.Typer) -> None:
@@ -20,61 +20,51 @@ def register(app: typer.Typer) -> None:
     common.command(app, "build-dataset", build_dataset_command)
 
 
+@common.settings_options(ExtractSettings, panel="Extraction settings")
 def extract_frames_command(
     videos: list[Path] = typer.Argument(
         ..., help="Video files (any format OpenCV reads, e.g. MP4, AVI), or one bag: a ROS 1 or RealSense .bag file "
         "or a ROS 2 bag folder (needs the rosbags package)."
     ),
     out: Path = typer.Option(..., "--out", help="Output folder for the frames."),
-    every: int = typer.Option(paper.FRAME_STRIDE, min=1, help="Keep one frame in EVERY (the paper: 25 at 30 FPS)."),
-    image_format: str = typer.Option("jpg", "--format", help="Image format of the frames: jpg or png."),
-    rgb_topic: str = typer.Option(
-        None, help="Bag only: colour topic (default: /camera/color/image_raw, a RealSense Color_0 stream or the "
-        "only rgb8/bgr8 image topic)."
-    ),
-    depth_topic: str = typer.Option(
-        None, help="Bag only: depth topic, aligned to colour (default: /camera/aligned_depth_to_color/image_raw, "
-        "/camera/depth/image_rect_raw, a RealSense Depth_0 stream or the only 16UC1/32FC1 image topic)."
-    ),
-    max_skew_ms: float = typer.Option(
-        50.0, min=0.0, help="Bag only: skip a colour frame without a depth frame stamped within this many ms."
-    ),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
+    settings: SettingsInput | None = None,
 ) -> None:
     """Extract one frame in EVERY from each video as VIDEOSTEM_FRAMEINDEX.FORMAT, or the frames of a bag.
 
     From a bag: one colour frame in EVERY, each with the depth frame nearest in time, as OUT/images/, OUT/depth/
     (uint16 mm) and OUT/manifest.csv, the layout of one `vinetrain synth` site.
     """
-    from vinetrain.bags import is_bag
+    from vinetrain.frames.bags import is_bag
 
+    chosen = settings.build()
     bags = [v for v in videos if is_bag(v)]
     if bags:
         if len(videos) > 1:
             raise VinetrainError(f"{bags[0]}: a bag is read alone, one per call ({len(videos)} inputs given); run "
                                  "extract-frames once per bag, each with its own --out")
-        _extract_bag(bags[0], out, every, image_format, rgb_topic, depth_topic, max_skew_ms, overwrite)
+        _extract_bag(bags[0], out, chosen, overwrite)
         return
-    given = [name for name, value in (("--rgb-topic", rgb_topic), ("--depth-topic", depth_topic)) if value is not None]
+    given = [flag for flag, value in (("--rgb-topic", chosen.rgb_topic), ("--depth-topic", chosen.depth_topic))
+             if value is not None]
     if given:
         raise VinetrainError(f"{' and '.join(given)}: only a bag has topics, and no input is a bag (a .bag file or a "
                              "folder with metadata.yaml)")
-    from vinetrain.frames import extract_frames
+    from vinetrain.frames.video import extract_frames
 
-    written = extract_frames(videos, out, every=every, image_format=image_format, overwrite=overwrite)
+    written = extract_frames(videos, out, every=chosen.every, image_format=chosen.format, overwrite=overwrite)
     typer.echo(f"wrote {len(written)} frames from {len(videos)} video(s) to {out}")
 
 
-def _extract_bag(bag: Path, out: Path, every: int, image_format: str, rgb_topic: str | None,
-                 depth_topic: str | None, max_skew_ms: float, overwrite: bool) -> None:
-    from vinetrain.bags import extract_bag
+def _extract_bag(bag: Path, out: Path, chosen: ExtractSettings, overwrite: bool) -> None:
+    from vinetrain.frames.bags import extract_bag
 
-    rows = extract_bag(bag, out, rgb_topic=rgb_topic, depth_topic=depth_topic, every=every, max_skew_ms=max_skew_ms,
-                       overwrite=overwrite, image_format=image_format)
+    rows = extract_bag(bag, out, rgb_topic=chosen.rgb_topic, depth_topic=chosen.depth_topic, every=chosen.every,
+                       max_skew_ms=chosen.max_skew_ms, overwrite=overwrite, image_format=chosen.format)
     typer.echo(f"wrote {len(rows)} colour frames with depth from {bag} to {out}")
 
 
-@common.config_options(RefineSettings, rename={"n_init": "--inits"}, panel="Refinement")
+@common.settings_options(RefineSettings, rename={"n_init": "--inits"}, panel="Refinement")
 def annotate_refine_command(
     via: Path = typer.Argument(..., help="VIA file: a VIA 1/2 annotation export, a VIA 2 project or a VIA 3 project."),
     images: Path = typer.Option(..., "--images", help="Folder the VIA file's image names are relative to."),
@@ -89,9 +79,6 @@ def annotate_refine_command(
         "when ticked). Repeat it: values of one key are alternatives, different keys must all match.",
     ),
     shared: bool = typer.Option(False, help="Fit one mixture on all images (one site) instead of one per image."),
-    config: Path = typer.Option(
-        None, help="YAML file of refinement settings (see configs/refine.yaml); options given here override it."
-    ),
     line_width: float = typer.Option(10.0, min=0.5, help="Width in pixels that polylines and lines are drawn with."),
     point_radius: float = typer.Option(
         None, min=0.5, help="Draw point regions as discs of this radius in pixels (by default points are skipped)."
@@ -99,7 +86,7 @@ def annotate_refine_command(
     workers: int = typer.Option(1, min=0, help="Worker processes, one image at a time each (0: all cores)."),
     preview: bool = typer.Option(False, help="Also write previews/IMAGE.jpg: refined mask over the image."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
-    overrides: dict[str, Any] | None = None,
+    settings: SettingsInput | None = None,
 ) -> None:
     """Rasterise VIA regions into one 0/255 canopy mask per annotated image, refined by a Gaussian mixture.
 
@@ -109,9 +96,8 @@ def annotate_refine_command(
     """
     from vinetrain.annotations.annotate import annotate_refine
 
-    settings = load_config(RefineSettings, config, overrides)
     rows = annotate_refine(
-        via, images, out, refine=refine, settings=settings, labels=label, line_width=line_width,
+        via, images, out, refine=refine, settings=settings.build(), labels=label, line_width=line_width,
         point_radius=point_radius, shared=shared, workers=workers, preview=preview, overwrite=overwrite,
     )
     rough = sum(int(r["rough_px"]) for r in rows)
@@ -120,24 +106,21 @@ def annotate_refine_command(
     typer.echo(f"wrote {len(rows)} mask(s) to {out}{kept}")
 
 
+@common.settings_options(DatasetSettings, panel="Data set settings")
 def build_dataset_command(
     sources: list[Path] = typer.Argument(
         ..., help="Source folders, one per site (the folder name), each with images/ and masks/, optionally depth/ "
         "and a manifest.csv with file and orientation columns."
     ),
     out: Path = typer.Option(..., "--out", help="Output data set folder (layout in data/README.md)."),
-    size: int = typer.Option(paper.INPUT_SIZE, min=1, help="Side of the square output images in pixels."),
-    test_site: str = typer.Option(None, help="Site held out as the test split (the paper's unseen vineyard)."),
-    val: float = typer.Option(0.1, min=0.0, max=0.99, help="Share of the other samples held out for validation."),
-    seed: int = typer.Option(0, help="Seed of the validation draw."),
-    workers: int = typer.Option(1, min=0, help="Worker processes (0: all cores)."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
+    settings: SettingsInput | None = None,
 ) -> None:
     """Resize images and masks of each site to SIZE x SIZE and split them into train, val and test."""
     from vinetrain.dataset.build import build_dataset
 
-    samples = build_dataset(
-        sources, out, size=size, test_site=test_site, val=val, seed=seed, workers=workers, overwrite=overwrite
-    )
+    chosen = settings.build()
+    samples = build_dataset(sources, out, size=chosen.size, test_site=chosen.test_site, val=chosen.val,
+                            seed=chosen.seed, workers=chosen.workers, overwrite=overwrite)
     counts = ", ".join(f"{split} {sum(s.split == split for s in samples)}" for split in ("train", "val", "test"))
     typer.echo(f"wrote {len(samples)} samples to {out} ({counts})")

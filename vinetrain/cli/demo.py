@@ -2,29 +2,29 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
-from typing import Any
 
 import typer
 
 from vinetrain.cli import common
-from vinetrain.demo import DemoConfig, demo
+from vinetrain.core.config import SettingsInput
+from vinetrain.demo.stages import DemoConfig, demo
 
 
 def register(app: typer.Typer) -> None:
     common.command(app, "demo", demo_command)
 
 
-@common.config_options(DemoConfig, panel="Demo settings")
+@common.settings_options(DemoConfig, panel="Demo settings")
 def demo_command(
     out: Path = typer.Option(Path("runs/demo"), help="Folder for every stage's output."),
     quick: bool = typer.Option(False, help="Tiny sizes (2 frames per drive at 160x120, 1 epoch): every stage in "
                                "well under 3 minutes; options given here still apply."),
     overwrite: bool = typer.Option(False, help="Replace the outputs of an earlier demo in OUT."),
-    overrides: dict[str, Any] | None = None,
+    settings: SettingsInput | None = None,
 ) -> None:
-    """Synthesise two vineyards, refine rough annotations, build the data set, train, evaluate: then print
-    our figures beside the paper's."""
-    base = DemoConfig.quick() if quick else DemoConfig()
-    demo(out, dataclasses.replace(base, **(overrides or {})), overwrite=overwrite)
+    """The whole pipeline on the built-in synthetic vineyard: synthesise the training sites and the unseen test
+    site, refine rough annotations, build the data set, train, evaluate, prune, export (FP32, FP16, INT8),
+    benchmark, run the controller (Table II) and the closed loop, map a vegetation index; then print our figures
+    beside the paper's and write OUT/report.html. Stages whose inputs and settings are unchanged are reused."""
+    demo(out, settings.build(DemoConfig.quick() if quick else None), overwrite=overwrite)

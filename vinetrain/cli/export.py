@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import typer
 
 from vinetrain.cli import common
+from vinetrain.core.config import SettingsInput
 from vinetrain.export.exporter import ExportSettings
 from vinetrain.prune import PruneSettings
 
@@ -17,7 +17,7 @@ def register(app: typer.Typer) -> None:
     common.command(app, "export", export_command)
 
 
-@common.config_options(PruneSettings, panel="Pruning settings")
+@common.settings_options(PruneSettings, panel="Pruning settings")
 def prune_command(
     checkpoint: Path = typer.Argument(..., help="Checkpoint from `vinetrain train`."),
     out: Path = typer.Option(..., "-o", "--out", help="Pruned checkpoint to write (.pt); the report goes beside "
@@ -25,29 +25,26 @@ def prune_command(
     data: Path = typer.Option(None, "--data", help="Data set for fine-tuning and the validation IoU."),
     device: str = typer.Option("auto", help="Device for fine-tuning: auto, cpu, cuda or cuda:N."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists."),
-    overrides: dict[str, Any] | None = None,
+    settings: SettingsInput | None = None,
 ) -> None:
     """Prune a trained network (channels with torch-pruning, or weights to zero), optionally fine-tune it, and
     report parameters, MACs, size, sparsity, validation IoU and ONNX Runtime latency before and after.
 
     The result is a vinetrain checkpoint that evaluate, export and bench take unchanged.
     """
-    import dataclasses
-
     from vinetrain.prune import print_report, prune
 
-    settings = dataclasses.replace(PruneSettings(), **(overrides or {}))
-    print_report(prune(checkpoint, out, settings, data, overwrite=overwrite, device=device))
+    print_report(prune(checkpoint, out, settings.build(), data, overwrite=overwrite, device=device))
 
 
-@common.config_options(ExportSettings, panel="Export settings")
+@common.settings_options(ExportSettings, panel="Export settings")
 def export_command(
     checkpoint: Path = typer.Argument(..., help="Checkpoint from `vinetrain train` or `vinetrain prune`."),
     out: Path = typer.Option(..., "-o", "--out", help="ONNX file to write."),
     data: Path = typer.Option(None, "--data", help="Data set (from `vinetrain build-dataset`) whose frames check "
                               "parity and calibrate INT8 (required by --int8; random frames otherwise)."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists."),
-    overrides: dict[str, Any] | None = None,
+    settings: SettingsInput | None = None,
 ) -> None:
     """Export to ONNX (sigmoid output, RGB in [0, 1] in, ImageNet normalisation inside), optionally in FP16 or
     INT8, and check that the file computes what PyTorch computes.
@@ -55,12 +52,9 @@ def export_command(
     The parity check runs on every export: over its limits (FP32: max abs difference 1e-4 and mask IoU 0.999;
     FP16: IoU 0.99; INT8: IoU 0.97) the export fails and the file is kept as OUT.rejected.onnx.
     """
-    import dataclasses
-
     from vinetrain.export.exporter import export
 
-    settings = dataclasses.replace(ExportSettings(), **(overrides or {}))
-    result = export(checkpoint, out, data, settings, overwrite=overwrite)
+    result = export(checkpoint, out, data, settings.build(), overwrite=overwrite)
     typer.echo(result.parity.summary())
     mode = f", {result.metadata['fp16_mode']} mode" if result.metadata["fp16_mode"] else ""
     typer.echo(f"wrote {result.path} ({result.size_mb:.2f} MB, {result.metadata['precision']}{mode})")

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
-from typing import Any
 
 import typer
 
 from vinetrain.cli import common
+from vinetrain.core.config import SettingsInput
 from vinetrain.ros_node import NodeSettings
 
 
@@ -16,23 +15,23 @@ def register(app: typer.Typer) -> None:
     common.command(app, "ros-node", ros_node_command)
 
 
-@common.config_options(NodeSettings, panel="Node settings")
+@common.settings_options(NodeSettings, panel="Node settings")
 def ros_node_command(
     model: Path = typer.Option(..., "--model", help="Checkpoint or ONNX file that segments the colour frames."),
     ros: str = typer.Option("auto", help="ROS version: 1 (rospy), 2 (rclpy) or auto (whichever imports)."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
-    overrides: dict[str, Any] | None = None,
+    settings: SettingsInput | None = None,
 ) -> None:
     """Subscribe to the colour and aligned depth topics, publish geometry_msgs/Twist at --rate Hz from the same
     pipeline as `vinetrain control`; zero velocity on a fault and when the camera stops (--watchdog)."""
     import importlib.util
 
     from vinetrain.control.pipeline import FramePipeline
-    from vinetrain.errors import VinetrainError
+    from vinetrain.core.errors import VinetrainError
     from vinetrain.ros_node import NodeCore, run_ros1, run_ros2
-    from vinetrain.runtime import load_model
+    from vinetrain.runtime.predictor import load_model
 
-    settings = dataclasses.replace(NodeSettings(), **(overrides or {}))
+    settings = settings.build()
     if ros not in ("auto", "1", "2"):
         raise VinetrainError(f"--ros {ros!r}: choose 1, 2 or auto")
     if ros == "auto":

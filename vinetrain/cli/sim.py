@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
-from typing import Any
 
 import typer
 
 from vinetrain.cli import common
+from vinetrain.core.config import SettingsInput
 from vinetrain.sim.loop import SimConfig
 
 
@@ -16,27 +15,30 @@ def register(app: typer.Typer) -> None:
     common.command(app, "simulate", simulate_command)
 
 
-@common.config_options(SimConfig, panel="Simulation settings")
+@common.settings_options(SimConfig, panel="Simulation settings")
 def simulate_command(
     model: Path = typer.Option(None, "--model", help="Checkpoint or ONNX file that segments the camera frames."),
     oracle: bool = typer.Option(False, help="Use the renderer's true canopy masks instead of a network."),
     json_path: Path = typer.Option(None, "--json", help="Write mae_m, fault_rate, completed, trials as JSON."),
     plot: Path = typer.Option(None, "--plot", help="Write the paths against the midline (PNG)."),
-    video: Path = typer.Option(None, "--video", help="Write the controller's frames with their masks (MP4)."),
+    video: Path = typer.Option(None, "--video", help="Write the controller's frames with their masks (an .mp4 file)."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
-    overrides: dict[str, Any] | None = None,
+    settings: SettingsInput | None = None,
 ) -> None:
     """Drive the robot along synthetic rows with the SPC controller in the loop and report the mean absolute
-    error of its path to the row midline (the paper, in Gazebo: 0.0767 m straight, 0.1947 m curved)."""
-    from vinetrain.errors import VinetrainError
-    from vinetrain.io import write_json
-    from vinetrain.runtime import load_model
+    error of its path to the row midline (the paper, in Gazebo: about 8 cm on straight rows, 19 cm on curved)."""
+    from vinetrain.core.errors import VinetrainError
+    from vinetrain.core.figures import check_video_path
+    from vinetrain.core.io import write_json
+    from vinetrain.runtime.predictor import load_model
     from vinetrain.sim.loop import simulate
     from vinetrain.sim.plot import plot_paths, write_video
 
     if (model is None) == (not oracle):
         raise VinetrainError("simulate: give either --model or --oracle")
-    config = dataclasses.replace(SimConfig(), **(overrides or {}))
+    config = settings.build()
+    if video is not None:
+        check_video_path(video)  # before the drive, not after it
     frames: list | None = [] if video is not None else None
     result = simulate(load_model(model, device) if model is not None else None, config, frames)
     summary = result.summary()

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import typer
 
-from vinetrain import paper
 from vinetrain.cli import common
+from vinetrain.core import paper
+from vinetrain.core.config import SettingsInput
+from vinetrain.evaluate import EvaluateSettings
 from vinetrain.train.config import TrainConfig
 
 
@@ -32,42 +33,41 @@ def info_command(
     typer.echo(f"MACs        {result.macs / 1e6:.1f} M at {size}x{size}")
     typer.echo(f"taps        {', '.join(result.taps)}")
 
-@common.config_options(TrainConfig, panel="Training settings (override --config)")
+@common.settings_options(TrainConfig, panel="Training settings")
 def train_command(
     data: Path = typer.Option(None, "--data", help="Data set folder (from `vinetrain build-dataset`)."),
     out: Path = typer.Option(None, "--out", help="Run folder for checkpoints, metrics.csv and curves.png."),
-    config: str = typer.Option(None, "--config", help="YAML of training settings: a file, or a bundled config by "
-                               "name (train_paper, train_demo). Unset: the paper's settings."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
     resume: Path = typer.Option(None, "--resume", help="Continue the run in this folder from its last.pt."),
     overwrite: bool = typer.Option(False, help="Replace a non-empty --out folder."),
-    overrides: dict[str, Any] | None = None,
+    settings: SettingsInput | None = None,
 ) -> None:
     """Train the segmenter with the paper's soft-IoU loss and early stopping on the validation split.
 
-    Every setting below overrides --config; settings not given come from --config, else the paper's (ImageNet
-    weights, 10 epochs, batch 32, RMSprop). Under `torchrun --nproc_per_node N -m vinetrain train ...` it trains
-    with DistributedDataParallel.
+    Every setting below overrides --config (a YAML file, or train_paper / train_demo); settings not given come from
+    --config, else the paper's (ImageNet weights, 10 epochs, batch 32, RMSprop); a resumed run keeps its own. Under
+    `torchrun --nproc_per_node N -m vinetrain train ...` it trains with DistributedDataParallel.
     """
     from vinetrain.train.loop import train as run_training
 
-    run_training(data, out, config, overrides, device=device, resume=resume, overwrite=overwrite)
+    run_training(data, out, settings.path, settings.overrides, device=device, resume=resume, overwrite=overwrite)
 
 
+@common.settings_options(EvaluateSettings, panel="Evaluation settings")
 def evaluate_command(
     model: Path = typer.Argument(..., help="Checkpoint (.pt from `vinetrain train`) or ONNX file."),
     data: Path = typer.Option(..., "--data", help="Data set folder."),
-    split: str = typer.Option("test", help="train, val or test (test: the held-out site)."),
-    threshold: float = typer.Option(None, help="Threshold on the sigmoid output (default: the model's own, from "
-                                    f"training or the ONNX file's metadata; the paper's {paper.SEG_THRESHOLD})."),
     json_path: Path = typer.Option(None, "--json", help="Where to write the metrics JSON."),
     out: Path = typer.Option(None, "--out", help="Folder for the overlays (default: next to --json, or "
                              "MODEL's folder/eval-SPLIT)."),
     device: str = typer.Option("auto", help="auto, cpu or cuda."),
+    settings: SettingsInput | None = None,
 ) -> None:
     """The paper's metrics on a split: IoU, pixel accuracy, precision at IoU > 0.4...0.7, per site and
     orientation, with overlays of the best and worst frames."""
     from vinetrain.evaluate import evaluate as run_evaluation
     from vinetrain.evaluate import print_report
 
-    print_report(run_evaluation(model, data, split, threshold, json_path, out, device))
+    chosen = settings.build()
+    print_report(run_evaluation(model, data, chosen.split, chosen.threshold, json_path, out, device, chosen.batch_size,
+                                chosen.overlays))

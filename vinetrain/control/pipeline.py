@@ -15,18 +15,9 @@ import cv2
 import numpy as np
 
 from vinetrain.control.spc import Command, FaultPolicy, SPCConfig, SPCController
-from vinetrain.errors import VinetrainError
-from vinetrain.runtime import Predictor
-
-
-def to_network_input(rgb: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """1 x 3 x H x W float32 in [0, 1] from an RGB uint8 frame, resized with area interpolation as in training."""
-    if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise VinetrainError(f"expected an RGB frame H x W x 3, got shape {rgb.shape}")
-    height, width = size
-    if rgb.shape[:2] != (height, width):
-        rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
-    return (rgb.astype(np.float32) / 255.0).transpose(2, 0, 1)[None]
+from vinetrain.core.errors import VinetrainError
+from vinetrain.runtime.predictor import Predictor
+from vinetrain.runtime.preprocess import to_network_input
 
 
 def resize_nearest(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -48,7 +39,7 @@ class FramePipeline:
         if predictor is not None:
             self.mask_size = tuple(predictor.input_size)
         else:
-            from vinetrain import paper
+            from vinetrain.core import paper
 
             self.mask_size = mask_size or (paper.INPUT_SIZE, paper.INPUT_SIZE)
 

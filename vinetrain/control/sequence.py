@@ -15,16 +15,16 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from vinetrain.bags import extracted, is_bag
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.spc import Command, FaultPolicy, SPCConfig
-from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import list_images, read_depth, read_mask, read_rgb, refuse_overlap, write_csv
-from vinetrain.progress import track
-from vinetrain.runtime import load_model
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.io import list_images, read_depth, read_mask, read_rgb, refuse_overlap, write_csv
+from vinetrain.core.progress import track
+from vinetrain.frames.bags import extracted, is_bag
+from vinetrain.frames.video import frame_stem, read_video
+from vinetrain.runtime.predictor import load_model
 
 COLUMNS = ("frame", "abscissa", "v_x_raw", "w_z_raw", "v_x", "w_z", "fault")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
@@ -56,24 +56,6 @@ def _listed(folder: Path, what: str) -> list[Path]:
     return files
 
 
-def _video_frames(video: Path) -> Iterator[tuple[str, np.ndarray]]:
-    capture = cv2.VideoCapture(str(video))
-    if not capture.isOpened():
-        raise VinetrainError(f"{video}: OpenCV cannot open this video")
-    try:
-        index = 0
-        while True:
-            ok, bgr = capture.read()
-            if not ok:
-                break
-            yield f"{video.stem}_{index:06d}", cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-            index += 1
-    finally:
-        capture.release()
-    if index == 0:
-        raise VinetrainError(f"{video}: the video has no frames OpenCV can read")
-
-
 def frames(rgb: Path | None, depth: Path | None, masks: Path | None) -> tuple[Iterator[Frame], int | None]:
     """The sequence's frames (lazily) and how many there are (None for a video, known only at its end)."""
     depth_files = _listed(depth, "depth") if depth is not None else None
@@ -92,7 +74,7 @@ def frames(rgb: Path | None, depth: Path | None, masks: Path | None) -> tuple[It
         if depth_files is not None:
             raise VinetrainError(f"{rgb}: a video has no depth frames to pair by name; extract its frames first "
                                  "(`vinetrain extract-frames --every 1`) to use --depth")
-        return (Frame(name, image, None, None) for name, image in _video_frames(rgb)), None
+        return (Frame(frame_stem(rgb, i), image, None, None) for i, image in read_video(rgb)), None
     rgb_files = _listed(rgb, "RGB")
     _same_length(rgb_files, depth_files, rgb, depth)
 
@@ -159,4 +141,4 @@ def from_bag(rgb: str | Path | None, depth: str | Path | None) -> Iterator[tuple
     if depth is not None:
         raise VinetrainError(f"--rgb {rgb} is a bag, which holds its own depth: leave out --depth")
     with extracted(rgb) as site:
-        yield site / "images", site / "depth"
+        yield site.images, site.depth

@@ -10,7 +10,7 @@ Conventions, decided here because the paper leaves them open:
 * Masks are boolean h x w arrays, True = vine (obstacle). Columns are indexed 0 .. w-1 and column j is the pixel
   centred at abscissa j, so a free cluster of columns [start, stop) covers [start - 0.5, stop - 0.5] and its centre
   is ``(start + stop - 1) / 2``. A fully free 224-wide frame therefore has x_c = 111.5, which matches Table II's
-  centre-class mean of 111.15 (a half-open convention, (start + stop) / 2, would put it at 112). The control law
+  centre-class mean (paper.TABLE2; a half-open convention, (start + stop) / 2, would put it at 112). The control law
   keeps the paper's ``d = x_c - w / 2``; the half-pixel bias that leaves is a yaw rate of 2e-5 w_max at w = 224.
 * Minimum cluster length: the authors keep runs of more than 3 zero columns at w = 224, i.e. at least 4. We store
   that as a share of the width (``SPCConfig.min_cluster_share`` = 4 / 224) so that another width keeps the same
@@ -39,8 +39,8 @@ from typing import Literal
 
 import numpy as np
 
-from vinetrain.errors import VinetrainError
-from vinetrain.paper import DEPTH_FACTOR, EMA_ALPHA, FUSION_WINDOW, INPUT_SIZE, NOISE_FACTOR, V_MAX, W_MAX
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.paper import DEPTH_FACTOR, EMA_ALPHA, FUSION_WINDOW, INPUT_SIZE, NOISE_FACTOR, V_MAX, W_MAX
 
 # Authors' code: free runs of more than 3 columns at w = 224 are kept (>= 4 columns).
 MIN_CLUSTER_COLUMNS = 4
@@ -74,7 +74,7 @@ def _check_real(name: str, value: object, lo: float, hi: float, lo_open: bool, h
 
 @dataclass(frozen=True)
 class SPCConfig:
-    """Parameters of the SPC controller; the defaults are the paper's (vinetrain.paper) and the authors' code.
+    """Parameters of the SPC controller; the defaults are the paper's (vinetrain.core.paper) and the authors' code.
 
     Shares are fractions of the image width w, so one config serves any frame size.
     """

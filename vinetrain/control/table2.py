@@ -12,58 +12,30 @@ fault_rate, frames}}.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
-from vinetrain import paper
-from vinetrain.bags import extracted, is_bag
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.spc import SPCConfig
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_csv, read_depth, read_rgb, refuse_overlap, write_csv, write_json
-from vinetrain.progress import track
-from vinetrain.runtime import load_model
-
-# Table II of the paper: mean / std per class; fault rate in percent.
-PAPER_TABLE2 = {
-    "centre": {"abscissa": (111.15, 5.05), "v_x": (0.9926, 0.0005), "w_z": (0.0052, 0.0005), "fault_rate": 0.0},
-    "left": {"abscissa": (44.42, 7.67), "v_x": (0.6434, 0.0084), "w_z": (0.3566, 0.0083), "fault_rate": 0.04},
-    "right": {"abscissa": (184.93, 12.98), "v_x": (0.5971, 0.0114), "w_z": (-0.4026, 0.0129), "fault_rate": 0.26},
-}
+from vinetrain.core import paper
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_depth, read_rgb, refuse_overlap, write_csv, write_json
+from vinetrain.core.progress import track
+from vinetrain.core.site import Site
+from vinetrain.frames.bags import extracted, is_bag
+from vinetrain.runtime.predictor import load_model
 
 
-def sequences(site: Path) -> dict[str, list[dict[str, str]]]:
-    """Manifest rows per orientation, in drive order."""
-    manifest = site / "manifest.csv"
-    if not manifest.is_file():
-        raise VinetrainError(f"{site}: no manifest.csv (a site folder of `vinetrain synth`, or images/, depth/ and a "
-                             "manifest.csv with file, orientation and sequence_index columns)")
-    rows = read_csv(manifest)
-    needed = {"file", "orientation", "sequence_index"}
-    if not rows or not needed <= rows[0].keys():
-        raise VinetrainError(f"{manifest}: needs the columns {', '.join(sorted(needed))}")
-    groups: dict[str, list[dict[str, str]]] = defaultdict(list)
-    for row in rows:
-        groups[row["orientation"]].append(row)
-    unknown = sorted(set(groups) - set(paper.ORIENTATIONS))
-    if unknown:
-        raise VinetrainError(f"{manifest}: unknown orientation(s) {', '.join(unknown)}; expected "
-                             f"{', '.join(paper.ORIENTATIONS)}")
-    return {name: sorted(groups[name], key=lambda r: int(r["sequence_index"])) for name in paper.ORIENTATIONS
-            if name in groups}
-
-
-def _orientation_from_name(site: Path, bag: Path) -> None:
+def _orientation_from_name(site: Site, bag: Path) -> None:
     """A bag holds one drive; its camera orientation comes from its name (e.g. row3_left.bag), as Table II needs."""
     found = [name for name in paper.ORIENTATIONS if name in bag.stem.lower()]
     if len(found) != 1:
         raise VinetrainError(f"{bag}: control-eval needs each frame's camera orientation; name the bag after it "
                              f"(containing one of {', '.join(paper.ORIENTATIONS)}), or extract it with "
                              "`vinetrain extract-frames` and fill the manifest's orientation column")
-    rows = read_csv(site / "manifest.csv")
-    write_csv(site / "manifest.csv", [{**row, "orientation": found[0]} for row in rows], list(rows[0]))
+    rows = site.rows()
+    write_csv(site.manifest, [{**row, "orientation": found[0]} for row in rows], list(rows[0]))
 
 
 def _stats(values: list[float]) -> tuple[float | None, float | None]:
@@ -78,20 +50,20 @@ def control_eval(model: str | Path, data: str | Path, json_path: str | Path | No
     if is_bag(data):
         with extracted(data) as site:
             _orientation_from_name(site, Path(data))
-            return control_eval(model, site, json_path, config, device)
-    site = Path(data)
+            return control_eval(model, site.root, json_path, config, device)
+    site = Site(Path(data))
     if json_path is not None:
-        refuse_overlap(json_path, [site, model], replaces_out=False)
-    groups = sequences(site)
+        refuse_overlap(json_path, [site.root, model], replaces_out=False)
+    groups = site.drives()
     predictor = load_model(model, device)
-    has_depth = (site / "depth").is_dir()
+    has_depth = site.has_depth()
     results = {}
     for orientation, rows in groups.items():
         pipeline = FramePipeline(predictor, config, on_fault="hold")
         abscissa, v_x, w_z, faults = [], [], [], 0
         for row in track(rows, f"control-eval {orientation}", total=len(rows)):
-            rgb = read_rgb(site / "images" / row["file"])
-            depth = read_depth(site / "depth" / f"{Path(row['file']).stem}.png") if has_depth else None
+            rgb = read_rgb(site.images / row["file"])
+            depth = read_depth(site.depth_for(row["file"])) if has_depth else None
             command, _ = pipeline.step(rgb, depth)
             if command.fault:
                 faults += 1
@@ -119,7 +91,7 @@ def markdown(results: dict[str, dict]) -> str:
         lines.append(f"| {name} | vinetrain | {pair(row['abscissa_mean'], row['abscissa_std'], 2)} | "
                      f"{pair(row['v_x_mean'], row['v_x_std'], 4)} | {pair(row['w_z_mean'], row['w_z_std'], 4)} | "
                      f"{100 * row['fault_rate']:.2f} | {row['frames']} |")
-        ref = PAPER_TABLE2[name]
+        ref = paper.TABLE2[name]
         lines.append(f"| {name} | paper | {pair(*ref['abscissa'], 2)} | {pair(*ref['v_x'], 4)} | "
                      f"{pair(*ref['w_z'], 4)} | {ref['fault_rate']:.2f} | |")
     return "\n".join(lines) + "\n"

@@ -1,12 +1,12 @@
 """`vinetrain build-dataset`: image and mask folders of one or more sites -> a square data set (see layout.py).
 
-Each source folder SRC holds `images/` and `masks/` (same stems), optionally `depth/` and a `manifest.csv` with
-`file` and `orientation` columns (as `vinetrain synth` writes); the site is the folder's name. As in the paper,
-images are resized with area interpolation, and masks are resized the same way and re-thresholded at 0.5 (a
-pixel is canopy when at least half of the area it covers was). Depth is resized nearest-neighbour, since
-averaging across a depth edge invents distances. `test_site`'s samples form the test split; a seeded `val`
-share of the others forms the validation split. `sha256` in the manifest is the hash of the sample's output
-image, mask and depth files, in that order, so that a changed sample is detected.
+Each source folder SRC is a site folder (core/site.py) with `images/` and `masks/` (same stems), optionally
+`depth/` and a `manifest.csv` with `file` and `orientation` columns (as `vinetrain synth` writes); the site is
+the folder's name. As in the paper, images are resized with area interpolation, and masks are resized the same
+way and re-thresholded at 0.5 (a pixel is canopy when at least half of the area it covers was). Depth is resized
+nearest-neighbour, since averaging across a depth edge invents distances. `test_site`'s samples form the test
+split; a seeded `val` share of the others forms the validation split. `sha256` in the manifest is the hash of
+the sample's output image, mask and depth files, in that order, so that a changed sample is detected.
 """
 
 from __future__ import annotations
@@ -21,12 +21,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vinetrain import paper
-from vinetrain.dataset.layout import MANIFEST_COLUMNS, SPLITS, UNKNOWN_ORIENTATION, Sample
-from vinetrain.errors import VinetrainError, VinetrainWarning
-from vinetrain.io import (
-    list_images,
-    read_csv,
+from vinetrain.core import paper
+from vinetrain.core.config import at_least, setting
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.io import (
     read_depth,
     read_mask,
     read_rgb,
@@ -38,7 +36,25 @@ from vinetrain.io import (
     write_mask,
     write_rgb,
 )
-from vinetrain.parallel import map_ordered
+from vinetrain.core.parallel import map_ordered
+from vinetrain.core.site import UNKNOWN_ORIENTATION, Site, by_stem
+from vinetrain.dataset.layout import MANIFEST_COLUMNS, SPLITS, Sample
+
+
+@dataclass(frozen=True)
+class DatasetSettings:
+    size: int = setting(paper.INPUT_SIZE, "Side of the square output images in pixels.")
+    test_site: str | None = setting(None, "Site held out as the test split (the paper's unseen vineyard).")
+    val: float = setting(paper.VAL_FRACTION, "Share of the other samples held out for validation.")
+    seed: int = setting(0, "Seed of the validation draw.")
+    workers: int = setting(1, "Worker processes (0: all cores).")
+
+    def __post_init__(self) -> None:
+        if self.size < 1:
+            raise VinetrainError(f"--size must be a positive number of pixels, got {self.size}")
+        if not 0.0 <= self.val < 1.0:
+            raise VinetrainError(f"--val must be a share in [0, 1), got {self.val}")
+        at_least("build-dataset", "workers", self.workers, 0)
 
 
 @dataclass(frozen=True)
@@ -56,7 +72,7 @@ def build_dataset(
     out: str | Path,
     size: int = paper.INPUT_SIZE,
     test_site: str | None = None,
-    val: float = 0.1,
+    val: float = paper.VAL_FRACTION,
     seed: int = 0,
     workers: int = 1,
     overwrite: bool = False,
@@ -65,10 +81,7 @@ def build_dataset(
     sources = [Path(s) for s in sources]
     if not sources:
         raise VinetrainError("no source folder given")
-    if size < 1:
-        raise VinetrainError(f"--size must be a positive number of pixels, got {size}")
-    if not 0.0 <= val < 1.0:
-        raise VinetrainError(f"--val must be a share in [0, 1), got {val}")
+    DatasetSettings(size, test_site, val, seed, workers)  # the same checks as on the command line
     sites = {}
     for source in sources:
         if source.name in sites:
@@ -113,31 +126,31 @@ def build_dataset(
 
 
 def _items(source: Path) -> list[_Item]:
-    images_dir, masks_dir, depth_dir = source / "images", source / "masks", source / "depth"
-    for folder in (images_dir, masks_dir):
+    site = Site(source)
+    for folder in (site.images, site.masks):
         if not folder.is_dir():
             raise VinetrainError(f"{source}: no {folder.name}/ folder (a source needs images/ and masks/)")
-    images = {p.stem: p for p in list_images(images_dir)}
-    masks = {p.stem: p for p in list_images(masks_dir)}
-    depths = {p.stem: p for p in list_images(depth_dir)} if depth_dir.is_dir() else {}
+    images, masks, depths = by_stem(site.images), by_stem(site.masks), by_stem(site.depth)
     orphans = sorted(set(masks) - set(images))
     if orphans:
-        raise VinetrainError(f"{masks_dir / masks[orphans[0]].name}: mask without an image in {images_dir}")
+        raise VinetrainError(f"{site.masks / masks[orphans[0]].name}: mask without an image in {site.images}")
     unmasked = sorted(set(images) - set(masks))
     if unmasked:
         warnings.warn(
-            f"{source}: {len(unmasked)} image(s) without a mask in {masks_dir} are left out, e.g. "
+            f"{source}: {len(unmasked)} image(s) without a mask in {site.masks} are left out, e.g. "
             f"{images[unmasked[0]].name}",
             VinetrainWarning,
             stacklevel=3,
         )
     if not masks:
-        raise VinetrainError(f"{source}: no image has a mask (looked for images in {images_dir}, masks in {masks_dir})")
-    orientations = _orientations(source / "manifest.csv")
+        raise VinetrainError(
+            f"{source}: no image has a mask (looked for images in {site.images}, masks in {site.masks})"
+        )
+    orientations = site.orientations()
     return [
         _Item(
-            id=f"{source.name}__{stem}",
-            site=source.name,
+            id=f"{site.name}__{stem}",
+            site=site.name,
             orientation=orientations.get(stem, UNKNOWN_ORIENTATION),
             image=images[stem],
             mask=masks[stem],
@@ -145,16 +158,6 @@ def _items(source: Path) -> list[_Item]:
         )
         for stem in sorted(masks)
     ]
-
-
-def _orientations(manifest: Path) -> dict[str, str]:
-    """Image stem -> orientation from a source's manifest.csv; empty when it has no such columns."""
-    if not manifest.is_file():
-        return {}
-    rows = read_csv(manifest)
-    if not rows or not {"file", "orientation"} <= rows[0].keys():
-        return {}
-    return {Path(row["file"]).stem: row["orientation"] or UNKNOWN_ORIENTATION for row in rows}
 
 
 def _split(items: Sequence[_Item], test_site: str | None, val: float, seed: int) -> list[str]:

@@ -12,8 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_csv, read_json
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_csv, read_json
 
 MANIFEST_COLUMNS = ("id", "source", "site", "orientation", "split", "image", "mask", "depth", "sha256")
 SPLITS = ("train", "val", "test")

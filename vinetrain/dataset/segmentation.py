@@ -9,9 +9,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_mask, read_rgb
 from vinetrain.dataset.layout import Sample, read_manifest, select_split
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_mask, read_rgb
+from vinetrain.runtime.preprocess import to_unit_float
 
 
 def augment(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -107,7 +108,7 @@ class SegmentationDataset(Dataset):
 
     def load(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         sample = self.samples[index]
-        image = read_rgb(self.root / sample.image).astype(np.float32) / 255.0
+        image = to_unit_float(read_rgb(self.root / sample.image))
         mask = read_mask(self.root / sample.mask)
         if image.shape[:2] != mask.shape:
             raise VinetrainError(

@@ -13,14 +13,16 @@ from typing import Any, Literal
 
 import onnx
 
-from vinetrain import __version__, paper
-from vinetrain.config import at_least, one_of, setting
-from vinetrain.errors import VinetrainError
+from vinetrain import __version__
+from vinetrain.core import paper
+from vinetrain.core.config import at_least, one_of, setting
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import atomic_write_bytes, check_data_folder, check_new_file
 from vinetrain.export import graph, parity, precision
 from vinetrain.export.inference import inference_form
 from vinetrain.export.metadata import set_metadata, sha256_of
-from vinetrain.io import atomic_write_bytes, check_data_folder, check_new_file
 from vinetrain.model.checkpoint import load_checkpoint, restore_model, validation_metrics
+from vinetrain.runtime.metadata import checkpoint_threshold
 
 SOURCE = "export settings"
 
@@ -72,7 +74,7 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
     state = load_checkpoint(checkpoint)
     model = restore_model(state, checkpoint).eval()
     input_size = tuple(state["input_size"])
-    threshold = float(state.get("config", {}).get("threshold", paper.SEG_THRESHOLD))
+    threshold = checkpoint_threshold(state)
     frames = parity.sample_frames(data, input_size, settings.frames)
 
     exported = graph.to_onnx(inference_form(model), input_size, settings.opset, settings.dynamic_batch)

@@ -15,8 +15,9 @@ import onnx
 import torch
 from torch import nn
 
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 from vinetrain.model import WithSigmoid
+from vinetrain.runtime.sessions import ort_session
 
 INPUT, OUTPUT = "images", "probabilities"
 MIN_OPSET = 13  # Resize with sizes, the form the head's bilinear upsampling needs
@@ -50,15 +51,10 @@ def optimize(model: onnx.ModelProto) -> onnx.ModelProto:
     """ONNX Runtime's basic (portable) graph optimisations, saved offline: constant folding, redundant nodes
     removed, Conv+Add/Mul/BatchNorm fused. The extended and layout levels are left to the runtime of each
     device, since their fused ops exist only in ONNX Runtime's CPU or CUDA builds."""
-    import onnxruntime
-
     with tempfile.TemporaryDirectory(prefix="vinetrain-optimize-") as folder:
         source, target = Path(folder) / "in.onnx", Path(folder) / "out.onnx"
         onnx.save(model, str(source))
-        options = onnxruntime.SessionOptions()
-        options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_ENABLE_BASIC
-        options.optimized_model_filepath = str(target)
-        onnxruntime.InferenceSession(str(source), options, providers=["CPUExecutionProvider"])
+        ort_session(source, optimization="basic", optimized_path=target)
         optimized = onnx.load(str(target))
     onnx.checker.check_model(optimized)
     return optimized

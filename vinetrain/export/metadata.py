@@ -4,7 +4,7 @@
     threshold, precision (fp32 | fp16 | int8), fp16_mode (weights | full | null), opset, dynamic_batch,
     optimized, simplified, source {path, sha256, val_metrics}, parity {max_abs_diff, mask_iou, frames, ...}
 
-`vinetrain.runtime` reads it back for the input size and the threshold, `vinetrain bench` for the precision.
+`vinetrain.runtime.metadata` parses it, for the input size, the threshold and the precision.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from typing import Any
 
 import onnx
 
-from vinetrain.errors import VinetrainError
-from vinetrain.runtime import ONNX_METADATA_KEY as KEY
+from vinetrain.core.errors import VinetrainError
+from vinetrain.runtime.metadata import KEY, parse_metadata
 
 FORMAT = "vinetrain-onnx-1"
 
@@ -33,14 +33,8 @@ def set_metadata(model: onnx.ModelProto, metadata: dict[str, Any]) -> onnx.Model
 
 def get_metadata(model: onnx.ModelProto) -> dict[str, Any]:
     """The vinetrain metadata of a model, or {} for an ONNX file written by another tool."""
-    for prop in model.metadata_props:
-        if prop.key == KEY:
-            try:
-                value = json.loads(prop.value)
-            except json.JSONDecodeError as exc:
-                raise VinetrainError(f"the model's {KEY!r} metadata is not valid JSON ({exc.msg})") from exc
-            return value if isinstance(value, dict) else {}
-    return {}
+    stored = next((prop.value for prop in model.metadata_props if prop.key == KEY), None)
+    return parse_metadata(stored, "the model")
 
 
 def read_metadata(path: str | Path) -> dict[str, Any]:

@@ -16,10 +16,12 @@ import numpy as np
 import torch
 from torch import nn
 
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_rgb
 from vinetrain.dataset.layout import read_manifest
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_rgb
 from vinetrain.model import WithSigmoid
+from vinetrain.runtime.preprocess import to_chw
+from vinetrain.runtime.sessions import ort_session
 
 # precision -> (max abs difference of probabilities or None, minimum mask IoU)
 LIMITS: dict[str, tuple[float | None, float]] = {"fp32": (1e-4, 0.999), "fp16": (None, 0.99), "int8": (None, 0.97)}
@@ -69,7 +71,7 @@ def sample_frames(data: str | Path | None, input_size: tuple[int, int], count: i
         if image.shape[:2] != (height, width):
             raise VinetrainError(f"{data}: images are {image.shape[1]}x{image.shape[0]} but the model takes "
                                  f"{width}x{height}; pass a data set built at the model's size")
-        frames.append(image.transpose(2, 0, 1).astype(np.float32) / 255.0)
+        frames.append(to_chw(image))
     return np.stack(frames)
 
 
@@ -80,10 +82,7 @@ def torch_probabilities(model: nn.Module, frames: np.ndarray) -> np.ndarray:
 
 def onnx_probabilities(model: str | Path | bytes, frames: np.ndarray) -> np.ndarray:
     """ONNX Runtime's output on the CPU for a file or a serialized model."""
-    import onnxruntime
-
-    source = model if isinstance(model, bytes) else str(model)
-    session = onnxruntime.InferenceSession(source, providers=["CPUExecutionProvider"])
+    session = ort_session(model)
     name = session.get_inputs()[0].name
     # One frame at a time: a file exported without --dynamic-batch takes batch 1 only.
     return np.concatenate([session.run(None, {name: frame[None]})[0] for frame in frames]).astype(np.float32)

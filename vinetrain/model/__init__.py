@@ -14,7 +14,7 @@ from functools import partial
 import torch
 from torch import nn
 
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 from vinetrain.model.lraspp import LRASPPSegmenter
 from vinetrain.model.paper import PaperSegmenter
 

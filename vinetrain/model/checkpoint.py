@@ -21,8 +21,8 @@ from typing import Any
 import torch
 from torch import nn
 
-from vinetrain.errors import VinetrainError
-from vinetrain.io import atomic_write_bytes
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import atomic_write_bytes
 from vinetrain.model import MODELS, build_model
 
 FORMAT = "vinetrain-checkpoint-1"

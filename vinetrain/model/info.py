@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from vinetrain import paper
+from vinetrain.core import paper
 from vinetrain.model import build_model
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from vinetrain import paper
+from vinetrain.core import paper
 
 
 class ImageNetNormalize(nn.Module):

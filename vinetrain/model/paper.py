@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from torch import nn
 from torchvision.models import mobilenet_v3_large
 
-from vinetrain import paper
+from vinetrain.core import paper
 from vinetrain.model.normalize import ImageNetNormalize
 from vinetrain.model.upsample import Bilinear
 

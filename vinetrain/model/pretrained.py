@@ -14,7 +14,7 @@ import torch
 from torch import nn
 from torchvision.models import MobileNet_V3_Large_Weights
 
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 from vinetrain.model.checkpoint import read_torch_file
 
 IMAGENET = MobileNet_V3_Large_Weights.IMAGENET1K_V1

@@ -22,13 +22,13 @@ from typing import Literal
 
 import numpy as np
 
-from vinetrain import paper
-from vinetrain.config import at_least, in_range, one_of, setting
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.spc import SPCConfig
-from vinetrain.errors import VinetrainError
-from vinetrain.progress import track
-from vinetrain.runtime import Predictor
+from vinetrain.core import paper
+from vinetrain.core.config import at_least, in_range, one_of, setting
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.progress import track
+from vinetrain.runtime.predictor import Predictor
 from vinetrain.sim import robot
 from vinetrain.synth import Wobble
 from vinetrain.world import Pose, World, make_world, render
@@ -100,7 +100,7 @@ class SimResult:
                 "completed": sum(t.completed for t in self.trials), "trials": len(self.trials),
                 "world": self.config.world, "model": self.model,
                 "mae_per_trial_m": [t.mae for t in self.trials],
-                "paper_mae_m": 0.0767 if self.config.world == "straight" else 0.1947}
+                "paper_mae_m": paper.CLOSED_LOOP_MAE_M[self.config.world]}
 
 
 def build_world(config: SimConfig) -> World:

@@ -2,21 +2,17 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 
-from vinetrain.io import atomic_write_bytes
+from vinetrain.core import figures
+from vinetrain.core.overlay import paint
 from vinetrain.sim.loop import SimResult, clearance
 
 
 def plot_paths(result: SimResult, path: str | Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = figures.pyplot()
     layout = result.world.layout
     figure, (top, error) = plt.subplots(2, 1, figsize=(9, 6.5))
     every_a = np.linspace(0, max(max(layout.to_rows(*zip(*t.path, strict=True))[0]) for t in result.trials if t.path)
@@ -43,25 +39,9 @@ def plot_paths(result: SimResult, path: str | Path) -> Path:
                     f"{100 * summary['paper_mae_m']:.2f} cm); red: canopy contact", xlabel="along the row [m]",
               ylabel="error [cm] (left > 0)")
     figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100)
-    plt.close(figure)
-    return atomic_write_bytes(path, buffer.getvalue())
+    return figures.write_figure(path, figure)
 
 
 def write_video(frames: list, path: str | Path, fps: float) -> Path:
-    """The controller's frames with the mask it acted on tinted over them."""
-    import cv2
-
-    from vinetrain.overlay import paint
-
-    path = Path(path)
-    height, width = frames[0][0].shape[:2]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
-    try:
-        for rgb, mask in frames:
-            writer.write(cv2.cvtColor(paint(rgb, [(mask, (255, 0, 255))], 0.4), cv2.COLOR_RGB2BGR))
-    finally:
-        writer.release()
-    return path
+    """The controller's (RGB, mask) frames with the mask it acted on tinted over them, as an MP4."""
+    return figures.write_video(path, (paint(rgb, [(mask, (255, 0, 255))], 0.4) for rgb, mask in frames), fps)

@@ -1,13 +1,17 @@
-"""Settings of a training job (`vinetrain train --config FILE` or `--KEY VALUE`); defaults are the paper's."""
+"""Settings of a training job (`vinetrain train --config FILE` or `--KEY VALUE`, or those of the run it resumes);
+defaults are the paper's."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from pathlib import Path
+from typing import Any, Literal
 
-from vinetrain import paper
-from vinetrain.config import at_least, in_range, one_of, setting
+from vinetrain.core import paper
+from vinetrain.core.config import at_least, from_mapping, in_range, load_config, one_of, setting
+from vinetrain.core.errors import VinetrainError
 from vinetrain.model import DEFAULT_MODEL, MODELS
+from vinetrain.model.checkpoint import load_checkpoint
 
 SOURCE = "train config"
 
@@ -58,3 +62,18 @@ class TrainConfig:
             at_least(SOURCE, "threads", self.threads, 0)
         if self.max_minutes is not None:
             in_range(SOURCE, "max_minutes", self.max_minutes, 0.0, float("inf"), low_open=True)
+
+
+def resolve_config(config: str | Path | None, overrides: dict[str, Any] | None,
+                   resume: str | Path | None) -> tuple[TrainConfig, dict[str, Any] | None]:
+    """The job's TrainConfig and, when resuming, the checkpoint it continues from."""
+    if resume is None:
+        return load_config(TrainConfig, config, overrides), None
+    if config is not None:
+        raise VinetrainError("--config with --resume: a resumed run keeps its own config; override single options")
+    checkpoint = load_checkpoint(Path(resume) / "last.pt")
+    given = {k: v for k, v in (overrides or {}).items() if v is not None}
+    stored_model = checkpoint["config"].get("model")
+    if given.get("model", stored_model) != stored_model:
+        raise VinetrainError(f"--resume {resume}: the run trains {stored_model!r}; it cannot switch models")
+    return from_mapping(TrainConfig, {**checkpoint["config"], **given}, f"{resume}/last.pt + command line"), checkpoint

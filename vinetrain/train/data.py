@@ -4,16 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_mask
 from vinetrain.dataset.segmentation import SegmentationDataset
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_mask
 
 
 def check_split(dataset: SegmentationDataset, what: str) -> tuple[int, int]:
     """Refuse an empty split, one with missing files or one without any canopy; return the (height, width) of
     its first sample.
 
-    A split without canopy gives nothing to learn (or every validation IoU undefined, vinetrain.metrics), and
+    A split without canopy gives nothing to learn (or every validation IoU undefined, vinetrain.core.metrics), and
     training on it would only end in a network that predicts nothing. Every mask may be read to tell, which the
     small data sets of this task (hundreds of small PNGs) allow; the search stops at the first with canopy.
     """

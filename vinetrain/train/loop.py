@@ -1,10 +1,4 @@
-"""`vinetrain train`: one run folder per job, written as training goes.
-
-    RUN/config.yaml   the resolved TrainConfig
-    RUN/last.pt       everything needed to resume, after every epoch (and on Ctrl-C)
-    RUN/best.pt       weights of the epoch with the lowest validation loss
-    RUN/metrics.csv   one row per epoch
-    RUN/curves.png    loss and validation IoU per epoch
+"""`vinetrain train`: one run folder per job, written as training goes (its files: vinetrain.train.run_folder).
 
 Randomness (shuffling, dropout, augmentation) is re-seeded from (seed, epoch) at the start of every epoch, so a
 run resumed from last.pt repeats exactly what the uninterrupted run would have done. Ctrl-C saves last.pt with
@@ -15,10 +9,7 @@ uninterrupted run).
 from __future__ import annotations
 
 import math
-import os
-import shutil
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,16 +20,17 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
-from vinetrain.config import dump_yaml, from_mapping, load_config, to_dict
-from vinetrain.device import resolve_device
-from vinetrain.errors import VinetrainError
-from vinetrain.io import atomic_write_text, is_nonempty_dir, refuse_overlap, write_csv
-from vinetrain.metrics import per_image_scores
+from vinetrain.core.config import to_dict
+from vinetrain.core.device import resolve_device
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import refuse_overlap, write_csv
+from vinetrain.core.metrics import per_image_scores
+from vinetrain.core.parallel import free_cores
 from vinetrain.model import build_model
 from vinetrain.model.checkpoint import apply_channel_spec, load_checkpoint, restore_model, save_checkpoint
 from vinetrain.model.pretrained import init_backbone
-from vinetrain.train import distributed, report
-from vinetrain.train.config import TrainConfig
+from vinetrain.train import distributed, report, run_folder
+from vinetrain.train.config import TrainConfig, resolve_config
 from vinetrain.train.data import training_splits
 from vinetrain.train.loss import LOSSES
 
@@ -60,53 +52,6 @@ class TrainResult:
 
 class NonFiniteLoss(Exception):
     pass
-
-
-RUN_FILES = ("config.yaml", "metrics.csv", "curves.png")
-
-
-def free_cores(window_s: float = 0.5, stat: Path = Path("/proc/stat"),
-               sleep: Callable[[float], None] = time.sleep) -> int:
-    """The cores other processes leave idle, measured over `window_s` while this process sleeps; at least 1.
-
-    Two PyTorch threads on a 2-core machine whose other core is taken run far slower than one (measured: 1 img/s
-    against 17), since each step waits for the thread that shares its core; on a quiet machine two are faster.
-    """
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-    def idle_and_total() -> tuple[int, int]:
-        fields = [int(v) for v in stat.read_text().splitlines()[0].split()[1:]]
-        return fields[3] + fields[4], sum(fields)  # idle + iowait, all
-
-    try:
-        idle_before, total_before = idle_and_total()
-        sleep(window_s)
-        idle_after, total_after = idle_and_total()
-    except (OSError, ValueError, IndexError):  # no /proc (not Linux): take every usable core
-        return usable
-    idle_share = (idle_after - idle_before) / max(1, total_after - total_before)
-    return max(1, min(usable, round(idle_share * (os.cpu_count() or usable))))
-
-
-def _is_unstarted_run(folder: Path) -> bool:
-    """A run folder holding only what a run writes before its first checkpoint (a failed start)."""
-    names = {p.name for p in folder.iterdir()}
-    return "last.pt" not in names and names <= set(RUN_FILES)
-
-
-def resolve_config(config: str | Path | None, overrides: dict[str, Any] | None,
-                   resume: str | Path | None) -> tuple[TrainConfig, dict[str, Any] | None]:
-    """The job's TrainConfig and, when resuming, the checkpoint it continues from."""
-    if resume is None:
-        return load_config(TrainConfig, config, overrides), None
-    if config is not None:
-        raise VinetrainError("--config with --resume: a resumed run keeps its own config; override single options")
-    checkpoint = load_checkpoint(Path(resume) / "last.pt")
-    given = {k: v for k, v in (overrides or {}).items() if v is not None}
-    stored_model = checkpoint["config"].get("model")
-    if given.get("model", stored_model) != stored_model:
-        raise VinetrainError(f"--resume {resume}: the run trains {stored_model!r}; it cannot switch models")
-    return from_mapping(TrainConfig, {**checkpoint["config"], **given}, f"{resume}/last.pt + command line"), checkpoint
 
 
 def train(data: str | Path | None, out: str | Path | None = None, config: str | Path | None = None,
@@ -211,18 +156,7 @@ class Trainer:
 
     def _start_run_folder(self, overwrite: bool) -> None:
         if self.context.is_main:
-            if self.out.exists() and not self.out.is_dir():
-                raise VinetrainError(f"{self.out}: exists and is not a folder")
-            if is_nonempty_dir(self.out) and not _is_unstarted_run(self.out):
-                if not overwrite:
-                    raise VinetrainError(f"{self.out}: run folder exists and is not empty "
-                                         f"(pass --overwrite to replace it, or --resume {self.out} to continue it)")
-                shutil.rmtree(self.out)
-            elif self.out.exists():
-                for name in RUN_FILES:  # a run that failed before its first epoch: nothing worth keeping
-                    (self.out / name).unlink(missing_ok=True)
-            self.out.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(self.out / "config.yaml", dump_yaml(self.cfg))
+            run_folder.start(self.out, self.cfg, overwrite)
         distributed.barrier(self.context)
 
     def _restore(self, checkpoint: dict[str, Any]) -> None:
@@ -239,7 +173,7 @@ class Trainer:
         self.early = dict(checkpoint["early_stopping"])
         self.epoch = checkpoint["epoch"]
         if self.context.is_main:
-            atomic_write_text(self.out / "config.yaml", dump_yaml(self.cfg))
+            run_folder.write_config(self.out, self.cfg)
         self.say(f"resuming {self.out} after epoch {self.epoch}")
 
     # --- one epoch -------------------------------------------------------------------------------------------
@@ -316,7 +250,7 @@ class Trainer:
             ious += iou.tolist()
             accuracies += accuracy.tolist()
         n = len(ious)
-        # Images without canopy have no IoU (vinetrain.metrics); check_split guarantees some have canopy.
+        # Images without canopy have no IoU (vinetrain.core.metrics); check_split guarantees some have canopy.
         return {"val_loss": loss_sum / n, "val_iou": float(np.nanmean(ious)), "val_pixel_accuracy": sum(accuracies) / n}
 
     # --- the run ---------------------------------------------------------------------------------------------

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import io
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -11,8 +10,8 @@ from typing import Any
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from vinetrain.io import atomic_write_bytes
-from vinetrain.progress import console, progress_enabled
+from vinetrain.core.figures import pyplot, write_figure
+from vinetrain.core.progress import console, progress_enabled
 
 
 class _Bar:
@@ -56,11 +55,7 @@ def results_table(rows: Sequence[dict[str, Any]], best_epoch: int, stopped: str,
 
 
 def plot_curves(rows: Sequence[dict[str, Any]], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     epochs = [row["epoch"] for row in rows]
     figure, (left, right) = plt.subplots(1, 2, figsize=(9, 3.5))
     left.plot(epochs, [r["train_loss"] for r in rows], "o-", label="train")
@@ -72,7 +67,4 @@ def plot_curves(rows: Sequence[dict[str, Any]], path: Path) -> None:
     right.set(xlabel="epoch", ylim=(0, 1), title="validation")
     right.legend()
     figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100)
-    plt.close(figure)
-    atomic_write_bytes(path, buffer.getvalue())
+    write_figure(path, figure)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vinetrain import paper
+from vinetrain.core import paper
 
 Range = tuple[float, float]
 RGB = tuple[float, float, float]

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vinetrain import paper
-from vinetrain.errors import VinetrainError
+from vinetrain.core import paper
+from vinetrain.core.errors import VinetrainError
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 
 # Sub-metre plant features, in metres.
 TRUNK_HALF_WIDTH = 0.035

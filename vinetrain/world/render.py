@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 from vinetrain.world import geometry as geo
 from vinetrain.world.camera import Pose, rotation_to_level
 from vinetrain.world.noise import sample

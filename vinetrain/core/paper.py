@@ -1,4 +1,4 @@
-"""Constants of Aghi et al. (2021) as restated in shared/PAPER.md, kept in one place.
+"""Constants and figures of Aghi et al. (2021) as restated in docs/paper.md, kept in one place.
 
 Every default that comes from the paper refers to a name here, so a reader can see where a number is from.
 """
@@ -21,8 +21,17 @@ PLANT_SPACING_M = (0.70, 1.00)
 # Data collection: one frame in 25 of the 30 FPS videos; three camera orientations.
 FRAME_STRIDE = 25
 ORIENTATIONS = ("centre", "left", "right")
-# Table II mean abscissae (of 224): the corridor is left of centre in `left` frames, right in `right` frames.
-TABLE2_ABSCISSA = {"centre": 111.15, "left": 44.42, "right": 184.93}
+# Table II: per camera orientation, (mean, std) of the corridor abscissa (of 224 pixels), v_x and w_z, and the
+# fault rate in percent. The corridor is left of centre in `left` frames, right in `right` frames.
+TABLE2 = {
+    "centre": {"abscissa": (111.15, 5.05), "v_x": (0.9926, 0.0005), "w_z": (0.0052, 0.0005), "fault_rate": 0.0},
+    "left": {"abscissa": (44.42, 7.67), "v_x": (0.6434, 0.0084), "w_z": (0.3566, 0.0083), "fault_rate": 0.04},
+    "right": {"abscissa": (184.93, 12.98), "v_x": (0.5971, 0.0114), "w_z": (-0.4026, 0.0129), "fault_rate": 0.26},
+}
+TABLE2_ABSCISSA = {name: row["abscissa"][0] for name, row in TABLE2.items()}
+
+# Closed loop in Gazebo: mean absolute error of the path to the row midline, metres.
+CLOSED_LOOP_MAE_M = {"straight": 0.0767, "curved": 0.1947}
 
 # SPC controller.
 FUSION_WINDOW = 3
@@ -70,3 +79,9 @@ TABLE1 = (
     {"device": "Cortex-A76", "go": "Y", "wp": "FP16", "latency_ms": 65.3, "latency_std_ms": 9.5, "energy_mj": 248.0,
      "size_mb": 2.2},
 )
+
+
+def table1_latency(device: str, precision: str = "FP32") -> float:
+    """Table I's GO=Y latency of `device` at weight precision `precision`, ms."""
+    return next(row["latency_ms"] for row in TABLE1 if row["device"] == device and row["go"] == "Y"
+                and row["wp"] == precision)

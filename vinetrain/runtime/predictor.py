@@ -8,20 +8,19 @@ Evaluation, control, simulation and benchmarks use only this, so a new backend j
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 import torch
 
-from vinetrain import paper
-from vinetrain.device import resolve_device
-from vinetrain.errors import VinetrainError
+from vinetrain.core import paper
+from vinetrain.core.device import resolve_device
+from vinetrain.core.errors import VinetrainError
 from vinetrain.model import WithSigmoid
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
-
-ONNX_METADATA_KEY = "vinetrain"  # metadata_props key of the JSON that `vinetrain export` writes
+from vinetrain.runtime.metadata import checkpoint_threshold, onnx_threshold, session_metadata
+from vinetrain.runtime.sessions import ort_session
 
 
 class Predictor(Protocol):
@@ -60,25 +59,16 @@ class OnnxPredictor:
     metadata; other files are taken at the sizes their input declares and the paper's threshold."""
 
     def __init__(self, path: Path, device: torch.device, threads: int | None = None) -> None:
-        import onnxruntime
-
-        providers = ["CUDAExecutionProvider"] if device.type == "cuda" else []
-        options = onnxruntime.SessionOptions()
-        if threads is not None:
-            options.intra_op_num_threads = threads
-        try:
-            self.session = onnxruntime.InferenceSession(str(path), options,
-                                                        providers=providers + ["CPUExecutionProvider"])
-        except Exception as exc:  # onnxruntime raises its own untyped errors for bad files
-            raise VinetrainError(f"{path}: not a loadable ONNX model ({str(exc).strip()[:200]})") from exc
-        self.metadata = onnx_metadata(self.session)
+        providers = ("CUDAExecutionProvider",) if device.type == "cuda" else ()
+        self.session = ort_session(path, providers=(*providers, "CPUExecutionProvider"), threads=threads)
+        self.metadata = session_metadata(self.session, str(path))
         model_input = self.session.get_inputs()[0]
         self.input_name = model_input.name
         batch, _, height, width = model_input.shape
         self.single_batch = batch == 1
         declared = (height, width) if isinstance(height, int) and isinstance(width, int) else (0, 0)
         self.input_size = tuple(self.metadata.get("input_size", declared))
-        self.threshold = float(self.metadata.get("threshold", paper.SEG_THRESHOLD))
+        self.threshold = onnx_threshold(self.metadata)
         self.precision = self.metadata.get("precision", "fp32")
         self.name = f"onnx:{path.name}"
 
@@ -88,18 +78,6 @@ class OnnxPredictor:
         if self.single_batch and len(batch) != 1:  # exported at batch 1 (no --dynamic-batch)
             return np.concatenate([self.session.run(None, {self.input_name: frame[None]})[0] for frame in batch])
         return self.session.run(None, {self.input_name: batch})[0]
-
-
-def onnx_metadata(session) -> dict:  # noqa: ANN001 (an onnxruntime.InferenceSession)
-    """The JSON metadata `vinetrain export` stores in a file ({} for files of other tools)."""
-    text = session.get_modelmeta().custom_metadata_map.get(ONNX_METADATA_KEY)
-    if text is None:
-        return {}
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError:
-        return {}
-    return value if isinstance(value, dict) else {}
 
 
 def load_model(path: str | Path, device: str = "auto") -> Predictor:
@@ -112,5 +90,5 @@ def load_model(path: str | Path, device: str = "auto") -> Predictor:
         return OnnxPredictor(path, torch_device)
     checkpoint = load_checkpoint(path)
     model = restore_model(checkpoint, path)
-    threshold = float(checkpoint.get("config", {}).get("threshold", paper.SEG_THRESHOLD))
-    return TorchPredictor(model, checkpoint["arch"], tuple(checkpoint["input_size"]), torch_device, threshold)
+    return TorchPredictor(model, checkpoint["arch"], tuple(checkpoint["input_size"]), torch_device,
+                          checkpoint_threshold(checkpoint))

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vinetrain.runtime.sessions import ort_session
+
 
 @dataclass(frozen=True)
 class Latency:
@@ -22,11 +24,9 @@ class Latency:
         return asdict(self)
 
 
-def time_calls(call: Callable[[], object], runs: int, warmup: int, min_seconds: float = 0.0,
+def time_until(call: Callable[[], object], runs: int, min_seconds: float = 0.0,
                clock: Callable[[], float] = time.perf_counter) -> Latency:
-    """Time `call` `runs` times after `warmup` untimed calls, and go on until `min_seconds` have passed."""
-    for _ in range(warmup):
-        call()
+    """Time every call of `call` until it ran at least `runs` times and for at least `min_seconds`."""
     durations = []
     start = clock()
     while len(durations) < runs or clock() - start < min_seconds:
@@ -38,24 +38,17 @@ def time_calls(call: Callable[[], object], runs: int, warmup: int, min_seconds: 
                    len(ms))
 
 
-def ort_session(model: str | Path | bytes, threads: int | None = None, optimize: bool = True,
-                providers: tuple[str, ...] = ("CPUExecutionProvider",)):
-    """An ONNX Runtime session as vinetrain runs it: all graph optimisations (or none), `threads` intra-op
-    threads (None: ONNX Runtime's default, one per core)."""
-    import onnxruntime
-
-    options = onnxruntime.SessionOptions()
-    options.graph_optimization_level = (onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL if optimize
-                                        else onnxruntime.GraphOptimizationLevel.ORT_DISABLE_ALL)
-    if threads is not None:
-        options.intra_op_num_threads = threads
-    source = model if isinstance(model, bytes) else str(model)
-    return onnxruntime.InferenceSession(source, options, providers=list(providers))
+def time_calls(call: Callable[[], object], runs: int, warmup: int, min_seconds: float = 0.0,
+               clock: Callable[[], float] = time.perf_counter) -> Latency:
+    """`time_until` after `warmup` untimed calls."""
+    for _ in range(warmup):
+        call()
+    return time_until(call, runs, min_seconds, clock)
 
 
 def ort_latency(model: str | Path | bytes, input_size: tuple[int, int], threads: int | None = 2, runs: int = 100,
                 warmup: int = 10) -> Latency:
     """Batch-1 latency of an ONNX model in ONNX Runtime on the CPU."""
-    session = ort_session(model, threads)
+    session = ort_session(model, threads=threads)
     feed = {session.get_inputs()[0].name: np.random.default_rng(0).random((1, 3, *input_size), dtype=np.float32)}
     return time_calls(lambda: session.run(None, feed), runs, warmup)

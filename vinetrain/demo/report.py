@@ -13,7 +13,8 @@ import base64
 import html
 from pathlib import Path
 
-from vinetrain.io import atomic_write_text
+from vinetrain.core import paper
+from vinetrain.core.io import atomic_write_text
 
 STYLE = """
 body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; color: #222; line-height: 1.4; }
@@ -26,7 +27,6 @@ figcaption { font-size: 0.9em; color: #555; }
 .grid { display: flex; flex-wrap: wrap; gap: 1em; } .grid figure { flex: 1 1 300px; }
 """
 
-PAPER_MAE = {"straight": 0.0767, "curved": 0.1947}  # closed loop in Gazebo, metres to the midline
 COUNT_IMAGES = """
 window.addEventListener("load", function () {
   var images = document.images, loaded = 0;
@@ -106,22 +106,23 @@ def summary_rows(results: dict) -> list[tuple[str, str, str]]:
         if row["graph_optimization"] == "Y" and row["latency_ms_mean"] is not None:
             rows.append((f"latency {row['provider']} GO Y, {row['model']} (ms)",
                          f"{row['latency_ms_mean']:.2f} +- {row['latency_ms_std']:.2f}",
-                         "55.4 (Cortex-A76), 111 (A57)" if row["model"] == "fp32.onnx" else ""))
+                         PAPER_CPU_LATENCY if row["model"] == "fp32.onnx" else ""))
     table2 = results["control"]
-    paper_abscissa = {"centre": "111.15", "left": "44.42", "right": "184.93"}
-    paper_w = {"centre": "0.0052", "left": "0.3566", "right": "-0.4026"}
     for name, row in table2.items():
         if row["abscissa_mean"] is not None:
             rows.append((f"Table II {name}: abscissa, w_z, fault rate",
                          f"{row['abscissa_mean']:.1f}, {row['w_z_mean']:+.3f}, {row['fault_rate']:.1%}",
-                         f"{paper_abscissa[name]}, {paper_w[name]}"))
-    for world, paper_mae in (("straight", "0.0767"), ("curved", "0.1947")):
+                         f"{paper.TABLE2[name]['abscissa'][0]}, {paper.TABLE2[name]['w_z'][0]}"))
+    for world, paper_mae in paper.CLOSED_LOOP_MAE_M.items():
         sim = results["simulate"][f"{world}_model"]
         oracle = results["simulate"][f"{world}_oracle"]
         rows.append((f"closed loop, {world} rows: MAE (m), completed",
                      f"{sim['mae_m']:.4f} ({oracle['mae_m']:.4f} with true masks), {sim['completed']}/{sim['trials']}",
                      f"{paper_mae} (Gazebo)"))
     return rows
+
+
+PAPER_CPU_LATENCY = ", ".join(f"{paper.table1_latency(device):g} ({device})" for device in ("Cortex-A76", "Cortex-A57"))
 
 
 def write_report(out: Path, results: dict) -> Path:
@@ -149,12 +150,13 @@ def write_report(out: Path, results: dict) -> Path:
                "paper's Table I (RTX 2080, Cortex-A57, Cortex-A76; FP32 4.2 MB, FP16 2.2 MB)."),
         "<h2>Controller on the test drives (Table II)</h2>",
         _table2(results),
-        "<p>The paper: centre 111.15 px, w_z 0.0052; left 44.42 px, w_z 0.3566; right 184.93 px, w_z -0.4026.</p>",
+        "<p>The paper: " + "; ".join(f"{name} {row['abscissa'][0]} px, w_z {row['w_z'][0]}"
+                                     for name, row in paper.TABLE2.items()) + ".</p>",
         "<h2>Closed loop</h2>",
         '<div class="grid">',
         *(figure(out / "simulate" / f"{world}_model.png",
                  f"{world} rows with the trained network: MAE {sim[f'{world}_model']['mae_m']:.3f} m to the midline "
-                 f"(paper, Gazebo: {paper_mae} m).") for world, paper_mae in PAPER_MAE.items()),
+                 f"(paper, Gazebo: {paper_mae} m).") for world, paper_mae in paper.CLOSED_LOOP_MAE_M.items()),
         "</div>",
         "<h2>Vegetation maps</h2>",
         '<div class="grid">',

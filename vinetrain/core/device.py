@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 
 DEVICES = ("auto", "cpu", "cuda")
 

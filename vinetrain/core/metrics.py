@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vinetrain import paper
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_mask
+from vinetrain.core import paper
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_mask
 
 
 def per_image_scores(probabilities: torch.Tensor, target: torch.Tensor,

@@ -14,20 +14,15 @@ OUT/simulate/         vinetrain simulate on straight and curved rows (JSON and p
 OUT/vegindex/         vinetrain vegindex on a few frames of the held-out site
 OUT/results.json      every stage's key figures;  OUT/report.html  the report, self-contained
 
-Each stage records in OUT/<stage>/stage.json a fingerprint of its settings and of the stages it reads; a re-run
-reuses every stage whose fingerprint is unchanged and redoes the others (`overwrite` redoes all). A failing stage
-is named with its error, and the stages before it stay as they are.
+A re-run reuses every stage whose settings and inputs are unchanged (vinetrain.demo.cache) and redoes the others
+(`overwrite` redoes all). A failing stage is named with its error, and the stages before it stay as they are.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import os
 import shutil
-import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -35,12 +30,13 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from vinetrain import __version__, paper
-from vinetrain.config import at_least, find_config, setting
-from vinetrain.errors import VinetrainError
-from vinetrain.io import read_json, write_json
-from vinetrain.progress import console as shared_console
-from vinetrain.report import summary_rows, write_report
+from vinetrain.core import paper
+from vinetrain.core.config import at_least, find_config, setting
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import write_json
+from vinetrain.core.progress import console as shared_console
+from vinetrain.demo.cache import Stages
+from vinetrain.demo.report import summary_rows, write_report
 from vinetrain.synth import SynthConfig
 
 PAPER_FIGURES = {
@@ -104,41 +100,6 @@ class DemoConfig:
         return self.bench_seconds == 0.0
 
 
-class Stages:
-    """Runs the demo's stages in order, reusing those whose inputs and settings did not change."""
-
-    def __init__(self, out: Path, overwrite: bool, console: Console) -> None:
-        self.out, self.overwrite, self.console = out, overwrite, console
-        self.fingerprints: dict[str, str] = {}
-        self.results: dict[str, Any] = {}
-        self.seconds: dict[str, float] = {}
-
-    def run(self, name: str, settings: dict[str, Any], inputs: tuple[str, ...],
-            work: Callable[[Path], dict[str, Any]]) -> dict[str, Any]:
-        folder = self.out / name
-        record_path = folder / "stage.json"
-        text = json.dumps({"vinetrain": __version__, "settings": settings,
-                           "inputs": [self.fingerprints[i] for i in inputs]}, sort_keys=True, default=str)
-        fingerprint = hashlib.sha256(text.encode()).hexdigest()
-        record = read_json(record_path) if record_path.is_file() and not self.overwrite else None
-        if isinstance(record, dict) and record.get("fingerprint") == fingerprint:
-            self.console.print(f"[bold]{name}[/]: reused (inputs and settings unchanged)")
-            result, seconds = record["result"], record["seconds"]  # the time it took when it ran
-        else:
-            self.console.rule(f"[bold]{name}")
-            shutil.rmtree(folder, ignore_errors=True)  # the stage owns its folder: nothing stale survives a redo
-            start = time.perf_counter()
-            try:
-                result = work(folder)
-            except VinetrainError as exc:
-                raise VinetrainError(f"demo stage {name!r} failed: {exc} (the stages before it are kept in "
-                                     f"{self.out}; fix the cause and run the demo again to go on from here)") from exc
-            seconds = round(time.perf_counter() - start, 1)
-            write_json(record_path, {"fingerprint": fingerprint, "result": result, "seconds": seconds})
-        self.fingerprints[name], self.results[name], self.seconds[name] = fingerprint, result, seconds
-        return result
-
-
 def demo(out: str | Path, config: DemoConfig = DemoConfig(), overwrite: bool = False,
          console: Console | None = None) -> dict:
     """Run every stage into `out` (one sub-folder per stage, see the module doc); returns the results."""
@@ -188,7 +149,7 @@ def _synth(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 def _annotate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.annotations.annotate import annotate_refine
     from vinetrain.annotations.refine import RefineSettings
-    from vinetrain.metrics import mean_mask_iou
+    from vinetrain.core.metrics import mean_mask_iou
 
     def work(folder: Path) -> dict[str, Any]:
         rough_iou, refined_iou, images = 0.0, 0.0, 0
@@ -226,7 +187,7 @@ def _dataset(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 
 def _train(stages: Stages, config: DemoConfig, out: Path, train_config: Path) -> None:
-    from vinetrain.config import load_config
+    from vinetrain.core.config import load_config
     from vinetrain.train.config import TrainConfig
     from vinetrain.train.loop import train
 
@@ -313,7 +274,7 @@ def _bench(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 def _control(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.control.table2 import control_eval, markdown
-    from vinetrain.io import atomic_write_text
+    from vinetrain.core.io import atomic_write_text
 
     def work(folder: Path) -> dict[str, Any]:
         results = control_eval(out / "export" / "fp32.onnx", out / "synth" / config.test_site,
@@ -325,7 +286,7 @@ def _control(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 
 def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
-    from vinetrain.runtime import load_model
+    from vinetrain.runtime.predictor import load_model
     from vinetrain.sim.loop import SimConfig, simulate
     from vinetrain.sim.plot import plot_paths
 

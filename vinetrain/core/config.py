@@ -2,10 +2,10 @@
 
 Each job declares its own dataclass next to the code that uses it, with every field made by `setting(default,
 help)`: the default and the help text are written once, and the CLI generates one option per field from them
-(vinetrain.cli.common.config_options). Each dataclass checks its ranges on construction (`at_least`,
-`in_range`), naming the parameter, the value and the allowed range. This module fills one from a YAML file and
-a dict of overrides, refusing unknown keys and wrongly typed values with a message that names the file and
-the key.
+(vinetrain.cli.common.settings_options), beside `--config FILE` and `--set KEY=VALUE`. Each dataclass checks its
+ranges on construction (`at_least`, `in_range`), naming the parameter, the value and the allowed range. This
+module fills one from a YAML file and a dict of overrides, refusing unknown keys and wrongly typed values with a
+message that names the file and the key.
 """
 
 from __future__ import annotations
@@ -15,12 +15,13 @@ import importlib.resources
 import types
 import typing
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
 import yaml
 
-from vinetrain.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError
 
 C = TypeVar("C")
 HELP = "help"  # dataclass field metadata key of a setting's one-line description
@@ -70,7 +71,7 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
         raise VinetrainError(errors[0] if errors else f"{where}: unexpected value {value!r}")
     if origin is typing.Literal:
         if value not in args:
-            raise VinetrainError(f"{where}: {value!r} is not one of {', '.join(map(repr, args))}")
+            raise VinetrainError(f"{where} = {value!r} is not one of {', '.join(map(str, args))}")
         return value
     if origin in (list, tuple):
         if not isinstance(value, list | tuple):
@@ -131,26 +132,49 @@ def find_config(value: str | Path) -> Path:
     raise VinetrainError(f"{value}: config file not found (bundled configs: {', '.join(bundled_configs())})")
 
 
-def load_config(cls: type[C], path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> C:
-    """Defaults of `cls`, updated by the YAML file at `path`, updated by `overrides` (None values ignored)."""
+def read_config_file(path: str | Path) -> tuple[dict[str, Any], str]:
+    """The mapping a YAML config file holds (a file, or a bundled config by name) and the name it is known by."""
+    path = find_config(path)
+    try:
+        loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise VinetrainError(f"{path}: cannot read config ({exc.strerror or exc})") from exc
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise VinetrainError(f"{path}: not valid YAML ({where}{problem})") from exc
+    if loaded is None:
+        loaded = {}
+    if not isinstance(loaded, dict):
+        raise VinetrainError(f"{path}: a config file must be a mapping of keys to values")
+    return loaded, str(path)
+
+
+def parse_assignments(assignments: Sequence[str]) -> dict[str, Any]:
+    """`KEY=VALUE` strings -> a dict, each VALUE read as a YAML scalar or list (`epochs=5`, `sites=[a, b]`), so
+    that it meets the same type checks as a config file's values."""
     values: dict[str, Any] = {}
+    for text in assignments:
+        key, sep, raw = text.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or not key:
+            raise VinetrainError(f"--set {text!r}: expected KEY=VALUE, a setting's name and its value")
+        try:
+            values[key] = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError as exc:
+            raise VinetrainError(f"--set {text!r}: the value is not valid YAML") from exc
+    return values
+
+
+def load_config(cls: type[C], path: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
+                base: C | None = None) -> C:
+    """`base` (default: the defaults of `cls`), updated by the YAML file at `path`, updated by `overrides`
+    (None values ignored). Every value, from the file or the command line, goes through the same type checks."""
+    values: dict[str, Any] = to_dict(base) if base is not None else {}
     source = "config"
     if path is not None:
-        path = find_config(path)
-        source = str(path)
-        try:
-            loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise VinetrainError(f"{path}: cannot read config ({exc.strerror or exc})") from exc
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-            raise VinetrainError(f"{path}: not valid YAML ({where}{problem})") from exc
-        if loaded is None:
-            loaded = {}
-        if not isinstance(loaded, dict):
-            raise VinetrainError(f"{path}: a config file must be a mapping of keys to values")
+        loaded, source = read_config_file(path)
         values.update(loaded)
     config = from_mapping(cls, values, source)
     if overrides:
@@ -158,6 +182,22 @@ def load_config(cls: type[C], path: str | Path | None = None, overrides: Mapping
         checked = from_mapping(cls, given, "command line")
         config = dataclasses.replace(config, **{k: getattr(checked, k) for k in given})
     return config
+
+
+@dataclass(frozen=True)
+class SettingsInput:
+    """What a command was given for its settings object: a config file and the command line's values. `build()`
+    makes the one validated object of `cls` from them; a command that resumes a job builds it on the job's own."""
+
+    cls: type
+    path: str | None = None
+    overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def build(self, base: Any = None) -> Any:
+        return load_config(self.cls, self.path, self.overrides, base)
+
+    def with_overrides(self, **values: Any) -> SettingsInput:
+        return dataclasses.replace(self, overrides={**self.overrides, **values})
 
 
 def to_dict(config: object) -> dict[str, Any]:

@@ -1,16 +1,19 @@
-"""Run one function over many items in worker processes, with a progress bar and results in input order."""
+"""How many cores a job can use, and one function run over many items in worker processes (a progress bar,
+results in input order)."""
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing
 import os
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
 from typing import TypeVar
 
-from vinetrain.errors import VinetrainError
-from vinetrain.progress import track
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.progress import track
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -44,13 +47,39 @@ def _one_thread_per_worker() -> Iterator[None]:
                 os.environ[name] = value
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity mask where the OS has one)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def free_cores(window_s: float = 0.5, stat: Path = Path("/proc/stat"),
+               sleep: Callable[[float], None] = time.sleep) -> int:
+    """The cores other processes leave idle, measured over `window_s` while this process sleeps; at least 1.
+
+    Two PyTorch threads on a 2-core machine whose other core is taken run far slower than one (measured: 1 img/s
+    against 17), since each step waits for the thread that shares its core; on a quiet machine two are faster.
+    """
+    usable = usable_cores()
+
+    def idle_and_total() -> tuple[int, int]:
+        fields = [int(v) for v in stat.read_text().splitlines()[0].split()[1:]]
+        return fields[3] + fields[4], sum(fields)  # idle + iowait, all
+
+    try:
+        idle_before, total_before = idle_and_total()
+        sleep(window_s)
+        idle_after, total_after = idle_and_total()
+    except (OSError, ValueError, IndexError):  # no /proc (not Linux): take every usable core
+        return usable
+    idle_share = (idle_after - idle_before) / max(1, total_after - total_before)
+    return max(1, min(usable, round(idle_share * (os.cpu_count() or usable))))
+
+
 def check_workers(workers: int) -> int:
     """`workers` if it is at least 1, else the number of usable CPU cores (0 means "all")."""
     if workers < 0:
         raise VinetrainError(f"workers must be 0 (all cores) or positive, got {workers}")
-    if workers:
-        return workers
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return workers or usable_cores()
 
 
 def map_ordered(func: Callable[[T], R], items: Sequence[T], workers: int, description: str) -> list[R]:

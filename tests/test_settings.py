@@ -1,0 +1,156 @@
+"""One settings object per command: defaults < --config FILE < --set KEY=VALUE < flags, all type-checked alike."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import typer
+from hypothesis import given
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+from vinetrain.cli import app, common
+from vinetrain.core.config import SettingsInput, at_least, parse_assignments, setting
+from vinetrain.core.errors import VinetrainError
+
+ROOT = Path(__file__).resolve().parent.parent
+VINETRAIN = Path(sys.executable).parent / "vinetrain"
+runner = CliRunner()
+
+
+@dataclass(frozen=True)
+class Toy:
+    count: int = setting(3, "How many.")
+    rate: float = setting(0.5, "How fast.")
+    names: list[str] = setting(factory=lambda: ["a"], help="Which.")
+    loud: bool = setting(False, "Whether.")
+
+    def __post_init__(self) -> None:
+        at_least("toy", "count", self.count, 1)
+
+
+def toy_app() -> typer.Typer:
+    toy = typer.Typer()
+
+    @common.settings_options(Toy)
+    def show(settings: SettingsInput | None = None) -> None:
+        typer.echo(json.dumps(dataclasses.asdict(settings.build())))
+
+    toy.command("show")(common.handled(show))  # not common.command: that adds it to vinetrain's registry
+    toy.command("other", hidden=True)(lambda: None)  # two commands, so `show` keeps its name
+    return toy
+
+
+def run_toy(*args: str) -> dict:
+    result = runner.invoke(toy_app(), ["show", *args])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.output)
+
+
+def test_precedence_defaults_file_set_flags(tmp_path):
+    config = tmp_path / "toy.yaml"
+    config.write_text("count: 7\nrate: 0.25\nnames: [x, y]\n")
+    assert run_toy() == {"count": 3, "rate": 0.5, "names": ["a"], "loud": False}
+    assert run_toy("--config", str(config)) == {"count": 7, "rate": 0.25, "names": ["x", "y"], "loud": False}
+    assert run_toy("--config", str(config), "--set", "count=9", "--set", "loud=true") == \
+        {"count": 9, "rate": 0.25, "names": ["x", "y"], "loud": True}
+    assert run_toy("--config", str(config), "--set", "count=9", "--count", "11", "--names", "p, q") == \
+        {"count": 11, "rate": 0.25, "names": ["p", "q"], "loud": False}
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--set", "count=many"], "count: expected an integer, got 'many'"),
+    (["--set", "count=0"], "count = 0 is out of range (at least 1)"),
+    (["--count", "0"], "count = 0 is out of range (at least 1)"),
+    (["--set", "colour=red"], "unknown key(s) colour"),
+    (["--set", "count"], "expected KEY=VALUE"),
+    (["--set", "loud=maybe"], "loud: expected true or false, got 'maybe'"),
+])
+def test_bad_values_are_one_error_line(args, message):
+    result = runner.invoke(toy_app(), ["show", *args])
+    assert result.exit_code == 2, result.output
+    assert message in result.output and "Traceback" not in result.output
+
+
+def test_a_file_value_meets_the_same_checks_as_the_command_line(tmp_path):
+    config = tmp_path / "toy.yaml"
+    config.write_text("count: many\n")
+    result = runner.invoke(toy_app(), ["show", "--config", str(config)])
+    assert result.exit_code == 2
+    assert f"{config}: count: expected an integer, got 'many'" in result.output
+
+
+@given(st.dictionaries(st.sampled_from(["count", "rate", "loud"]),
+                       st.one_of(st.integers(1, 10**6), st.booleans(),
+                                 st.floats(allow_nan=False, allow_infinity=False, width=32))))
+def test_set_reads_values_as_yaml_scalars(values):
+    parsed = parse_assignments([f"{key}={json.dumps(value)}" for key, value in values.items()])
+    assert parsed == values
+
+
+def test_every_command_with_settings_takes_config_and_set():
+    click_app = typer.main.get_command(app)
+    without = {"info", "bench-table"}  # nothing to set beyond their inputs and outputs
+    assert set(common.COMMAND_SETTINGS) == set(click_app.commands) - without
+    for name, cls in common.COMMAND_SETTINGS.items():
+        options = {opt for param in click_app.commands[name].params for opt in param.opts}
+        assert {"--config", "--set"} <= options, name
+        for field in dataclasses.fields(cls):
+            flags = {opt for param in click_app.commands[name].params if param.name == field.name
+                     for opt in param.opts}
+            assert flags or name == "synth" and field.name in ("width", "height"), (name, field.name)
+
+
+def test_the_real_cli_layers_a_config_under_set_and_flags(tmp_path):
+    config = tmp_path / "synth.yaml"
+    config.write_text("frames: 3\nseed: 4\nsites: [b]\n")
+    out = tmp_path / "out"
+    result = subprocess.run([str(VINETRAIN), "synth", str(out), "--size", "32x24", "--config", str(config), "--set",
+                             "frames=1", "--sites", "a"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    written = json.loads((out / "synth.json").read_text())
+    assert (written["sites"], written["frames"], written["seed"], written["width"], written["height"]) == \
+        (["a"], 1, 4, 32, 24)
+
+
+def test_settings_input_builds_on_a_base():
+    base = Toy(count=5)
+    assert SettingsInput(Toy, None, {"rate": 1.0}).build(base) == Toy(count=5, rate=1.0)
+    with pytest.raises(VinetrainError, match="unknown key"):
+        SettingsInput(Toy, None, {"nope": 1}).build()
+
+
+def test_no_private_typer_modules_and_no_unchecked_settings():
+    sources = {path: path.read_text() for path in (ROOT / "vinetrain").rglob("*.py")}
+    assert not [p for p, text in sources.items() if "typer._" in text]
+    assert not [p for p, text in sources.items() if p.parent.name == "cli" and "dataclasses.replace(" in text]
+
+
+def test_control_takes_the_controller_settings_from_flags_and_a_file(tmp_path):
+    from vinetrain.core.io import read_csv, write_mask
+
+    masks = tmp_path / "masks"
+    mask = np.zeros((224, 224), dtype=bool)
+    mask[:, :40] = mask[:, 120:] = True  # free columns 40..119: centre 79.5, d = -32.5 px (a left turn)
+    for i in range(5):
+        write_mask(masks / f"f{i}.png", mask)
+    config = tmp_path / "robot.yaml"
+    config.write_text("v_max: 0.5\nema_alpha: 0.2\n")
+    out = tmp_path / "c.csv"
+    result = runner.invoke(app, ["control", "--masks", str(masks), "--out", str(out), "--config", str(config),
+                                 "--w-max", "0.25"])
+    assert result.exit_code == 0, result.output
+    rows = read_csv(out)
+    r = (32.5 / 112) ** 2  # the paper's law: r = d^2 / (w/2)^2
+    for n, row in enumerate(rows, 1):  # EMA from rest: out_n = raw (1 - (1 - a)^n)
+        assert float(row["v_x"]) == pytest.approx(0.5 * (1 - r) * (1 - 0.8**n), abs=1e-6)
+        assert float(row["w_z"]) == pytest.approx(0.25 * r * (1 - 0.8**n), abs=1e-6)
+    bad = runner.invoke(app, ["control", "--masks", str(masks), "--out", str(tmp_path / "d.csv"), "--v-max", "0"])
+    assert bad.exit_code == 2 and "v_max" in bad.output

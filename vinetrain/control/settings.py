@@ -1,0 +1,40 @@
+"""The controller's settings as the commands take them (`control`, `control-eval`): the SPC parameters, each
+with its help text, built into an SPCConfig, which checks their ranges."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from vinetrain.control.spc import FAULT_POLICIES, MIN_CLUSTER_COLUMNS, SPCConfig
+from vinetrain.core import paper
+from vinetrain.core.config import setting
+
+
+@dataclass(frozen=True)
+class SPCSettings:
+    fusion_window: int = setting(paper.FUSION_WINDOW, "S: masks in the temporal union.")
+    depth_factor: float = setting(paper.DEPTH_FACTOR, "l_depth: pixels at or beyond this share of the frame's "
+                                  "farthest reading are cut.")
+    noise_factor: float = setting(paper.NOISE_FACTOR, "Mask rows with fewer vine pixels than this share of the "
+                                  "fullest row are noise.")
+    min_cluster_share: float = setting(MIN_CLUSTER_COLUMNS / paper.INPUT_SIZE, "Shortest free run of columns "
+                                       "kept, as a share of the width (4 of 224 columns).")
+    ema_alpha: float = setting(paper.EMA_ALPHA, "a of the EMA: out_t = out_(t-1) (1 - a) + cmd_t a.")
+    v_max: float = setting(paper.V_MAX, "Top linear speed, m/s.")
+    w_max: float = setting(paper.W_MAX, "Top yaw rate, rad/s.")
+
+    def __post_init__(self) -> None:
+        self.spc()  # SPCConfig checks every range
+
+    def spc(self) -> SPCConfig:
+        return SPCConfig(fusion_window=self.fusion_window, depth_factor=self.depth_factor,
+                         noise_factor=self.noise_factor, min_cluster_share=self.min_cluster_share,
+                         ema_alpha=self.ema_alpha, v_max=self.v_max, w_max=self.w_max)
+
+
+@dataclass(frozen=True)
+class ControlSettings(SPCSettings):
+    on_fault: Literal["stop", "hold"] = setting("stop", f"On a frame without a usable corridor: "
+                                                f"{' or '.join(FAULT_POLICIES)} (stop: zero velocity; hold: repeat "
+                                                "the last command).")

@@ -1,0 +1,1 @@
+"""`vinetrain demo`: the whole pipeline on the built-in synthetic vineyard, and its HTML report."""

@@ -1,0 +1,150 @@
+"""`vinetrain extract-frames BAG`: colour frames of a robot recording, each with its time-synchronised depth frame.
+
+Reads ROS 1 bags (`.bag`, RealSense recordings included), and ROS 2 bags (a folder with metadata.yaml and .db3
+or .mcap files), see bag_reader.py. Writes the layout of `vinetrain synth` for one site, the bag's stem
+(core/site.py, data/README.md):
+
+    OUT/images/<stem>_<colour frame number, 6 digits>.jpg   RGB
+    OUT/depth/<same stem>.png                               uint16 millimetres, 0 = no data
+    OUT/manifest.csv                                        file, site, orientation, sequence_index, stamp_ns,
+                                                            depth_skew_ms
+
+The frame number counts colour frames in header stamp order from 0, so a frame can be found again in its bag;
+`sequence_index` counts the frames written (0, 1, 2, ...), as a drive of `synth` does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import tempfile
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.io import refuse_overlap, staged_dir, write_csv, write_depth, write_rgb
+from vinetrain.core.progress import track
+from vinetrain.core.site import UNKNOWN_ORIENTATION, Site
+from vinetrain.frames.bag_reader import BagReader, Topic, choose_topics, open_bag, refuse_unaligned
+from vinetrain.frames.messages import decode_colour, decode_depth
+from vinetrain.frames.pairing import Job, match, nearest_skew_ms, paired
+
+MANIFEST_COLUMNS = ("file", "site", "orientation", "sequence_index", "stamp_ns", "depth_skew_ms")
+FORMATS = ("jpg", "png")
+
+
+def is_bag(path: str | Path) -> bool:
+    """A ROS 1 bag file (RealSense recordings included) or a ROS 2 bag folder."""
+    path = Path(path)
+    if path.is_dir():
+        return (path / "metadata.yaml").is_file()
+    return path.suffix.lower() == ".bag"
+
+
+def bag_stem(bag: Path) -> str:
+    # A ROS 2 bag is a folder: its whole name, which often carries a dotted date, is the recording's name.
+    return bag.name if bag.is_dir() else bag.stem
+
+
+def extract_bag(
+    bag: str | Path,
+    out: str | Path,
+    rgb_topic: str | None = None,
+    depth_topic: str | None = None,
+    every: int = 1,
+    max_skew_ms: float = 50,
+    overwrite: bool = False,
+    image_format: str = "jpg",
+) -> list[dict]:
+    """Write one colour frame in `every` of `bag` with the depth frame nearest in time into `out`.
+
+    Colour frames go in header stamp order; each is paired with the depth frame of the nearest header stamp, and
+    skipped (counted in a warning) when that one is more than `max_skew_ms` away. Depth must be aligned to colour
+    (same size). Returns the manifest rows, in sequence order.
+    """
+    bag, out = Path(bag), Path(out)
+    _check_options(bag, every, max_skew_ms, image_format)
+    refuse_overlap(out, [bag])
+    with open_bag(bag) as reader:
+        colour, depth = choose_topics(reader, rgb_topic, depth_topic)
+        jobs, skipped, total = _plan(reader, colour, depth, every, max_skew_ms)
+        rows = _write(out, reader, colour, depth, jobs, image_format, overwrite)
+    if skipped:
+        warnings.warn(f"{bag}: {skipped} of {total} colour frame(s) skipped: no depth frame within {max_skew_ms:g} "
+                      "ms of their stamp (--max-skew-ms)", VinetrainWarning, stacklevel=2)
+    return rows
+
+
+def _check_options(bag: Path, every: int, max_skew_ms: float, image_format: str) -> None:
+    if not bag.exists():
+        raise VinetrainError(f"{bag}: bag not found")
+    if every < 1:
+        raise VinetrainError(f"--every must be at least 1, got {every}")
+    if not (math.isfinite(max_skew_ms) and max_skew_ms >= 0):
+        raise VinetrainError(f"--max-skew-ms must be a duration of 0 or more milliseconds, got {max_skew_ms!r}")
+    if image_format not in FORMATS:
+        raise VinetrainError(f"--format must be one of {', '.join(FORMATS)}, got {image_format!r}")
+
+
+def _plan(reader: BagReader, colour: Topic, depth: Topic, every: int,
+          max_skew_ms: float) -> tuple[list[Job], int, int]:
+    """The frames to write, the number skipped for want of a depth frame near enough, and the colour frames
+    considered."""
+    stamps = reader.stamps([colour.name, depth.name])
+    (colour_stamps, colour_received), (depth_stamps, depth_received) = stamps[colour.name], stamps[depth.name]
+    if not (colour_stamps.all() and depth_stamps.all()):
+        # A driver that leaves header stamps at zero: the recorder's receive times are the only clock left, and
+        # both topics must then use it, or skews would compare two clocks.
+        warnings.warn(f"{reader.bag}: some messages of {colour.name} or {depth.name} have no header stamp; pairing "
+                      "them by the time they were recorded", VinetrainWarning, stacklevel=3)
+        colour_stamps, depth_stamps = colour_received, depth_received
+    jobs = match(colour_stamps, depth_stamps, every, round(max_skew_ms * 1e6))
+    considered = len(range(0, len(colour_stamps), every))
+    if not jobs:
+        nearest = nearest_skew_ms(colour_stamps, depth_stamps)
+        raise VinetrainError(f"{reader.bag}: no colour frame of {colour.name} has a depth frame of {depth.name} "
+                             f"within {max_skew_ms:g} ms (the nearest is {nearest:.1f} ms away); raise --max-skew-ms")
+    return jobs, considered - len(jobs), considered
+
+
+def _write(out: Path, reader: BagReader, colour: Topic, depth: Topic, jobs: list[Job], image_format: str,
+           overwrite: bool) -> list[dict]:
+    bag, stem, scale = reader.bag, bag_stem(reader.bag), reader.depth_scale(depth.name)
+    sequence = {job.colour: i for i, job in enumerate(jobs)}
+    stream = ((topic == colour.name, msg) for topic, _, msg in reader.messages([colour.name, depth.name]))
+    pairs = paired(stream, jobs, lambda i, msg: decode_colour(msg, f"{bag}: {colour.name} message {i}"),
+                   lambda i, msg: decode_depth(msg, scale, f"{bag}: {depth.name} message {i}"))
+    rows = []
+    with staged_dir(out, overwrite) as staging:
+        site = Site(staging)
+        for job, rgb, metres in track(pairs, f"frames of {bag.name}", len(jobs)):
+            if rgb.shape[:2] != metres.shape:
+                refuse_unaligned(bag, colour, depth, metres.shape, rgb.shape[:2])
+            name = f"{stem}_{job.frame:06d}"
+            image = write_rgb(site.images / f"{name}.{image_format}", rgb)
+            write_depth(site.depth_for(image.name), metres)
+            rows.append({
+                "file": image.name,
+                "site": stem,
+                "orientation": UNKNOWN_ORIENTATION,  # build-dataset reads it as unknown too
+                "sequence_index": sequence[job.colour],
+                "stamp_ns": job.stamp_ns,
+                "depth_skew_ms": round(job.skew_ns / 1e6, 3),
+            })
+        if len(rows) != len(jobs):  # a message read in the first pass and not in the second: the file changed
+            raise VinetrainError(f"{bag}: {len(jobs) - len(rows)} frame(s) vanished while reading; was the bag "
+                                 "being written?")
+        rows.sort(key=lambda row: row["sequence_index"])
+        write_csv(site.manifest, rows, MANIFEST_COLUMNS)
+    return rows
+
+
+@contextlib.contextmanager
+def extracted(bag: str | Path) -> Iterator[Site]:
+    """The bag's frames extracted (every frame, the default topics) into a temporary site folder, for one run of
+    a command that takes a site: `control`, `control-eval`."""
+    with tempfile.TemporaryDirectory(prefix="vinetrain-bag-") as folder:
+        site = Site(Path(folder) / bag_stem(Path(bag)))
+        extract_bag(bag, site.root)
+        yield site

@@ -1,0 +1,1 @@
+"""Running a trained model: one inference interface, ONNX Runtime sessions, latency."""
