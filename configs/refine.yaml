@@ -1,4 +1,4 @@
-# Mask refinement of `vinetrain annotate-refine --config configs/refine.yaml` (vinetrain.refine.RefineSettings).
+# Mask refinement of `vinetrain annotate-refine --config configs/refine.yaml` (vinetrain.annotations.refine.RefineSettings).
 # These are the defaults, measured on the synthetic vineyard with scripts/eval_refine.py; options on the command
 # line override them.
 components: 5        # Gaussian components; the authors used 2

@@ -5,7 +5,7 @@
 # on open canopy, scripts/mask_resolution.py); no pretrained weights (offline); Adam + cosine over more epochs,
 # since from scratch the network needs many more steps than a fine-tune; small batches for more steps per epoch;
 # faster BatchNorm statistics (bn_momentum); wide colour and geometry augmentation, so that what is learnt holds
-# on a vineyard of other colours. Measured figures per pair of sites: README, "Beyond the presets".
+# on a vineyard of other colours. Measured figures per pair of sites: docs/experiments.md.
 model: paper-fine
 pretrained: none
 freeze_backbone_epochs: 0

@@ -1,4 +1,4 @@
-# The paper's training (shared/PAPER.md, "Network"): ImageNet transfer learning with the soft-IoU loss,
+# The paper's training (docs/paper.md, "Network"): ImageNet transfer learning with the soft-IoU loss,
 # RMSprop lr 1e-3, batch 32, at most 10 epochs, early stopping on the validation split with patience 3.
 # The paper trains the head only; set freeze_backbone_epochs below epochs to fine-tune the backbone afterwards.
 model: paper

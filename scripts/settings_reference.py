@@ -81,6 +81,7 @@ def cell(text: str) -> str:
 
 def render() -> str:
     click_app = typer.main.get_command(vinetrain.cli.app)
+    bundled = ", ".join(f"`{Path(name).stem}`" for name in bundled_configs())
     lines = [
         "# Settings reference",
         "",
@@ -94,7 +95,7 @@ def render() -> str:
         "below can be given three ways:",
         "",
         "- in a YAML file passed with `--config FILE`: `key: value`, one per line (or the name of a bundled config,",
-        f"  e.g. `--config train_paper`; bundled: {', '.join(f'`{Path(n).stem}`' for n in bundled_configs())}, the files",
+        f"  e.g. `--config train_paper`; bundled: {bundled}, the files",
         "  in [configs/](../configs/));",
         "- with `--set key=value`, the value read as YAML (`--set epochs=5`, `--set sites=[vigna, colle]`), repeated",
         "  for several keys;",

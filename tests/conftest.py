@@ -1,6 +1,11 @@
+import hashlib
 import os
+from dataclasses import dataclass
+from pathlib import Path
 
+import pytest
 import torch
+from dsfixture import make_dataset, train_small
 from hypothesis import settings
 
 # Tests share a small machine: quiet progress bars, few threads.
@@ -11,3 +16,26 @@ torch.set_num_threads(1)  # two OpenMP threads on a busy 2-core machine run 10x 
 settings.register_profile("ci", derandomize=True, deadline=None)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+@dataclass(frozen=True)
+class Trained:
+    ds: Path  # make_dataset's default: 8 train, 4 val (vineyard_a), 6 test (vineyard_b) images of 64 x 64
+    checkpoint: Path  # best.pt of train_small on `ds`: threshold 0.5, masks neither empty nor full
+
+
+@pytest.fixture(scope="session")
+def trained(tmp_path_factory) -> Trained:
+    """One briefly trained network (a few seconds on one core) for every test that needs learnt weights:
+    evaluation, export parity, pruning, benchmarks. Tests read it and write elsewhere; the session checks at the
+    end that none of them changed a file of the data set or the run folder."""
+    root = tmp_path_factory.mktemp("trained")
+    found = Trained(make_dataset(root / "ds"), train_small(root / "ds", root / "run"))
+
+    def digest() -> dict[str, str]:
+        return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+                for p in sorted(root.rglob("*")) if p.is_file()}
+
+    before = digest()
+    yield found
+    assert digest() == before, "a test changed the shared data set or checkpoint (tests/conftest.py: trained)"

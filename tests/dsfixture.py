@@ -60,3 +60,40 @@ def train_small(ds: Path, run: Path, model: str = "paper") -> Path:
                               "freeze_backbone_epochs": 0, "optimizer": "adam", "lr": 0.005, "threshold": 0.5,
                               "bn_momentum": 0.5, "patience": 8}, device="cpu", overwrite=True)
     return run / "best.pt"
+
+
+def untrained_checkpoint(path: Path, model: str = "paper", size: int = 64, seed: int = 0) -> Path:
+    """A checkpoint as `vinetrain train` writes best.pt, of a freshly initialised network (`torch.manual_seed(seed)`)
+    that takes `size` x `size` images at threshold 0.5: for tests of what reads checkpoints (pruning, export,
+    refusals), where what the weights learnt does not matter. Written in a fraction of a second, not trained."""
+    import torch
+
+    from vinetrain.core.config import to_dict
+    from vinetrain.model import build_model
+    from vinetrain.model.checkpoint import save_checkpoint
+    from vinetrain.train.config import TrainConfig
+
+    torch.manual_seed(seed)
+    network = build_model(model)
+    config = TrainConfig(model=model, pretrained="none", threshold=0.5)
+    return save_checkpoint(path, {"arch": model, "model": network.state_dict(), "config": to_dict(config), "data": "",
+                                  "input_size": [size, size], "epoch": 0, "metrics": []})
+
+
+def scores_by_hand(checkpoint: Path, ds: Path, split: str, threshold: float) -> tuple[list[dict], np.ndarray, np.ndarray]:
+    """The manifest rows of `split` and each image's IoU and pixel accuracy of `checkpoint`'s masks at `threshold`,
+    from the files, in NumPy: independent of vinetrain's data loading, predictors and metrics."""
+    import torch
+
+    from vinetrain.core.io import read_csv, read_mask, read_rgb
+    from vinetrain.model.checkpoint import load_checkpoint, restore_model
+
+    model = restore_model(load_checkpoint(checkpoint), checkpoint).eval()
+    rows = [r for r in read_csv(ds / "manifest.csv") if r["split"] == split]
+    images = np.stack([read_rgb(ds / r["image"]).transpose(2, 0, 1) / 255.0 for r in rows]).astype(np.float32)
+    truths = np.stack([read_mask(ds / r["mask"]) for r in rows])
+    with torch.no_grad():
+        predicted = torch.sigmoid(model(torch.from_numpy(images)))[:, 0].numpy() > threshold
+    iou = (predicted & truths).sum(axis=(1, 2)) / (predicted | truths).sum(axis=(1, 2))
+    accuracy = (predicted == truths).mean(axis=(1, 2))
+    return rows, iou, accuracy

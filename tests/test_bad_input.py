@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import shutil
+
 import pytest
+import typer
 from dsfixture import make_dataset
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
+from vinetrain.core.io import read_json
 
 runner = CliRunner()
 
@@ -29,49 +33,75 @@ def files(tmp_path_factory):
     return root
 
 
+# case -> (arguments, a fragment the one error line must contain, or a tuple of them of which one must be in
+# it: an option checked by the option parser or by the settings' range check is worded either way). The fragment
+# names the check the case is for: each input is bad in one way only, and where a later check would refuse it
+# too (the text file given as a checkpoint to `evaluate --threshold 2`), the message tells which check spoke, so
+# deleting a check fails its case.
 CASES = {
-    "synth: frames not a number": ["synth", "{out}", "--frames", "many"],
-    "synth: negative frames": ["synth", "{out}", "--frames", "-3"],
-    "synth: unknown option": ["synth", "{out}", "--colour", "red"],
-    "synth: bad config file": ["synth", "{out}", "--config", "{root}/broken.yaml"],
-    "extract-frames: not a video": ["extract-frames", "{root}/notes.txt", "--out", "{out}"],
-    "extract-frames: every 0": ["extract-frames", "{root}/notes.txt", "--out", "{out}", "--every", "0"],
-    "annotate-refine: missing VIA": ["annotate-refine", "{root}/none.json", "--images", "{root}/images", "--out",
-                                     "{out}"],
-    "annotate-refine: text as JSON": ["annotate-refine", "{root}/notes.txt", "--images", "{root}/images", "--out",
-                                      "{out}"],
-    "annotate-refine: unreadable image": ["annotate-refine", "{root}/via.json", "--images", "{root}/images",
-                                          "--out", "{out}"],
-    "annotate-refine: 1 component": ["annotate-refine", "{root}/via.json", "--images", "{root}/images", "--out",
-                                     "{out}", "--components", "1"],
-    "build-dataset: no such source": ["build-dataset", "{root}/nowhere", "--out", "{out}"],
-    "build-dataset: val share 2": ["build-dataset", "{root}/ds", "--out", "{out}", "--val", "2"],
-    "info: unknown model": ["info", "resnet"],
-    "train: empty checkpoint as weights": ["train", "--data", "{root}/ds", "--out", "{out}", "--pretrained",
-                                           "{root}/empty.pt"],
-    "train: text file as weights": ["train", "--data", "{root}/ds", "--out", "{out}", "--pretrained",
-                                    "{root}/text.pt"],
-    "train: negative lr": ["train", "--data", "{root}/ds", "--out", "{out}", "--lr", "-1"],
-    "train: unknown optimizer": ["train", "--data", "{root}/ds", "--out", "{out}", "--optimizer", "sgd"],
-    "train: not a data set": ["train", "--data", "{root}/images", "--out", "{out}", "--pretrained", "none"],
-    "train: broken config": ["train", "--data", "{root}/ds", "--out", "{out}", "--config", "{root}/broken.yaml"],
-    "evaluate: empty checkpoint": ["evaluate", "{root}/empty.pt", "--data", "{root}/ds", "--out", "{out}"],
-    "evaluate: text checkpoint": ["evaluate", "{root}/text.pt", "--data", "{root}/ds", "--out", "{out}"],
-    "evaluate: threshold 2": ["evaluate", "{root}/text.pt", "--data", "{root}/ds", "--threshold", "2", "--out",
-                              "{out}"],
-    "evaluate: bad device": ["evaluate", "{root}/text.pt", "--data", "{root}/ds", "--device", "tpu", "--out",
-                             "{out}"],
-    "demo: same sites": ["demo", "--out", "{out}", "--train-site", "a", "--test-site", "a"],
-    "demo: missing config": ["demo", "--out", "{out}", "--train-config", "{root}/none.yaml"],
+    "synth: frames not a number": (["synth", "{out}", "--frames", "many"],
+                                   ("Invalid value for '--frames': Input should be a valid integer",
+                                    "frames: expected an integer")),
+    "synth: negative frames": (["synth", "{out}", "--frames", "-3"], "frames = -3 is out of range (at least 1)"),
+    "synth: unknown option": (["synth", "{out}", "--colour", "red"], "No such option: --colour"),
+    "synth: bad config file": (["synth", "{out}", "--config", "{root}/broken.yaml"],
+                               "broken.yaml: not valid YAML (line 2, column 1"),
+    "extract-frames: not a video": (["extract-frames", "{root}/notes.txt", "--out", "{out}"],
+                                    "notes.txt: OpenCV cannot open this video"),
+    "extract-frames: every 0": (["extract-frames", "{root}/notes.txt", "--out", "{out}", "--every", "0"],
+                                ("Invalid value for '--every': Input should be greater than or equal to 1",
+                                 "every = 0 is out of range (at least 1)")),
+    "annotate-refine: missing VIA": (["annotate-refine", "{root}/none.json", "--images", "{root}/images", "--out",
+                                      "{out}"], "none.json: cannot read (No such file or directory)"),
+    "annotate-refine: text as JSON": (["annotate-refine", "{root}/notes.txt", "--images", "{root}/images", "--out",
+                                       "{out}"], "notes.txt: not valid JSON (line 1, column 1"),
+    "annotate-refine: unreadable image": (["annotate-refine", "{root}/via.json", "--images", "{root}/images",
+                                           "--out", "{out}"], "frame.jpg: not a readable image"),
+    "annotate-refine: 1 component": (["annotate-refine", "{root}/via.json", "--images", "{root}/images", "--out",
+                                      "{out}", "--components", "1"], "components = 1 is out of range (at least 2)"),
+    "build-dataset: no such source": (["build-dataset", "{root}/nowhere", "--out", "{out}"],
+                                      "nowhere: no images/ folder"),
+    "build-dataset: val share 2": (["build-dataset", "{root}/ds", "--out", "{out}", "--val", "2"],
+                                   ("Invalid value for '--val': Input should be less than or equal to 0.99",
+                                    "--val must be a share in [0, 1), got 2.0", "val = 2.0 is out of range")),
+    "info: unknown model": (["info", "resnet"], "unknown model 'resnet'; choose one of paper, paper-fine, lraspp"),
+    "train: empty checkpoint as weights": (["train", "--data", "{root}/ds", "--out", "{out}", "--pretrained",
+                                            "{root}/empty.pt"], "empty.pt: not a PyTorch state dict: the file is "
+                                                                "empty (0 bytes)"),
+    "train: text file as weights": (["train", "--data", "{root}/ds", "--out", "{out}", "--pretrained",
+                                     "{root}/text.pt"], "text.pt: not a PyTorch state dict: it is a text file "
+                                                        "(starts with 'hello')"),
+    "train: negative lr": (["train", "--data", "{root}/ds", "--out", "{out}", "--lr", "-1"],
+                           "lr = -1.0 is out of range (0.0, 10.0]"),
+    "train: unknown optimizer": (["train", "--data", "{root}/ds", "--out", "{out}", "--optimizer", "sgd"],
+                                 "optimizer = 'sgd' is not one of rmsprop, adam"),
+    "train: not a data set": (["train", "--data", "{root}/images", "--out", "{out}", "--pretrained", "none"],
+                              "images: not a vinetrain data set (no manifest.csv"),
+    "train: broken config": (["train", "--data", "{root}/ds", "--out", "{out}", "--config", "{root}/broken.yaml"],
+                             "broken.yaml: not valid YAML (line 2, column 1"),
+    "evaluate: empty checkpoint": (["evaluate", "{root}/empty.pt", "--data", "{root}/ds", "--out", "{out}"],
+                                   "empty.pt: not a PyTorch checkpoint: the file is empty (0 bytes)"),
+    "evaluate: text checkpoint": (["evaluate", "{root}/text.pt", "--data", "{root}/ds", "--out", "{out}"],
+                                  "text.pt: not a PyTorch checkpoint: it is a text file (starts with 'hello')"),
+    "evaluate: threshold 2": (["evaluate", "{root}/text.pt", "--data", "{root}/ds", "--threshold", "2", "--out",
+                               "{out}"], "threshold = 2.0 is out of range (0.0, 1.0)"),
+    "evaluate: bad device": (["evaluate", "{root}/text.pt", "--data", "{root}/ds", "--device", "tpu", "--out",
+                              "{out}"], "--device 'tpu': choose one of auto, cpu, cuda"),
+    "demo: same sites": (["demo", "--out", "{out}", "--train-site", "a", "--test-site", "a"],
+                         "the test site 'a' is one of the training sites (a, a2, a3, a4)"),
+    "demo: missing config": (["demo", "--out", "{out}", "--train-config", "{root}/none.yaml"],
+                             "none.yaml: config file not found (bundled configs:"),
 }
 
 
-def check_clean_failure(args, out):
-    result = runner.invoke(app, args)
+def check_clean_failure(args, out, cli=app):
+    """The one `error:` line of a refused command (exit status 2, no traceback, nothing written)."""
+    result = runner.invoke(cli, args)
     lines = [line for line in result.output.splitlines() if line.strip()]
-    assert result.exit_code != 0, result.output
-    assert "Traceback" not in result.output and result.exception is None or isinstance(result.exception,
-                                                                                         SystemExit)
+    assert result.exit_code == 2, result.output
+    # A SystemExit is how a command ends with a status; any other exception escaped the error policy.
+    assert isinstance(result.exception, SystemExit), repr(result.exception)
+    assert "Traceback" not in result.output, result.output
     assert len(lines) == 1 and lines[0].startswith("error: "), result.output
     assert not out.exists()
     return lines[0]
@@ -80,8 +110,48 @@ def check_clean_failure(args, out):
 @pytest.mark.parametrize("case", CASES)
 def test_bad_input_fails_cleanly(case, files, tmp_path):
     out = tmp_path / "out"
-    args = [a.format(root=files, out=out) for a in CASES[case]]
-    check_clean_failure(args, out)
+    template, fragment = CASES[case]
+    args = [a.format(root=files, out=out) for a in template]
+    line = check_clean_failure(args, out)
+    fragments = (fragment,) if isinstance(fragment, str) else fragment
+    assert any(f in line for f in fragments), f"{case}: expected {fragment!r} in {line!r}"
+
+
+def test_the_check_refuses_a_crash_a_traceback_and_a_written_output(tmp_path):
+    """The check itself: each way of failing uncleanly, with exit status 2 where a command can give it, fails it."""
+    bad = typer.Typer()
+    out = tmp_path / "out"
+
+    @bad.command()
+    def crash():
+        raise RuntimeError("a bug")
+
+    @bad.command()
+    def traceback():
+        typer.echo("error: Traceback (most recent call last):", err=True)
+        raise typer.Exit(2)
+
+    @bad.command()
+    def two_lines():
+        typer.echo("error: one\nerror: two", err=True)
+        raise typer.Exit(2)
+
+    @bad.command()
+    def writes():
+        out.mkdir()
+        typer.echo("error: refused, but wrote", err=True)
+        raise typer.Exit(2)
+
+    @bad.command()
+    def clean():
+        typer.echo("error: refused", err=True)
+        raise typer.Exit(2)
+
+    for command in ("crash", "traceback", "two-lines", "writes"):
+        with pytest.raises(AssertionError):
+            check_clean_failure([command], out, bad)
+        shutil.rmtree(out, ignore_errors=True)
+    assert check_clean_failure(["clean"], out, bad) == "error: refused"
 
 
 @settings(max_examples=25, suppress_health_check=[HealthCheck.function_scoped_fixture], deadline=None)
@@ -93,14 +163,14 @@ def test_bad_input_fails_cleanly(case, files, tmp_path):
                        st.floats(allow_nan=True).map(str)))
 def test_synth_refuses_any_bad_value_in_one_line(option, value, files, tmp_path):
     out = tmp_path / "out"
-    args = ["synth", str(out), "--frames", "1", "--size", "32x32", option, value]
+    field = option[2:].replace("-", "_")
+    args = ["synth", str(out), "--frames", "1", "--size", "32x32", "--sites", "a", option, value]
     result = runner.invoke(app, args)
-    if result.exit_code == 0:  # a value that happens to be valid: nothing to check but that it worked
-        assert out.is_dir()
-        import shutil
-
+    if result.exit_code == 0:  # a value that happens to be valid: it is the one the run records
+        recorded = read_json(out / "synth.json")[field]
+        assert recorded == pytest.approx(float(value)), (value, recorded)
         shutil.rmtree(out)
         return
-    lines = [line for line in result.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
-    assert not out.exists()
+    line = check_clean_failure(args, out)
+    # The line names what it refuses: the option, the setting, or (a radius too tight for the rows) in words.
+    assert any(name in line for name in (option, f"{field} = ", field.replace("_", " "))), line

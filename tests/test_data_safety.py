@@ -57,8 +57,12 @@ def test_written_files_and_staged_folders_follow_the_umask(tmp_path):
 
 
 def test_sigterm_and_sigint_inside_staged_dir_remove_the_staging_folder(tmp_path):
+    # The child starts with Ctrl-C's usual handling whatever this run inherited: under `nohup` or
+    # `(trap '' INT; make test)` SIGINT arrives ignored, and staged_dir rightly leaves an ignored signal ignored.
     result = run_python("""
         import os, signal, time
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
         from vinetrain.core.io import staged_dir
         try:
             with staged_dir("out") as stage:
@@ -76,6 +80,21 @@ def test_sigterm_and_sigint_inside_staged_dir_remove_the_staging_folder(tmp_path
     assert result.stdout.strip() == "interrupted [] True", result.stderr
     assert result.returncode == 128 + 15, result.stderr
     assert sorted(os.listdir(tmp_path)) == []
+
+
+def test_a_signal_the_process_ignores_stays_ignored_inside_staged_dir(tmp_path):
+    # A background job's SIGINT: the block runs on, publishes its folder, and the signal is still ignored after.
+    result = run_python("""
+        import os, signal
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        from vinetrain.core.io import staged_dir
+        with staged_dir("out") as stage:
+            os.kill(os.getpid(), signal.SIGINT)
+            (stage / "done.txt").write_text("x")
+        print(sorted(os.listdir(".")), os.listdir("out"), signal.getsignal(signal.SIGINT) == signal.SIG_IGN)
+    """, tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "['out'] ['done.txt'] True"
 
 
 def dead_pid() -> int:

@@ -8,7 +8,6 @@ import numpy as np
 import onnx
 import pytest
 import torch
-from dsfixture import make_dataset, train_small
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
@@ -24,15 +23,15 @@ runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
-def ds(tmp_path_factory):
-    return make_dataset(tmp_path_factory.mktemp("ds"), per_split={"train": 8, "val": 4, "test": 6})
+def ds(trained):
+    return trained.ds
 
 
 @pytest.fixture(scope="module")
-def checkpoint(ds, tmp_path_factory):
+def checkpoint(trained):
     # Threshold 0.5 and a network that predicts some canopy: at 0.9 a briefly trained network's masks would be
     # empty, and parity of masks would hold trivially.
-    return train_small(ds, tmp_path_factory.mktemp("run"))
+    return trained.checkpoint
 
 
 @pytest.fixture(scope="module")

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from dsfixture import make_dataset, train_small
+from dsfixture import scores_by_hand, untrained_checkpoint
 from torch import nn
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
-from vinetrain.core.io import read_json
+from vinetrain.core.io import read_csv, read_json
 from vinetrain.evaluate import evaluate
 from vinetrain.export import parity
 from vinetrain.export.exporter import ExportSettings, export
@@ -23,13 +23,13 @@ runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
-def ds(tmp_path_factory):
-    return make_dataset(tmp_path_factory.mktemp("ds"))
+def ds(trained):
+    return trained.ds
 
 
 @pytest.fixture(scope="module")
-def checkpoint(ds, tmp_path_factory):
-    return train_small(ds, tmp_path_factory.mktemp("run"))
+def checkpoint(trained):
+    return trained.checkpoint
 
 
 @pytest.fixture(scope="module")
@@ -53,12 +53,14 @@ def test_structured_pruning_writes_a_checkpoint_every_command_takes(structured, 
     assert load_model(structured.path, "cpu").predict(torch.rand(1, 3, 64, 64)).shape == (1, 1, 64, 64)
     metrics = evaluate(structured.path, ds, "test", out=tmp_path / "eval", device="cpu").metrics
     assert metrics["n_images"] == 6
+    assert metrics["iou"] == pytest.approx(scores_by_hand(structured.path, ds, "test", 0.5)[1].mean(), abs=1e-6)
     exported = export(structured.path, tmp_path / "pruned.onnx", ds, ExportSettings(frames=8))
     assert exported.parity.passed and exported.metadata["pruned"]
 
 
 def test_the_fine_variant_prunes_its_quarter_resolution_branch_with_the_backbone(ds, tmp_path):
-    checkpoint = train_small(ds, tmp_path / "run", model="paper-fine")
+    # Which channels go is what is checked, not how well the network segments: freshly initialised weights do.
+    checkpoint = untrained_checkpoint(tmp_path / "fine.pt", "paper-fine")
     pruned = prune(checkpoint, tmp_path / "pruned.pt", PruneSettings(ratio=0.3, latency_runs=0), device="cpu")
     model = restore_model(load_checkpoint(pruned.path), pruned.path).eval()
     # The expansion that feeds both block 4's depthwise conv and the fine classifier shrank for both.
@@ -69,7 +71,7 @@ def test_the_fine_variant_prunes_its_quarter_resolution_branch_with_the_backbone
     assert exported.parity.passed
 
 
-def test_the_report_states_before_and_after(structured, checkpoint):
+def test_the_report_states_before_and_after(structured, checkpoint, ds):
     report = read_json(structured.report_path)
     assert report == structured.report
     before, after = report["before"], report["after"]
@@ -77,7 +79,14 @@ def test_the_report_states_before_and_after(structured, checkpoint):
     assert before["parameters"] == count_parameters(original) and before["macs"] == count_macs(original, 64, 64)
     assert after["macs"] < before["macs"] and after["file_mb"] < before["file_mb"]
     assert before["sparsity"] == after["sparsity"] == 0.0
-    assert 0.0 <= after["val_iou"] <= 1.0 and after["ort_latency_ms"] > 0
+    # Validation scores measured again here, from the files: before those of the trained network, after the
+    # pruned one's (structured pruning at 0.3 without fine-tuning changes the masks, so they differ).
+    for figures, path in ((before, checkpoint), (after, structured.path)):
+        _, iou, accuracy = scores_by_hand(path, ds, "val", 0.5)
+        assert figures["val_iou"] == pytest.approx(iou.mean(), abs=1e-6)
+        assert figures["val_pixel_accuracy"] == pytest.approx(accuracy.mean(), abs=1e-6)
+    assert after["val_iou"] != pytest.approx(before["val_iou"], abs=1e-3)
+    assert after["ort_latency_ms"] > 0
     assert load_checkpoint(structured.path)["val_metrics"]["val_iou"] == after["val_iou"]
 
 
@@ -92,7 +101,7 @@ def test_unstructured_pruning_zeroes_the_share_asked_and_keeps_the_shape(checkpo
     # Fine-tuning regrows pruned weights; the same mask is applied again afterwards.
     assert (weights == 0).float().mean().item() == pytest.approx(0.5, abs=0.01)
     assert result.report["after"]["sparsity"] == pytest.approx(0.5, abs=0.01)
-    assert (tmp_path / "sparse.finetune" / "metrics.csv").is_file()
+    assert [row["epoch"] for row in read_csv(tmp_path / "sparse.finetune" / "metrics.csv")] == ["1"]
     assert len(load_checkpoint(result.path)["metrics"]) == 1
 
 

@@ -19,7 +19,7 @@ def register(app: typer.Typer) -> None:
 def demo_command(
     out: Path = typer.Option(Path("runs/demo"), help="Folder for every stage's output."),
     quick: bool = typer.Option(False, help="Tiny sizes (2 frames per drive at 160x120, 1 epoch): every stage in "
-                               "well under 3 minutes; options given here still apply."),
+                               "about half a minute on 2 cores; options given here still apply."),
     overwrite: bool = typer.Option(False, help="Replace the outputs of an earlier demo in OUT."),
     settings: SettingsInput | None = None,
 ) -> None:

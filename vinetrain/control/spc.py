@@ -1,6 +1,6 @@
 """Segmentation-to-proportional-control (SPC) of Aghi et al. (2021), as pure numpy functions and a small state machine.
 
-One camera frame goes through (shared/PAPER.md, "Pipeline per camera frame t" and "SPC algorithm"):
+One camera frame goes through (docs/paper.md, "Pipeline per camera frame t" and "SPC algorithm"):
 
     fuse -> depth_cut -> control_mask -> denoise_rows -> column sums -> free_clusters -> choose_cluster
          -> control_law -> EMA

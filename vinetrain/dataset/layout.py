@@ -17,7 +17,6 @@ from vinetrain.core.io import read_csv, read_json
 
 MANIFEST_COLUMNS = ("id", "source", "site", "orientation", "split", "image", "mask", "depth", "sha256")
 SPLITS = ("train", "val", "test")
-UNKNOWN_ORIENTATION = "unknown"
 
 
 @dataclass(frozen=True)

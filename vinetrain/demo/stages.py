@@ -85,7 +85,7 @@ class DemoConfig:
 
     @classmethod
     def quick(cls, **changes: object) -> DemoConfig:
-        """Tiny sizes that still run every stage (a test, or a first look): well under 3 minutes on 2 cores."""
+        """Tiny sizes that still run every stage (a test, or a first look): about half a minute on 2 cores."""
         tiny = {"frames": 2, "width": 160, "height": 120, "workers": 1, "epochs": 1, "finetune_epochs": 1,
                 "bench_seconds": 0.0, "sim_trials": 1, "sim_row_length": 3.0}
         return cls(**{**tiny, **changes})

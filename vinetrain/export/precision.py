@@ -105,7 +105,7 @@ def quantize_int8(model: onnx.ModelProto, calibration: np.ndarray) -> onnx.Model
     QDQ format (QuantizeLinear / DequantizeLinear pairs around each quantized op), per-channel int8 weights,
     uint8 activations, min-max calibration: the portable form that ONNX Runtime, OpenVINO and TensorRT all turn
     into int8 kernels. On an x86 CPU, ONNX Runtime runs this network's INT8 graph no faster than its FP32 one
-    (README, "Export"): the hard-swish activations of MobileNetV3 have no int8 kernel, so every one of them
+    (docs/export.md): the hard-swish activations of MobileNetV3 have no int8 kernel, so every one of them
     costs a dequantize and a quantize, which eats what the int8 convolutions gain. QOperator format, U8U8
     weights and quantizing only the convolutions were measured too, and were slower still.
     """

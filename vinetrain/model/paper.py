@@ -1,4 +1,4 @@
-"""The paper's segmenter: MobileNetV3-Large cut after its 1/16 tap, with the Lite R-ASPP variant of PAPER.md.
+"""The paper's segmenter: MobileNetV3-Large cut after its 1/16 tap, with the Lite R-ASPP variant of docs/paper.md.
 
 Taps (the expansion activations the authors' Keras code names 'activation_15' and 'activation_29'):
     low  = features[7].block[0]   1/8,  240 channels (28x28 at 224x224)
@@ -8,7 +8,7 @@ output, so it is removed: the backbone keeps torchvision's `features` indices, w
 name.
 
 The head's 1x1 convs have biases, as Keras' Conv2D does by default; with them the parameter count is exactly the
-1,042,010 PAPER.md reports (torchvision counts BatchNorm running statistics as buffers, not parameters).
+1,042,010 docs/paper.md reports (torchvision counts BatchNorm running statistics as buffers, not parameters).
 
 `fine=True` (model `paper-fine`, a deviation from the paper) adds one more branch of the same kind as branch 3: a
 1-class 1x1 conv on the 1/4 expansion activation, features[4].block[0] (72 channels, 56x56 at 224x224), summed

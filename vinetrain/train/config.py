@@ -41,7 +41,8 @@ class TrainConfig:
     seed: int = setting(0, "Seed of the initial weights, shuffling, dropout and augmentation.")
     workers: int = setting(0, "DataLoader worker processes (0: load in the training process).")
     threads: int | None = setting(None, "PyTorch CPU threads; 0: the cores free when training starts (usable cores "
-                                  "minus the load of the last minute); unset: PyTorch's default, one per core.")
+                                  "minus those busy over half a second before training); unset: PyTorch's default, "
+                                  "one per core.")
     max_minutes: float | None = setting(None, "Wall-clock budget of one invocation: no epoch starts that would "
                                         "end past it.")
     amp: bool = setting(True, "Mixed precision on CUDA (ignored on the CPU).")
