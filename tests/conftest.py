@@ -31,6 +31,8 @@ def trained(tmp_path_factory) -> Trained:
     end that none of them changed a file of the data set or the run folder."""
     root = tmp_path_factory.mktemp("trained")
     found = Trained(make_dataset(root / "ds"), train_small(root / "ds", root / "run"))
+    learnt = torch.load(found.checkpoint, weights_only=True)["metrics"][-1]["val_iou"]
+    assert learnt > 0.5, f"the shared network learnt too little to test with (validation IoU {learnt:.3f})"
 
     def digest() -> dict[str, str]:
         return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()

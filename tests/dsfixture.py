@@ -80,7 +80,8 @@ def untrained_checkpoint(path: Path, model: str = "paper", size: int = 64, seed:
                                   "input_size": [size, size], "epoch": 0, "metrics": []})
 
 
-def scores_by_hand(checkpoint: Path, ds: Path, split: str, threshold: float) -> tuple[list[dict], np.ndarray, np.ndarray]:
+def scores_by_hand(checkpoint: Path, ds: Path, split: str,
+                   threshold: float) -> tuple[list[dict], np.ndarray, np.ndarray]:
     """The manifest rows of `split` and each image's IoU and pixel accuracy of `checkpoint`'s masks at `threshold`,
     from the files, in NumPy: independent of vinetrain's data loading, predictors and metrics."""
     import torch

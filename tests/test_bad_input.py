@@ -1,4 +1,5 @@
-"""Every command, given bad options or bad files: one `error:` line, a non-zero exit, no traceback, nothing written."""
+"""Every command, given bad options or bad files: one `error:` line naming what is wrong, exit status 2, no
+traceback, nothing written."""
 
 from __future__ import annotations
 
@@ -94,9 +95,10 @@ CASES = {
 }
 
 
-def check_clean_failure(args, out, cli=app):
-    """The one `error:` line of a refused command (exit status 2, no traceback, nothing written)."""
-    result = runner.invoke(cli, args)
+def check_clean_failure(args, out, cli=app, result=None):
+    """The one `error:` line of a refused command (exit status 2, no traceback, nothing written); `result` when
+    the command was run already."""
+    result = result if result is not None else runner.invoke(cli, args)
     lines = [line for line in result.output.splitlines() if line.strip()]
     assert result.exit_code == 2, result.output
     # A SystemExit is how a command ends with a status; any other exception escaped the error policy.
@@ -171,6 +173,6 @@ def test_synth_refuses_any_bad_value_in_one_line(option, value, files, tmp_path)
         assert recorded == pytest.approx(float(value)), (value, recorded)
         shutil.rmtree(out)
         return
-    line = check_clean_failure(args, out)
+    line = check_clean_failure(args, out, result=result)
     # The line names what it refuses: the option, the setting, or (a radius too tight for the rows) in words.
     assert any(name in line for name in (option, f"{field} = ", field.replace("_", " "))), line

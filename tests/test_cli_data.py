@@ -16,7 +16,7 @@ from vinetrain.annotations import write
 from vinetrain.annotations.annotate import annotate_refine
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainWarning
-from vinetrain.core.io import read_csv, read_mask, write_json, write_rgb
+from vinetrain.core.io import read_csv, read_mask, read_rgb, write_json, write_rgb
 
 WIDTH, HEIGHT = 160, 120
 BAND = np.array([[16, 32], [144, 32], [144, 88], [16, 88]])  # the rough polygon: 128 x 56 = 7168 px
@@ -77,7 +77,19 @@ def test_annotate_refine_writes_masks_report_and_previews(site, tmp_path):
         assert (mask & truth).sum() / (mask | truth).sum() > 0.95
     stored = cv2.imread(str(out / "f0.png"), cv2.IMREAD_UNCHANGED)
     assert stored.ndim == 2 and set(np.unique(stored)) == {0, 255}
-    assert (out / "previews" / "f0.jpg").is_file() and (out / "previews" / "day2" / "f2.jpg").is_file()
+    # Previews: the refined mask blended half-way to magenta over the image; the rough band's outline in yellow.
+    for name in ("f0", "day2/f2"):
+        image = read_rgb(root / "images" / f"{name}.jpg").astype(float)
+        preview = read_rgb(out / "previews" / f"{name}.jpg").astype(float)
+        mask = read_mask(out / f"{name}.png")
+        inner = mask.copy()  # the mask away from the outline
+        inner[30:35], inner[85:90], inner[:, 14:19], inner[:, 141:146] = False, False, False, False
+        expected = 0.5 * image + 0.5 * np.array([255, 0, 255])
+        assert np.abs(preview[inner] - expected[inner]).mean() < 15  # JPEG-compressed twice; untinted: 87
+        outside = np.zeros_like(mask)
+        outside[:24], outside[96:] = True, True  # above and below the band: untouched
+        assert np.abs(preview[outside] - image[outside]).mean() < 3
+        assert (preview[32, 40:120] > (200, 200, -1)).all(axis=1).mean() > 0.8  # the band's top edge: yellow
 
 
 def test_no_refine_keeps_the_polygons_as_drawn_and_two_workers_agree(site, tmp_path):
@@ -230,7 +242,9 @@ def test_existing_output_folder_is_kept_unless_overwrite(site, tmp_path):
     assert (out / "keep.txt").read_text() == "mine"
     result = run("annotate-refine", *args, "--overwrite")
     assert result.exit_code == 0, result.output
-    assert not (out / "keep.txt").exists() and (out / "f0.png").is_file()
+    assert not (out / "keep.txt").exists()
+    assert [r["mask"] for r in read_csv(out / "report.csv")] == ["f0.png", "f1.png", "day2/f2.png"]
+    np.testing.assert_array_equal(read_mask(out / "f0.png"), np.pad(np.ones((56, 128), bool), ((32, 32), (16, 16))))
 
 
 def test_output_folder_holding_the_inputs_is_refused(site):
@@ -241,9 +255,18 @@ def test_output_folder_holding_the_inputs_is_refused(site):
 
 
 def test_help_texts_describe_every_data_command():
+    import typer.main
+
+    commands = typer.main.get_command(app).commands
     for command in ("extract-frames", "annotate-refine", "build-dataset"):
-        result = run(command, "--help")
-        assert result.exit_code == 0 and "--out" in result.output
+        result = CliRunner().invoke(app, [command, "--help"], env={"COLUMNS": "250"})
+        assert result.exit_code == 0, result.output
+        assert commands[command].help.split()[0] in result.output  # the command's own description
+        for param in commands[command].params:
+            if param.param_type_name != "option" or param.hidden:
+                continue
+            assert param.opts[0] in result.output, (command, param.opts)
+            assert param.help, (command, param.opts, "has no help text")
 
 
 BALLOON = Path(__file__).resolve().parents[2] / "shared" / "via-samples" / "balloon_via1_export.json"
@@ -275,10 +298,23 @@ def test_refine_config_file_holds_the_defaults_and_options_override_it(site, tmp
     assert load_config(RefineSettings, CONFIG) == RefineSettings()
     root, _ = site
     config = tmp_path / "r.yaml"
-    config.write_text("components: 3\nsample: 2000\ncolor_space: lab\n")
+    # On these clean frames the mixture's settings hardly change a mask, the clean-up and edge growth do.
+    config.write_text("components: 3\nsample: 2000\ncolor_space: lab\ncleanup: 5\ngrow_steps: 0\n")
     result = run("annotate-refine", root / "via.json", "--images", root / "images", "--out", tmp_path / "o",
-                 "--config", config, "--components", "4")
+                 "--config", config, "--grow-steps", "10")
     assert result.exit_code == 0, result.output
+    # The masks of the file's settings with the option's edge growth, as through the API: not those of the file
+    # alone (the option lost), nor those without the file's clean-up (the file lost).
+    base = {"components": 3, "sample": 2000, "color_space": "lab"}
+    masks = {}
+    for name, changes in (("both", {"cleanup": 5, "grow_steps": 10}), ("file", {"cleanup": 5, "grow_steps": 0}),
+                          ("option", {"cleanup": 0, "grow_steps": 10})):
+        rows = annotate_refine(root / "via.json", root / "images", tmp_path / name,
+                               settings=RefineSettings(**base, **changes))
+        masks[name] = [(tmp_path / name / row["mask"]).read_bytes() for row in rows]
+    assert [(tmp_path / "o" / r["mask"]).read_bytes() for r in read_csv(tmp_path / "o" / "report.csv")] == \
+        masks["both"]
+    assert masks["both"] != masks["file"] and masks["both"] != masks["option"]
     config.write_text("components: 3\nshade: 2\n")
     check_refused([root / "via.json", "--images", root / "images", "--config", config], tmp_path / "o2",
                   "r.yaml: unknown key(s) shade")

@@ -13,9 +13,10 @@ from typer.testing import CliRunner
 
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import read_json
+from vinetrain.core.io import read_csv, read_json
 from vinetrain.dataset.layout import read_manifest
 from vinetrain.demo.stages import EXPORTS, DemoConfig, demo
+from vinetrain.model.checkpoint import load_checkpoint
 
 pytestmark = pytest.mark.slow
 
@@ -23,10 +24,15 @@ STAGES = ("synth", "annotate", "dataset", "train", "evaluate", "prune", "export"
           "vegindex")
 
 
+# The quick demo with one companion site rather than three: every stage still runs on more than one training
+# site, in a fifth less time. The CLI runs below pass the same option, so that they reuse this run.
+COMPANIONS = 1
+
+
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("demo")
-    config = DemoConfig.quick()
+    config = DemoConfig.quick(companion_sites=COMPANIONS)
     return root / "out", demo(root / "out", config), config
 
 
@@ -38,19 +44,35 @@ def test_every_stage_leaves_its_output(demo_run):
                  "bench/table.md", "bench/plot.png", "control/table2.json", "simulate/straight_model.json",
                  "simulate/curved_oracle.png", "vegindex/stats.csv", "results.json", "report.html"):
         assert (out / path).is_file(), path
-    assert read_json(out / "results.json") == json.loads(json.dumps(results))
+    results = json.loads(json.dumps(results))
+    assert read_json(out / "results.json") == results
     for stage in STAGES:
-        assert read_json(out / stage / "stage.json")["fingerprint"]
+        assert re.fullmatch("[0-9a-f]{64}", read_json(out / stage / "stage.json")["fingerprint"]), stage
+    # Each stage's own files hold the figures the results show.
+    assert read_json(out / "evaluate" / "metrics.json") == results["evaluate"]
+    report = read_json(out / "prune" / "pruned.report.json")
+    assert {key: results["prune"][key] for key in report} == report
+    assert read_json(out / "bench" / "rows.json") == results["bench"]["rows"]
+    assert read_json(out / "control" / "table2.json") == results["control"]
+    for name, summary in results["simulate"].items():
+        assert read_json(out / "simulate" / f"{name}.json") == summary
+    for name, row in results["export"].items():
+        assert (out / "export" / name).stat().st_size / 1e6 == pytest.approx(row["size_mb"])
+    stats = read_csv(out / "vegindex" / "stats.csv")
+    assert [r["image"] for r in stats] == [r["image"] for r in results["vegindex"]["rows"]] and len(stats) == 3
+    best = load_checkpoint(out / "train" / "run" / "best.pt")
+    assert best["arch"] == results["train"]["model"] == "paper-fine" and best["epoch"] == 1
+    for png in ("train/run/curves.png", "bench/plot.png", "simulate/curved_oracle.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
 
 
 def test_test_site_is_held_out_with_true_masks(demo_run):
     out, _, _ = demo_run
     samples = read_manifest(out / "dataset" / "data")
     assert {s.site for s in samples if s.split == "test"} == {"baone"}
-    # The named training site and its three companions (random sites drawn from its name).
-    assert {s.site for s in samples if s.split in ("train", "val")} == {
-        "grugliasco", "grugliasco2", "grugliasco3", "grugliasco4"}
-    assert len(samples) == 5 * 3 * 2
+    # The named training site and its companion (a random site drawn from its name).
+    assert {s.site for s in samples if s.split in ("train", "val")} == {"grugliasco", "grugliasco2"}
+    assert len(samples) == 3 * 3 * 2  # 3 sites x 3 orientations x 2 frames
 
 
 def test_results_hold_every_stages_figures(demo_run):
@@ -68,14 +90,17 @@ def test_results_hold_every_stages_figures(demo_run):
 
 def test_a_second_run_reuses_every_stage_and_a_change_redoes_what_depends_on_it(demo_run):
     out, _, config = demo_run
-    result = CliRunner().invoke(app, ["demo", "--out", str(out), "--quick"])
+    quick = ["demo", "--out", str(out), "--quick", "--companion-sites", str(COMPANIONS)]
+    result = CliRunner().invoke(app, quick)
     assert result.exit_code == 0, result.output
     assert result.output.count("reused (inputs and settings unchanged)") == len(STAGES)
-    stamp = (out / "simulate" / "stage.json").stat().st_mtime_ns
-    changed = CliRunner().invoke(app, ["demo", "--out", str(out), "--quick", "--sim-trials", "2"])
+    stamps = {stage: (out / stage / "stage.json").stat().st_mtime_ns for stage in STAGES}
+    # Two trials of half the length: a changed setting at the cost of the one trial before.
+    changed = CliRunner().invoke(app, [*quick, "--sim-trials", "2", "--sim-row-length", "1.5"])
     assert changed.exit_code == 0, changed.output
     assert changed.output.count("reused") == len(STAGES) - 1  # only the simulation is redone
-    assert (out / "simulate" / "stage.json").stat().st_mtime_ns != stamp
+    after = {stage: (out / stage / "stage.json").stat().st_mtime_ns for stage in STAGES}
+    assert after.pop("simulate") != stamps.pop("simulate") and after == stamps  # the others were not rewritten
     assert read_json(out / "results.json")["simulate"]["straight_model"]["trials"] == 2
 
 

@@ -111,7 +111,10 @@ def test_a_file_over_the_limits_is_rejected_and_kept_aside(checkpoint, ds, tmp_p
     out = tmp_path / "model.onnx"
     result = runner.invoke(app, ["export", str(checkpoint), "-o", str(out), "--data", str(ds)])
     assert result.exit_code == 2 and "parity FAILED" in result.output
-    assert not out.exists() and (tmp_path / "model.rejected.onnx").is_file()
+    assert not out.exists()
+    rejected = read_metadata(tmp_path / "model.rejected.onnx")  # kept aside, with the figures that failed
+    assert rejected["parity"]["passed"] is False and rejected["precision"] == "fp32"
+    assert rejected["parity"]["max_abs_diff"] > 0.0
 
 
 def test_bad_input_is_refused_before_anything_is_written(checkpoint, ds, tmp_path):

@@ -39,7 +39,8 @@ def test_staged_dir_publishes_only_on_success(tmp_path):
     assert not out.exists() and not list(tmp_path.iterdir())
     with staged_dir(out) as stage:
         (stage / "done.txt").write_text("x")
-    assert (out / "done.txt").is_file()
+    assert (out / "done.txt").read_text() == "x"
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # and no staging folder beside it
 
 
 def test_staged_dir_refuses_then_replaces_with_overwrite(tmp_path):
@@ -104,7 +105,7 @@ def test_config_file_then_overrides(tmp_path):
     [
         ("epochz: 3\n", "unknown key(s) epochz"),
         ("epochs: three\n", "epochs: expected an integer"),
-        ("device: gpu\n", "'gpu' is not one of 'auto', 'cpu', 'cuda'"),
+        ("device: gpu\n", "device = 'gpu' is not one of auto, cpu, cuda"),
         ("- 1\n- 2\n", "must be a mapping"),
         ("epochs: [\n", "not valid YAML"),
     ],

@@ -47,6 +47,9 @@ def test_simulate_command_writes_json_and_plot(tmp_path):
     assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "s.json").read_text())
     assert {"mae_m", "fault_rate", "completed", "trials"} <= set(summary) and summary["trials"] == 1
+    # The command's options reach the simulation: the same run through the API gives the same figures.
+    assert summary == json.loads(json.dumps(simulate(None, SimConfig(trials=1, row_length=3.0)).summary()))
+    assert summary["world"] == "straight" and summary["model"] == "oracle" and summary["completed"] == 1
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
 
 

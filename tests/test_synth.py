@@ -136,7 +136,11 @@ def test_refuses_non_empty_output_without_overwrite(tmp_path):
     assert (out / "keep.txt").read_text() == "user data"
     result = runner.invoke(app, [*args, "--overwrite"])
     assert result.exit_code == 0, result.output
-    assert not (out / "keep.txt").exists() and (out / "q" / "via.json").is_file()
+    assert not (out / "keep.txt").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["q", "synth.json"]
+    assert sorted(image.filename for image in read_via(out / "q" / "via.json").images) == [
+        f"q_{o}_0000.jpg" for o in sorted(paper.ORIENTATIONS)]
+    assert read_rgb(out / "q" / "images" / "q_left_0000.jpg").shape == (48, 64, 3)
 
 
 @pytest.mark.parametrize(

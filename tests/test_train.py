@@ -35,7 +35,16 @@ def test_train_writes_the_run_folder(ds, tmp_path):
     rows = read_csv(run / "metrics.csv")
     assert [r["epoch"] for r in rows] == ["1", "2"]
     assert [r["frozen"] for r in rows] == ["1", "0"]
-    assert result.epochs == 2 and result.stopped == "epochs" and result.images_per_s > 0
+    assert result.epochs == 2 and result.stopped == "epochs"
+    speeds = [float(r["images_per_s"]) for r in rows]
+    assert min(speeds) > 0 and result.images_per_s == pytest.approx(sum(speeds) / 2)
+    # best.pt holds the epoch of the lowest validation loss, with the metrics up to it.
+    val_loss = [float(r["val_loss"]) for r in rows]
+    best = load_checkpoint(run / "best.pt")
+    assert best["epoch"] == result.best_epoch == 1 + val_loss.index(min(val_loss))
+    assert [m["epoch"] for m in best["metrics"]] == list(range(1, best["epoch"] + 1))
+    assert result.best_metrics["val_loss"] == pytest.approx(min(val_loss))
+    assert (run / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     last = torch.load(run / "last.pt", weights_only=True)
     assert last["arch"] == "paper" and last["epoch"] == 2 and last["input_size"] == [64, 64]
     assert yaml.safe_load((run / "config.yaml").read_text()) == last["config"]
@@ -111,6 +120,8 @@ def test_cli_train_and_existing_run_folder(ds, tmp_path):
     result = cli(*args)
     assert result.exit_code == 0, result.output
     assert "best.pt" in result.output  # the results table names the weights
+    last = load_checkpoint(tmp_path / "run" / "last.pt")
+    assert last["epoch"] == 1 and {k: last["config"][k] for k in TINY} == {**TINY, "epochs": 1}  # the file's settings
     again = cli(*args)
     assert again.exit_code == 2 and "--overwrite" in again.output
 
