@@ -6,10 +6,12 @@ from __future__ import annotations
 import shutil
 
 import pytest
+import torch
 import typer
 from dsfixture import make_dataset
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from onnx_models import conv_model
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
@@ -31,6 +33,10 @@ def files(tmp_path_factory):
                                    '"width": 5, "height": 5}, "region_attributes": {}}]}}}')
     (root / "broken.yaml").write_text("epochs: [1, 2\n")
     make_dataset(root / "ds", per_split={"train": 2, "val": 1, "test": 1}, size=32)
+    conv_model(root / "nhwc.onnx", (1, 32, 32, 3), nhwc=True)
+    conv_model(root / "two_channel.onnx", (1, 2, 32, 32))
+    (root / "onnx.pt").write_bytes(conv_model(root / "fits.onnx").read_bytes())  # an ONNX file renamed .pt
+    torch.save({"weights": torch.zeros(2)}, root / "torch.onnx")  # a PyTorch file renamed .onnx
     return root
 
 
@@ -88,6 +94,21 @@ CASES = {
                                "{out}"], "threshold = 2.0 is out of range (0.0, 1.0)"),
     "evaluate: bad device": (["evaluate", "{root}/text.pt", "--data", "{root}/ds", "--device", "tpu", "--out",
                               "{out}"], "--device 'tpu': choose one of auto, cpu, cuda"),
+    "evaluate: two-channel model": (["evaluate", "{root}/two_channel.onnx", "--data", "{root}/ds", "--out", "{out}"],
+                                    "two_channel.onnx: its input 'input' is tensor(float) 1 x 2 x 32 x 32: 2 "
+                                    "channels, not 3; vinetrain feeds float32 N x 3 x H x W"),
+    "evaluate: PyTorch file named .onnx": (["evaluate", "{root}/torch.onnx", "--data", "{root}/ds", "--out",
+                                            "{out}"], "torch.onnx: not an ONNX model: it is a PyTorch file"),
+    "evaluate: ONNX file named .pt": (["evaluate", "{root}/onnx.pt", "--data", "{root}/ds", "--out", "{out}"],
+                                      "onnx.pt: not a PyTorch checkpoint: it looks like an ONNX model"),
+    "control: NHWC model": (["control", "--model", "{root}/nhwc.onnx", "--rgb", "{root}/images", "--out",
+                             "{out}/commands.csv"], "nhwc.onnx: its input 'input' is tensor(float) 1 x 32 x 32 x 3: "
+                                                    "channels last (N x H x W x C)"),
+    "simulate: NHWC model": (["simulate", "--model", "{root}/nhwc.onnx", "--trials", "1", "--json",
+                              "{out}/sim.json"], "nhwc.onnx: its input 'input' is tensor(float) 1 x 32 x 32 x 3: "
+                                                 "channels last"),
+    "ros-node: NHWC model": (["ros-node", "--model", "{root}/nhwc.onnx", "--ros", "2"],
+                             "nhwc.onnx: its input 'input' is tensor(float) 1 x 32 x 32 x 3: channels last"),
     "demo: same sites": (["demo", "--out", "{out}", "--train-site", "a", "--test-site", "a"],
                          "the test site 'a' is one of the training sites (a, a2, a3, a4)"),
     "demo: missing config": (["demo", "--out", "{out}", "--train-config", "{root}/none.yaml"],

@@ -104,7 +104,7 @@ def test_markdown_and_bench_table_merge_boards(models, tmp_path):
     assert [r["device"] for r in merged] == ["Jetson Nano", "Jetson Nano", "Raspberry Pi 5", "Raspberry Pi 5"]
     table = markdown(merged, compare_paper=True)
     lines = table.splitlines()
-    assert lines[0].startswith("| Device | Provider | GO | WP | Latency [ms]")
+    assert lines[0].startswith("| Device | Provider | GO | WP | Batch | Threads | Latency [ms]")
     assert sum("(paper)" in line for line in lines) == 7 and "| Cortex-A76 (paper) |" in table
     assert "n/a [1]" in table and "[1] energy not measured (--energy none)" in table
     result = runner.invoke(app, ["bench-table", str(board_a), str(board_b), "--markdown", str(tmp_path / "t.md"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -61,8 +62,11 @@ def test_control_csv_from_masks(tmp_path):
     blocked = np.ones((224, 224), bool)  # nothing free: a fault
     for index, mask in enumerate([free, free, blocked, free]):
         write_mask(masks / f"f{index}.png", mask)
-        # Vines 1 m away, the corridor's far end at 4 m: the cut (0.5 x 4 m) keeps the vines.
-        write_depth(depth / f"f{index}.png", np.where(mask, 1.0, 4.0).astype(np.float32))
+        # Vines 1 m away, the corridor's far end (and, when blocked, the top row) at 4 m: the cut (0.5 x 4 m)
+        # keeps the vines.
+        far = ~mask
+        far[0] = True
+        write_depth(depth / f"f{index}.png", np.where(far, 4.0, 1.0).astype(np.float32))
     out = tmp_path / "commands.csv"
     result = runner.invoke(app, ["control", "--masks", str(masks), "--depth", str(depth), "--out", str(out)])
     assert result.exit_code == 0, result.output
@@ -73,8 +77,12 @@ def test_control_csv_from_masks(tmp_path):
     assert rows[0]["abscissa"] == "109.50" and rows[0]["fault"] == "0"
     # EMA from rest: after one frame the output is alpha times the raw command.
     assert float(rows[0]["v_x"]) == pytest.approx(0.1 * float(rows[0]["v_x_raw"]), abs=1e-5)
-    # The fused window still holds the free frames, so frame 2 is no fault; a fully blocked window would be.
-    assert rows[2]["fault"] == "0"
+    # The union with a blocked frame is blocked: a fault with zero velocity (--on-fault stop). Frame 3's window
+    # still holds it, but frame 3's depth cuts the corridor's far pixels (4 m) out of the union: the corridor
+    # again, and the EMA ramps up from rest.
+    assert [r["fault"] for r in rows] == ["0", "0", "1", "0"]
+    assert float(rows[2]["v_x"]) == 0.0 and rows[3]["abscissa"] == "109.50"
+    assert float(rows[3]["v_x"]) == pytest.approx(0.1 * float(rows[3]["v_x_raw"]), abs=1e-5)
 
 
 def test_a_fault_row_has_empty_raw_values(tmp_path):
@@ -116,3 +124,59 @@ def test_bad_sequences(site, tmp_path):
         result = runner.invoke(app, args)
         assert result.exit_code == 2 and message in result.output, (args, result.output)
     assert not (tmp_path / "c.csv").exists()
+
+
+def test_depth_pairs_with_frames_by_name_not_by_position(tmp_path):
+    masks, depth, other = tmp_path / "masks", tmp_path / "depth", tmp_path / "other"
+    for name in ("a", "b"):
+        write_mask(masks / f"{name}.png", np.ones((8, 224), bool))
+    # a's depth frees the left columns [0, 100) (far, cut), b's the right ones [124, 224); "a5" sorts between them
+    # and would pair with b by position.
+    for name, far in (("a", slice(0, 100)), ("a5", slice(0, 224)), ("b", slice(124, 224))):
+        d = np.ones((8, 224), np.float32)
+        d[:, far] = 8.0
+        write_depth(depth / f"{name}.png", d)
+        write_depth(other / f"drive2_{name}.png", d)
+    out = tmp_path / "c.csv"
+    args = ["control", "--masks", str(masks), "--depth", str(depth), "--out", str(out), "--fusion-window", "1"]
+    assert runner.invoke(app, args).exit_code == 0
+    assert [r["abscissa"] for r in read_csv(out)] == ["49.50", "173.50"]
+    # Another drive's depth frames: refused by name, before anything is written.
+    result = runner.invoke(app, [*args[:4], str(other), *args[5:], "--overwrite"])
+    assert result.exit_code == 2 and "no depth frame of the same name for 2 of 2 colour frames (first: a.png, b.png)" \
+        in result.output
+
+
+def test_control_inputs_and_outputs_are_checked(site, tmp_path):
+    colour = tmp_path / "colour"
+    colour.mkdir()
+    cv2.imwrite(str(colour / "m.jpg"), np.full((32, 32, 3), 200, np.uint8))  # a photo given as a mask
+    out = tmp_path / "c.csv"
+    out.write_text("mine\n")
+    cases = [
+        (["control", "--masks", str(colour), "--out", str(tmp_path / "n.csv")], "3 channels, not a mask"),
+        (["control", "--model", "m.onnx", "--rgb", str(colour / "m.jpg"), "--out", str(tmp_path / "n.csv")],
+         "--rgb " + str(colour / "m.jpg") + ": one image"),
+        (["control", "--masks", str(site / "masks"), "--out", str(out)], "exists (pass --overwrite"),
+        (["control-eval", "--oracle", "--data", str(site), "--json", str(out)], "exists (pass --overwrite"),
+        (["control-eval", "--oracle", "--model", "m.onnx", "--data", str(site)], "either --model or --oracle"),
+    ]
+    for args, message in cases:
+        result = runner.invoke(app, args)
+        assert result.exit_code == 2 and message in result.output, (args, result.output)
+    assert out.read_text() == "mine\n"
+    assert runner.invoke(app, ["control", "--masks", str(site / "masks"), "--out", str(out), "--overwrite"]) \
+        .exit_code == 0
+
+
+def test_control_eval_warns_without_depth_and_runs_on_true_masks(site, tmp_path):
+    bare = tmp_path / "bare"
+    for part in ("images", "masks", "manifest.csv"):
+        (bare / part).parent.mkdir(parents=True, exist_ok=True)
+        (bare / part).symlink_to(site / part)
+    with pytest.warns(UserWarning, match="no depth/ folder: the depth cut is skipped"):
+        table2.control_eval(None, bare)
+    # The true masks: the controller's own Table II, the corridor where the camera looks.
+    results = table2.control_eval(None, site)
+    assert all(row["fault_rate"] == 0 for row in results.values())
+    assert results["left"]["abscissa_mean"] < 80 < 144 < results["right"]["abscissa_mean"]

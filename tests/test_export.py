@@ -139,3 +139,18 @@ def test_bad_input_is_refused_before_anything_is_written(checkpoint, ds, tmp_pat
     assert (tmp_path / "exists.onnx").read_bytes() == b"keep me"
     with pytest.raises(VinetrainError, match="images are 64x64 but the model takes 32x32"):
         parity.sample_frames(ds, (32, 32), 4)
+
+
+def test_a_file_that_is_not_onnx_is_named_for_what_it_is(tmp_path):
+    from dsfixture import untrained_checkpoint
+
+    from vinetrain.model.checkpoint import describe_file
+
+    renamed = untrained_checkpoint(tmp_path / "model.onnx")  # a checkpoint under an ONNX name
+    (tmp_path / "junk.onnx").write_bytes(b"\x00\xff not protobuf at all")
+    for path in (renamed, tmp_path / "junk.onnx"):
+        with pytest.raises(VinetrainError) as refused:
+            read_metadata(path)
+        assert str(refused.value) == f"{path}: not an ONNX model: {describe_file(path)}"
+        assert "DecodeError" not in str(refused.value)
+    assert "it is a PyTorch file" in describe_file(renamed)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import torch
@@ -126,4 +128,55 @@ def test_bad_options_are_refused(checkpoint, tmp_path, args, message):
     out = tmp_path / "p.pt"
     result = runner.invoke(app, ["prune", str(checkpoint), "-o", str(out), *args])
     assert result.exit_code == 2 and message in result.output, result.output
+    assert not out.exists()
+
+
+def test_a_higher_ratio_removes_more_channels(tmp_path):
+    # Before, torch-pruning's round_to took a small layer to 0 channels, which it then skipped as over-pruned:
+    # MACs 0.20x at ratio 0.7 but 0.44x at 0.9 (the network grew back as the ratio rose).
+    checkpoint = untrained_checkpoint(tmp_path / "fresh.pt")
+    original = restore_model(load_checkpoint(checkpoint), checkpoint)
+
+    def widths(model: nn.Module) -> int:
+        return sum(m.out_channels for m in model.modules() if isinstance(m, nn.Conv2d) and m.out_channels > 1)
+
+    measured = []
+    for ratio in (0.1, 0.3, 0.5, 0.7, 0.9):
+        result = prune(checkpoint, tmp_path / f"p{ratio}.pt", PruneSettings(ratio=ratio, latency_runs=0),
+                       device="cpu")
+        model = restore_model(load_checkpoint(result.path), result.path)
+        measured.append((widths(model), count_macs(model, 64, 64), result.report["channels_removed"]))
+        # Rounding to blocks of 16 moves the share removed off the ratio, a little.
+        assert result.report["channels_removed"] == pytest.approx(ratio, abs=0.05)
+    assert widths(original) > measured[0][0] and count_macs(original, 64, 64) > measured[0][1]
+    for (width, macs, removed), (next_width, next_macs, next_removed) in itertools.pairwise(measured):
+        assert next_width < width and next_macs < macs and next_removed > removed
+
+
+def test_a_ratio_beyond_one_block_per_layer_is_refused(tmp_path):
+    checkpoint = untrained_checkpoint(tmp_path / "fresh.pt")
+    out = tmp_path / "p.pt"
+    result = runner.invoke(app, ["prune", str(checkpoint), "-o", str(out), "--ratio", "0.95", "--latency-runs", "0"])
+    assert result.exit_code == 2, result.output
+    assert "ratio 0.95 cannot be reached with round_to 16" in result.output and "at most 0.917" in result.output
+    assert not out.exists()
+    # Blocks of one channel reach it.
+    tight = prune(checkpoint, out, PruneSettings(ratio=0.95, round_to=1, latency_runs=0), device="cpu")
+    assert tight.report["channels_removed"] == pytest.approx(0.95, abs=0.01)
+
+
+def test_ctrl_c_in_fine_tuning_does_not_point_to_a_resume_option(ds, tmp_path, monkeypatch):
+    from vinetrain.train.loop import Trainer
+
+    def interrupted(self, epoch):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Trainer, "train_one_epoch", interrupted)
+    checkpoint = untrained_checkpoint(tmp_path / "fresh.pt")
+    out = tmp_path / "p.pt"
+    result = runner.invoke(app, ["prune", str(checkpoint), "-o", str(out), "--data", str(ds), "--finetune-epochs",
+                                 "1", "--latency-runs", "0"])
+    assert result.exit_code == 130, result.output
+    assert "--resume" not in result.output  # prune has no such option
+    assert f"{out} was not written; run the command again" in " ".join(result.output.split())
     assert not out.exists()

@@ -147,3 +147,20 @@ def test_settings_are_checked():
         NodeSettings(rate=0.0)
     with pytest.raises(VinetrainError, match="on_fault = 'drive on'"):
         NodeSettings(on_fault="drive on")
+
+
+def test_a_blind_frame_follows_the_fault_policy():
+    rows = np.full((224, 224, 3), 128, np.uint8)
+    rows[:, :60] = rows[:, 160:] = (40, 160, 40)  # canopy on both sides, the corridor [60, 160) between
+    white = np.full((224, 224, 3), 255, np.uint8)  # over-exposed: nothing seen
+    for policy in ("stop", "hold"):
+        core = NodeCore(FramePipeline(GreenPredictor(), on_fault=policy), NodeSettings(depth_topic=""),
+                        clock=lambda: 0.0)
+        sent = []
+        for frame in (rows, white, white, white, white):
+            core.on_rgb(0.0, frame)
+            sent.append(core.tick())
+        # The fusion window (S = 3) holds the corridor for two white frames; then the robot sees nothing.
+        assert [o.reason for o in sent] == ["command"] * 3 + ["fault"] * 2 and sent[0].v_x > 0
+        expected = (0.0, 0.0) if policy == "stop" else (sent[2].v_x, sent[2].w_z)
+        assert [(o.v_x, o.w_z) for o in sent[3:]] == [expected] * 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -33,12 +34,13 @@ def test_oracle_masks_keep_the_robot_near_the_midline(world, limit):
     summary = result.summary()
     assert summary["completed"] == 2 and summary["fault_rate"] == 0.0
     assert summary["mae_m"] <= limit
-    for trial in result.trials:
-        along = result.world.layout.to_rows(*np.asarray(trial.path).T)[0]
+    run = result.runs[0]
+    for trial in run.trials:
+        along = run.world.layout.to_rows(*np.asarray(trial.path).T)[0]
         assert along[-1] >= 8.0 + 10.0  # it reached the end of the row
         # The MAE is the mean absolute lateral distance to the midline, from the row geometry.
-        _, across = result.world.layout.to_rows(*np.asarray(trial.path).T)
-        assert trial.mae == pytest.approx(np.mean(np.abs(across - result.midline)))
+        _, across = run.world.layout.to_rows(*np.asarray(trial.path).T)
+        assert trial.mae == pytest.approx(np.mean(np.abs(across - run.midline)))
 
 
 def test_simulate_command_writes_json_and_plot(tmp_path):
@@ -53,11 +55,50 @@ def test_simulate_command_writes_json_and_plot(tmp_path):
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_seeds_are_runs_of_their_own_and_the_mae_is_their_mean_and_std():
+    config = SimConfig(trials=1, row_length=2.0)
+    result = simulate(None, dataclasses.replace(config, seed=3, seeds=2))
+    summary = result.summary()
+    assert summary["seeds"] == [3, 4] and summary["trials"] == 2
+    # Each seed's run is the run of that seed alone: its own world, starts and noise.
+    alone = [simulate(None, dataclasses.replace(config, seed=seed)).summary() for seed in (3, 4)]
+    assert summary["mae_per_seed_m"] == [one["mae_m"] for one in alone]
+    assert alone[0]["mae_std_m"] is None  # no spread from one seed
+    assert summary["mae_m"] == pytest.approx(np.mean(summary["mae_per_seed_m"]))
+    assert summary["mae_std_m"] == pytest.approx(np.std(summary["mae_per_seed_m"], ddof=1))
+    assert summary["mae_per_seed_m"][0] != summary["mae_per_seed_m"][1]
+
+
+def test_outputs_are_checked_before_the_drive(tmp_path):
+    model = tmp_path / "m.onnx"
+    model.write_bytes(b"stands for a model; never read")
+    existing = tmp_path / "s.json"
+    existing.write_text("{}")
+    cases = [
+        (["--model", model, "--json", model], "the output is the input"),
+        (["--json", tmp_path / "a.json", "--plot", tmp_path / "a.json"], "the same path as --json"),
+        (["--json", existing], "exists (pass --overwrite"),
+        (["--video", tmp_path / "v.gif"], "name the file with a .mp4 suffix"),
+        (["--video", tmp_path / "v"], "name the file with a .mp4 suffix"),
+    ]
+    for args, message in cases:
+        oracle = [] if "--model" in args else ["--oracle"]
+        result = runner.invoke(app, ["simulate", *oracle, *map(str, args)])
+        assert result.exit_code == 2 and message in result.output, (args, result.output)
+        assert "rows completed" not in result.output  # refused before the drive
+    assert model.read_bytes() == b"stands for a model; never read" and existing.read_text() == "{}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.onnx", "s.json"]
+    result = runner.invoke(app, ["simulate", "--oracle", "--trials", "1", "--row-length", "1", "--json", str(existing),
+                                 "--overwrite"])
+    assert result.exit_code == 0 and json.loads(existing.read_text())["trials"] == 1, result.output
+
+
 @pytest.mark.parametrize(("args", "message"), [
     (["--oracle", "--model", "m.onnx"], "either --model or --oracle"),
     ([], "either --model or --oracle"),
     (["--oracle", "--world", "spiral"], "world = 'spiral' is not one of straight, curved"),
     (["--oracle", "--trials", "0"], "trials = 0 is out of range"),
+    (["--oracle", "--seeds", "0"], "seeds = 0 is out of range"),
     (["--oracle", "--curve-radius", "5"], "too tight"),
 ])
 def test_bad_options(args, message):

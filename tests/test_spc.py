@@ -22,6 +22,7 @@ from vinetrain.control import (
     depth_cut,
     free_clusters,
     fuse,
+    too_wide,
 )
 from vinetrain.core.errors import VinetrainError
 
@@ -223,18 +224,45 @@ def test_fuse_unions_the_given_masks() -> None:
 
 
 def test_fusion_window_of_three_forgets_the_fourth_frame_back() -> None:
-    blob = np.zeros((8, W), dtype=bool)
-    blob[:, 150:] = True  # free [0, 150): x_c = 74.5
-    empty = np.zeros_like(blob)
+    right = np.zeros((8, W), dtype=bool)
+    right[:, 150:] = True  # free [0, 150): x_c = 74.5
+    left = np.zeros_like(right)
+    left[:, :50] = True  # alone: free [50, 224), 174 columns (< 0.8 w = 179.2), x_c = 136.5
     controller = SPCController()
-    abscissae = [controller.step(m).abscissa for m in (blob, empty, empty, empty, empty)]
-    assert abscissae == [74.5, 74.5, 74.5, 111.5, 111.5]
+    abscissae = [controller.step(m).abscissa for m in (right, left, left, left, left)]
+    # With `right` in the window the union leaves [50, 150) free: x_c = 99.5; three frames later it is gone.
+    assert abscissae == [74.5, 99.5, 99.5, 136.5, 136.5]
 
 
-# ----------------------------------------------------------------------------------------------- EMA and faults
+# -------------------------------------------------------------------------------------------------- blind frames
+
+
+def test_too_wide_hand_values() -> None:
+    # 0.8 x 224 = 179.2: 179 columns are a corridor, 180 are not.
+    assert not too_wide((0, 179), W) and too_wide((0, 180), W) and too_wide((44, 224), W)
+    assert not too_wide((10, 90), 100) and too_wide((10, 91), 100)  # exactly 80% is kept
+    assert not too_wide((0, 112), W, 0.5) and too_wide((0, 113), W, 0.5)
+    assert not too_wide((0, W), W, 1.0)
+
+
+def test_a_frame_without_canopy_is_a_fault_not_a_free_corridor() -> None:
+    controller = SPCController()
+    assert controller.step(corridor_mask((60, 160))).abscissa == 109.5
+    empty = np.zeros((8, W), dtype=bool)
+    # The fusion window (S = 3) still holds the corridor for two more frames, then the fused mask is empty too.
+    assert [controller.step(empty).abscissa for _ in range(2)] == [109.5, 109.5]
+    blind = controller.step(empty)
+    assert blind == Command(abscissa=None, v_x_raw=None, w_z_raw=None, v_x=0.0, w_z=0.0, fault=True)
+    assert controller.previous_abscissa == 109.5  # kept for the next good frame
+    # The row's end: the next row's canopy across the top half at 8 m, the ground below at 1-2 m. The cut at
+    # 0.5 x 8 m removes every vine, so nothing is left to steer by.
+    vines = np.zeros((8, W), dtype=bool)
+    vines[:4] = True
+    depth = np.where(vines, 8.0, np.linspace(1.0, 2.0, 8)[:, None])
+    assert SPCController().step(vines, depth).fault
 
 A56 = corridor_mask((0, 113))  # free [0, 113): x_c = 56, raw (0.75, 0.25)
-A112 = corridor_mask((1, W))  # free [1, 224): x_c = 112, raw (1, 0)
+A112 = corridor_mask((62, 163))  # free [62, 163): x_c = 112, raw (1, 0)
 BLOCKED = np.ones((8, W), dtype=bool)
 ONE = SPCConfig(fusion_window=1)  # isolates the EMA from the fusion
 
@@ -293,7 +321,9 @@ def test_reset_forgets_the_state_and_allows_another_size() -> None:
     assert controller.frames == 1  # the refused frame changed nothing
     controller.reset()
     assert controller.previous_abscissa is None and controller.ema == (0.0, 0.0) and controller.frames == 0
-    assert controller.step(np.zeros((8, 100), dtype=bool)).abscissa == 49.5
+    narrow = np.zeros((8, 100), dtype=bool)
+    narrow[:, :10] = narrow[:, 90:] = True  # free [10, 90): 80 columns, exactly 0.8 w, still a corridor
+    assert controller.step(narrow).abscissa == 49.5
 
 
 def test_input_errors() -> None:
@@ -320,6 +350,8 @@ def test_input_errors() -> None:
         ("min_cluster_share", 0.0, "(0, 1]"),
         ("side_share", 0.5, "[0, 0.5)"),
         ("neighbourhood_share", 1.5, "[0, 1]"),
+        ("max_corridor_share", 0.0, "(0, 1]"),
+        ("max_corridor_share", 1.01, "(0, 1]"),
         ("ema_alpha", 1.5, "(0, 1]"),
         ("ema_alpha", float("nan"), "(0, 1]"),
         ("v_max", 0.0, "(0, inf)"),
@@ -339,6 +371,7 @@ def test_config_rejects_non_numbers() -> None:
     with pytest.raises(VinetrainError, match="ema_alpha must be a number"):
         SPCConfig(ema_alpha="0.1")  # type: ignore[arg-type]
     assert str(_error(ema_alpha=1.5)) == "spc: ema_alpha 1.5 is outside (0, 1]"
+    assert "no corridor could be kept" in str(_error(max_corridor_share=0.1, min_cluster_share=0.2))
 
 
 def _error(**kwargs: float) -> VinetrainError:
@@ -399,3 +432,33 @@ def test_any_frames_give_a_fault_or_bounded_commands(case) -> None:
             assert 0.0 <= cmd.v_x_raw <= config.v_max and abs(cmd.w_z_raw) <= config.w_max
             assert (cmd.w_z_raw > 0) == (cmd.abscissa < w / 2) or cmd.w_z_raw == 0.0
     assert controller.frames == len(seq)
+
+
+@settings(max_examples=60, deadline=None)
+@given(frames(), st.integers(1, 32), st.integers(1, 300), st.sampled_from(["stop", "hold"]))
+def test_an_all_background_mask_is_a_fault_whatever_came_before(case, h, w, on_fault) -> None:
+    _, seq, config, _ = case
+    controller = SPCController(config, on_fault=on_fault)
+    for mask, depth in seq:  # any history, then a fresh size (reset) or the same size
+        controller.step(mask, depth)
+    if controller.shape != (h, w):
+        controller.reset()
+    rng = np.random.default_rng(h * w)
+    for depth in (None, rng.random((h, w)) * 10, np.zeros((h, w))):
+        for _ in range(config.fusion_window):  # flush the window, so the fused mask is empty too
+            cmd = controller.step(np.zeros((h, w), dtype=bool), depth)
+        assert cmd.fault and cmd.abscissa is None
+        if on_fault == "stop":
+            assert (cmd.v_x, cmd.w_z) == (0.0, 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(8, 400), st.floats(0.3, 1.0), st.data())
+def test_a_single_corridor_is_kept_exactly_when_it_is_at_most_the_share(w, share, data) -> None:
+    config = SPCConfig(max_corridor_share=share)
+    length = data.draw(st.integers(config.min_length(w), w - 1))  # at least one vine column, so not blind
+    start = data.draw(st.integers(0, w - length))
+    cmd = SPCController(config).step(corridor_mask((start, start + length), width=w))
+    assert cmd.fault == (length > share * w)
+    if not cmd.fault:
+        assert cmd.abscissa == cluster_centre((start, start + length))

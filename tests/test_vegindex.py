@@ -151,3 +151,32 @@ def test_bad_input(predictor, tmp_path):
         result = runner.invoke(app, ["--model", model, *args])
         assert result.exit_code == 2 and message in result.output, (args, result.output)
     assert not (tmp_path / "o").exists() and not (images / "maps").exists()
+
+
+@pytest.mark.parametrize("kind", ["grayscale file", "equal channels"])
+def test_colourless_images_are_refused(predictor, tmp_path, kind):
+    # Every index is 0 on R = G = B: a map of VARI 0 would look like a measurement of bare canopy.
+    import cv2
+
+    images = tmp_path / "images"
+    write_rgb(images / "a.png", half_canopy(8, 8))
+    grey = (half_canopy(8, 8) @ np.array([0.299, 0.587, 0.114])).astype(np.uint8)
+    if kind == "grayscale file":
+        cv2.imwrite(str(images / "b.png"), grey)
+    else:
+        write_rgb(images / "b.png", np.repeat(grey[..., None], 3, axis=-1))
+    result = runner.invoke(app, ["--model", str(tmp_path / "m.onnx"), "--images", str(images), "--out",
+                                 str(tmp_path / "o")])
+    assert result.exit_code == 2, result.output
+    assert f"{images / 'b.png'}: a colourless image" in " ".join(result.output.split())
+    assert not (tmp_path / "o").exists()
+
+
+def test_only_the_named_images_are_mapped(predictor, tmp_path):
+    images = tmp_path / "images"
+    for name in ("a.png", "b.png", "c.png"):
+        write_rgb(images / name, half_canopy(8, 8))
+    rows = vi.vegindex(tmp_path / "m.onnx", images, tmp_path / "out", only=["a.png", "c.png"])
+    assert [r["image"] for r in rows] == ["a.png", "c.png"] and not (tmp_path / "out" / "b.png").exists()
+    with pytest.raises(VinetrainError, match="no image d.png"):
+        vi.vegindex(tmp_path / "m.onnx", images, tmp_path / "out2", only=["d.png"])

@@ -65,7 +65,7 @@ def _batches(dataset: SegmentationDataset, indices: list[int], size: int):
 
 def _check_sizes(dataset: SegmentationDataset, predictor: Predictor) -> None:
     image, _ = dataset.load(0)
-    if predictor.input_size != (0, 0) and tuple(image.shape[:2]) != tuple(predictor.input_size):
+    if tuple(image.shape[:2]) != tuple(predictor.input_size):
         raise VinetrainError(
             f"{dataset.root}: images are {image.shape[1]}x{image.shape[0]} but the model was trained on "
             f"{predictor.input_size[1]}x{predictor.input_size[0]}; build the data set at the model's size"

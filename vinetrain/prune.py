@@ -2,12 +2,15 @@
 
 structured    channel pruning with torch-pruning's dependency graph. The channels whose BatchNorm scale is
               smallest go (they contribute least to the next layer: "network slimming"), the same share `ratio`
-              of every prunable layer, rounded to multiples of `round_to`. The graph ties together what must
-              shrink together: depthwise convs and their expansions, the squeeze-excitation convs, the head
-              taps (each tapped expansion feeds both the backbone and a head classifier). The 1-channel
-              classifiers are kept, so the output stays N x 1 x H x W. The result is fewer MACs and a faster
-              dense runtime. Measured on the demo (ratio 0.3, 3 fine-tuning epochs, channels in multiples of 8):
-              test IoU 0.860 with BatchNorm scales, 0.854 with group L2 and 0.845 with L1 magnitudes, from 0.872.
+              of every prunable layer, rounded down to multiples of `round_to` and never below one block of
+              it (a ratio that only fewer channels could reach is refused; the report says the share removed,
+              which rounding makes differ from `ratio`: 0.33 at 0.3, 0.89 at 0.9 on the paper's network). The
+              graph ties together what must shrink together: depthwise convs and their expansions, the
+              squeeze-excitation convs, the head taps (each tapped expansion feeds both the backbone and a head
+              classifier). The 1-channel classifiers are kept, so the output stays N x 1 x H x W. The result is
+              fewer MACs and a faster dense runtime. Measured on the demo (ratio 0.3, 3 fine-tuning epochs,
+              channels in multiples of 8): test IoU 0.860 with BatchNorm scales, 0.854 with group L2 and 0.845
+              with L1 magnitudes, from 0.872.
 unstructured  L1-magnitude pruning of the share `ratio` of all conv weights (torch.nn.utils.prune, global), made
               permanent. The shape is unchanged: a dense runtime (ONNX Runtime, TensorRT, TFLite) gets no faster
               from zeros; only a sparse kernel or a compressing file format would gain.
@@ -22,6 +25,7 @@ printed and written as OUT.report.json.
 
 from __future__ import annotations
 
+import copy
 import io
 import tempfile
 from dataclasses import dataclass
@@ -36,7 +40,7 @@ from torch import nn
 from vinetrain.core.config import in_range, one_of, setting
 from vinetrain.core.device import resolve_device
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import check_data_folder, check_new_file, write_json
+from vinetrain.core.io import check_data_folder, check_outputs, require_suffix, write_json
 from vinetrain.core.progress import console
 from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.evaluate import score_images
@@ -56,12 +60,14 @@ METHODS = ("structured", "unstructured")
 class PruneSettings:
     method: Literal["structured", "unstructured"] = setting("structured", "structured (channels, faster) or "
                                                             "unstructured (zeros, same speed on dense runtimes).")
-    ratio: float = setting(0.3, "Share of channels (structured) or of conv weights (unstructured) to remove.")
+    ratio: float = setting(0.3, "Share of channels (structured, rounded by round_to; the report gives the share "
+                           "removed) or of conv weights (unstructured) to remove.")
     finetune_epochs: int = setting(0, "Epochs of fine-tuning on --data after pruning (0: none).")
     finetune_lr: float | None = setting(None, "Fine-tuning learning rate (unset: the source run's).")
     # 16: ONNX Runtime's x86 kernels work on blocks of 16 channels (NCHWc with AVX-512), so other counts are
     # padded; measured on the demo, ratio 0.3: latency 0.65 x the unpruned network with 16, 0.76 x with 8.
-    round_to: int = setting(16, "Structured: keep channel counts multiples of this.")
+    round_to: int = setting(16, "Structured: keep channel counts multiples of this, at least one per layer (a "
+                            "ratio that needs fewer channels is refused).")
     latency_runs: int = setting(100, "ONNX Runtime runs timed for the report's latency (0: skip).")
 
     def __post_init__(self) -> None:
@@ -87,16 +93,19 @@ def prune(checkpoint: str | Path, out: str | Path, settings: PruneSettings = Pru
     checkpoint, out = Path(checkpoint), Path(out)
     _check_paths(checkpoint, out, data, settings, overwrite)
     state = load_checkpoint(checkpoint)
-    model = restore_model(state, checkpoint).eval()
+    original = restore_model(state, checkpoint).eval()
     input_size = tuple(state["input_size"])
     threshold = checkpoint_threshold(state)
-    before = _measure(model, state, data, threshold, settings)
 
+    # Pruned first, on a copy, so that a ratio it cannot reach is refused before the network is measured.
+    model = copy.deepcopy(original)
     zeros: dict[str, torch.Tensor] = {}
+    channels_removed = None
     if settings.method == "structured":
-        _prune_channels(model, input_size, settings)
+        channels_removed = _prune_channels(model, input_size, settings)
     else:
         zeros = _prune_weights(model, settings.ratio)
+    before = _measure(original, state, data, threshold, settings)
     pruned = _as_checkpoint(model, state, settings, checkpoint)
     rows: list[dict] = []
     if settings.finetune_epochs:
@@ -109,16 +118,28 @@ def prune(checkpoint: str | Path, out: str | Path, settings: PruneSettings = Pru
     pruned["val_metrics"] = {"val_iou": after["val_iou"], "val_pixel_accuracy": after["val_pixel_accuracy"]} \
         if after["val_iou"] is not None else {}
     report = {"source": str(checkpoint), "method": settings.method, "ratio": settings.ratio,
-              "finetune_epochs": settings.finetune_epochs, "before": before, "after": after}
+              "channels_removed": channels_removed, "finetune_epochs": settings.finetune_epochs,
+              "before": before, "after": after}
     pruned["pruning"] = report
     save_checkpoint(out, pruned)
-    report_path = write_json(out.with_name(f"{out.stem}.report.json"), report)
-    return PruneResult(path=out, report=report, report_path=report_path)
+    written = write_json(report_path(out), report)
+    return PruneResult(path=out, report=report, report_path=written)
+
+
+def report_path(out: Path) -> Path:
+    return out.with_name(f"{out.stem}.report.json")
+
+
+def finetune_run(out: Path) -> Path:
+    return out.with_name(f"{out.stem}.finetune")
 
 
 def _check_paths(checkpoint: Path, out: Path, data: str | Path | None, settings: PruneSettings,
                  overwrite: bool) -> None:
-    check_new_file(out, ".pt", [checkpoint] + ([data] if data is not None else []), overwrite)
+    require_suffix("-o", out, ".pt")
+    check_outputs({"-o": out, "the report": report_path(out),
+                   "the fine-tuning run": finetune_run(out) if settings.finetune_epochs else None},
+                  [checkpoint, data], overwrite, folders=("the fine-tuning run",))
     if settings.finetune_epochs and data is None:
         raise VinetrainError("--finetune-epochs needs --data: fine-tuning trains on a data set")
     check_data_folder(data)
@@ -131,13 +152,41 @@ def _output_layers(model: nn.Module) -> list[nn.Module]:
     return [m for m in model.modules() if isinstance(m, nn.Conv2d) and m.out_channels == 1]
 
 
-def _prune_channels(model: nn.Module, input_size: tuple[int, int], settings: PruneSettings) -> None:
+def _kept_channels(channels: int, ratio: float, round_to: int) -> int:
+    """Channels a group keeps: the share 1 - ratio, rounded down to a multiple of round_to, never below one block
+    of round_to (or the group's own width). torch-pruning's round_to rounds a small group down to zero channels
+    and then skips it as over-pruned, so its whole width stayed: the higher the ratio, the more groups kept whole
+    (MACs 0.20x at ratio 0.7, 0.58x at 0.95, 1.00x at 0.99)."""
+    return max(min(channels, round_to), int(channels * (1 - ratio)) // round_to * round_to)
+
+
+def _prune_channels(model: nn.Module, input_size: tuple[int, int], settings: PruneSettings) -> float:
+    """Structured pruning in place; returns the share of the prunable channels removed. A ratio beyond the share
+    that can go, each group keeping one block of round_to, is refused before anything is pruned."""
     import torch_pruning
 
-    pruner = torch_pruning.pruner.MetaPruner(
-        model, torch.rand(1, 3, *input_size), importance=torch_pruning.importance.BNScaleImportance(),
-        pruning_ratio=settings.ratio, ignored_layers=_output_layers(model), round_to=settings.round_to)
-    pruner.step()
+    graph = torch_pruning.DependencyGraph().build_dependency(model, example_inputs=torch.rand(1, 3, *input_size))
+    importance = torch_pruning.importance.BNScaleImportance()
+    # Every group is scored on the intact network, before any is pruned, as torch-pruning's MetaPruner does.
+    groups = [(group[0].dep.target.module, group[0].dep.handler, importance(group))
+              for group in graph.get_all_groups(ignored_layers=_output_layers(model))]
+    groups = [(module, handler, scores) for module, handler, scores in groups
+              if scores is not None]  # None: no BatchNorm in the group to score it by, so it is kept whole
+    widths = sum(len(scores) for _, _, scores in groups)
+    reachable = 1 - sum(min(len(scores), settings.round_to) for _, _, scores in groups) / widths
+    if settings.ratio > reachable:
+        raise VinetrainError(f"{SOURCE}: ratio {settings.ratio} cannot be reached with round_to "
+                             f"{settings.round_to}: each layer keeps at least one block of {settings.round_to} "
+                             f"channels, so at most {reachable:.3f} of the channels can go; lower the ratio "
+                             "or round_to")
+    kept = 0
+    for module, handler, scores in groups:
+        keep = _kept_channels(len(scores), settings.ratio, settings.round_to)
+        kept += keep
+        if keep < len(scores):
+            weakest = torch.argsort(scores)[: len(scores) - keep].tolist()
+            graph.get_pruning_group(module, handler, weakest).prune()
+    return 1 - kept / widths
 
 
 def _convs(model: nn.Module) -> dict[str, nn.Conv2d]:
@@ -196,11 +245,13 @@ def _finetune(pruned: dict[str, Any], source: dict[str, Any], data: str | Path, 
     lr = settings.finetune_lr if settings.finetune_lr is not None else config.get("lr", 1e-3)
     overrides = {**config, "epochs": settings.finetune_epochs, "lr": lr, "pretrained": "none",
                  "freeze_backbone_epochs": 0, "max_minutes": None, "patience": settings.finetune_epochs + 1}
-    run = out.with_name(f"{out.stem}.finetune")
+    run = finetune_run(out)
     with tempfile.TemporaryDirectory(prefix="vinetrain-prune-") as folder:
         start = save_checkpoint(Path(folder) / "pruned.pt", pruned)
         result = train(data, run, overrides={k: v for k, v in overrides.items() if v is not None}, device=device,
-                       overwrite=True, start_from=start)
+                       overwrite=True, start_from=start,
+                       on_interrupt=f"fine-tuning stopped and {out} was not written; run the command again to prune "
+                       "and fine-tune from the start")
     best = load_checkpoint(result.best)
     return restore_model(best, result.best), list(best["metrics"])
 
@@ -231,13 +282,14 @@ def _measure(model: nn.Module, state: dict[str, Any], data: str | Path | None, t
     if settings.latency_runs:
         exported = graph.optimize(graph.to_onnx(model, input_size, 17, False)).SerializeToString()
         figures["ort_latency_ms"] = ort_latency(exported, input_size, runs=settings.latency_runs).p50_ms
-    model.eval().to(memory_format=torch.contiguous_format)  # the predictor made it NHWC; pruning views weights flat
     return figures
 
 
 def print_report(result: PruneResult) -> None:
     before, after = result.report["before"], result.report["after"]
-    table = Table(title=f"{result.report['method']} pruning, ratio {result.report['ratio']} "
+    removed = result.report["channels_removed"]
+    reached = f", {removed:.3f} of the channels removed" if removed is not None else ""
+    table = Table(title=f"{result.report['method']} pruning, ratio {result.report['ratio']}{reached} "
                         f"({result.report['finetune_epochs']} fine-tuning epochs): {result.path}")
     for name in ("", "before", "after", "after / before"):
         table.add_column(name, justify="right")

@@ -18,7 +18,7 @@ Per image, OUT/<stem>.png shows the image beside the map with a colour bar, and 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,7 +29,7 @@ from vinetrain.control.pipeline import resize_nearest
 from vinetrain.core.config import one_of, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.figures import pyplot, write_figure
-from vinetrain.core.io import list_images, read_rgb, refuse_overlap, staged_dir, write_csv
+from vinetrain.core.io import check_outputs, list_images, read_rgb, staged_dir, write_csv
 from vinetrain.core.progress import track
 from vinetrain.runtime.predictor import Predictor, load_model
 from vinetrain.runtime.preprocess import to_network_input
@@ -179,18 +179,33 @@ def _images(folder: Path) -> list[Path]:
     return files
 
 
+def _refuse_colourless(path: Path, rgb: np.ndarray) -> None:
+    # read_rgb gives a grayscale file three equal channels; on those every index here is 0 (G - R = 0, and so
+    # 2G - R - B), a map that would look like a finding.
+    if (rgb[..., 0] == rgb[..., 1]).all() and (rgb[..., 1] == rgb[..., 2]).all():
+        raise VinetrainError(f"{path}: a colourless image (grayscale, or R = G = B in every pixel), on which every "
+                             "RGB vegetation index is 0; give colour images")
+
+
 def vegindex(model: str | Path, images: str | Path, out: str | Path, index: str = "vari", overwrite: bool = False,
-             device: str = "auto") -> list[dict[str, object]]:
-    """Write OUT/<stem>.png per image of `images` and OUT/stats.csv; returns the stats rows."""
+             device: str = "auto", only: Collection[str] | None = None) -> list[dict[str, object]]:
+    """Write OUT/<stem>.png per image of `images` (or of those named in `only`) and OUT/stats.csv; returns the
+    stats rows."""
     VegindexSettings(index)  # the same check as on the command line
     images, out = Path(images), Path(out)
     files = _images(images)
-    refuse_overlap(out, [images, model])
+    if only is not None:
+        missing = set(only) - {path.name for path in files}
+        if missing:
+            raise VinetrainError(f"{images}: no image {', '.join(sorted(missing))}")
+        files = [path for path in files if path.name in only]
+    check_outputs({"--out": out}, [images, model], overwrite, folders=("--out",))
     predictor = load_model(model, device)
     rows = []
     with staged_dir(out, overwrite) as staging:
         for path in track(files, f"{index} maps", total=len(files)):
             rgb = read_rgb(path)
+            _refuse_colourless(path, rgb)
             mask = canopy_mask(predictor, rgb)
             raw = index_map(rgb, index)
             render(staging / f"{path.stem}.png", rgb, raw, mask, index)

@@ -39,7 +39,7 @@ from vinetrain.annotations.via import (
     resolve_image,
 )
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
-from vinetrain.core.io import read_rgb, refuse_overlap, staged_dir, write_csv, write_mask, write_rgb
+from vinetrain.core.io import check_outputs, read_rgb, staged_dir, write_csv, write_mask, write_rgb
 from vinetrain.core.overlay import paint
 from vinetrain.core.parallel import map_ordered
 
@@ -90,7 +90,7 @@ def annotate_refine(
     via, images, out = Path(via), Path(images), Path(out)
     if not images.is_dir():
         raise VinetrainError(f"{images}: images folder not found")
-    refuse_overlap(out, (images, via))
+    check_outputs({"--out": out}, [images, via], overwrite, folders=("--out",))
     if line_width <= 0:
         raise VinetrainError(f"--line-width must be positive, got {line_width}")
     if point_radius is not None and point_radius <= 0:

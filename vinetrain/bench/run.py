@@ -13,6 +13,7 @@ Peak resident memory is the process's high-water mark while the row ran (Linux r
 from __future__ import annotations
 
 import dataclasses
+import os
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ from vinetrain.bench import energy, runners
 from vinetrain.bench.device_info import device_name
 from vinetrain.core.config import at_least, setting
 from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import _signals_raise
 from vinetrain.core.progress import console
 from vinetrain.export.exporter import ExportSettings, export
 from vinetrain.export.metadata import read_metadata
@@ -34,10 +36,14 @@ SOURCE = "bench settings"
 class BenchSettings:
     providers: str = setting("auto", f"auto (the CPU and every accelerator found) or a comma-separated list of "
                              f"{', '.join(runners.PROVIDERS)}.")
-    threads: int | None = setting(None, "CPU threads of each runtime (unset: each runtime's default).")
+    threads: int | None = setting(None, "CPU threads of each runtime (unset: each runtime's default); at most the "
+                                  "cores this process may use, unless allow_oversubscribe.")
+    allow_oversubscribe: bool = setting(False, "Allow more threads than cores (they then take turns on the cores: "
+                                        "slower, and thousands of threads can hang for minutes).")
     batch: int = setting(1, "Frames per inference.")
     runs: int = setting(300, "Timed inferences per row, at least.")
-    warmup: int = setting(30, "Untimed inferences before each row.")
+    warmup: int = setting(30, "Untimed inferences before each row (at least one is made: it checks that the "
+                          "model runs).")
     min_seconds: float = setting(5.0, "Each row runs at least this long (energy counters need a long window).")
     energy: str = setting("auto", "Energy meter: auto, nvml, rapl, jetson, csv:PATH (an external meter's log of "
                           "timestamp, watts) or none.")
@@ -51,6 +57,14 @@ class BenchSettings:
         at_least(SOURCE, "min_seconds", self.min_seconds, 0.0)
         if self.threads is not None:
             at_least(SOURCE, "threads", self.threads, 1)
+            if self.threads > available_cores() and not self.allow_oversubscribe:
+                raise VinetrainError(f"{SOURCE}: threads = {self.threads} is more than the {available_cores()} "
+                                     "cores here; pass --allow-oversubscribe to run them anyway")
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its affinity, as under taskset or a container's CPU set)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 @dataclass(frozen=True)
@@ -71,6 +85,7 @@ class Row:
     peak_rss_mb: float | None
     energy_total_mj: float | None = None
     batch: int = 1
+    threads: int | None = None  # asked for; None: the runtime's default
     runs: int = 0
     note: str = ""  # why a row did not run, or what to know about it
 
@@ -93,8 +108,11 @@ def bench(models: Sequence[str | Path], settings: BenchSettings = BenchSettings(
     PyTorch eager; returns the rows (see the module doc). `root` lets tests point at a fake /proc and /sys."""
     if not models and torch_checkpoint is None:
         raise VinetrainError("bench: give at least one model (an ONNX file or a checkpoint), or --torch CKPT")
+    if torch_checkpoint is not None:
+        _check_checkpoint(Path(torch_checkpoint))
     providers = runners.parse_providers(settings.providers)
-    with tempfile.TemporaryDirectory(prefix="vinetrain-bench-") as folder:
+    # SIGTERM raises inside, so the temporary folder goes as on an error or Ctrl-C.
+    with _signals_raise(), tempfile.TemporaryDirectory(prefix="vinetrain-bench-") as folder:
         prepared = [_prepare(Path(m), Path(folder)) for m in models]
         meters = _Meters(settings, root)
         rows = []
@@ -103,7 +121,20 @@ def bench(models: Sequence[str | Path], settings: BenchSettings = BenchSettings(
         for model in prepared:
             for provider, optimize in [("cpu", False)] + [(p, True) for p in providers]:
                 rows.append(_onnx_row(model, provider, optimize, settings, meters, root))
+    # The ONNX Runtime GO N rows are the baseline of every bench: measured alone, none of what was asked ran.
+    asked = [row for row in rows if row.graph_optimization == "Y" or row.provider == "pytorch"]
+    if all(row.latency_ms_mean is None for row in asked):
+        raise VinetrainError("bench: no row of the providers asked for could be measured: "
+                             + "; ".join(dict.fromkeys(row.note for row in asked)))
     return rows
+
+
+def _check_checkpoint(path: Path) -> None:
+    if not path.is_file():
+        raise VinetrainError(f"--torch {path}: checkpoint not found")
+    if path.suffix.lower() != ".pt":
+        raise VinetrainError(f"--torch {path}: PyTorch eager runs a vinetrain checkpoint (.pt); give ONNX files "
+                             "as models, without --torch")
 
 
 def _prepare(path: Path, folder: Path) -> _Model:
@@ -154,7 +185,7 @@ def _onnx_row(model: _Model, provider: str, optimize: bool, settings: BenchSetti
     base = dict(device=_device(settings, "cuda" if provider in ("cuda", "tensorrt") else "cpu", root),
                 provider=f"onnxruntime-{provider}" if provider != "openvino" else "openvino-cpu",
                 graph_optimization="Y" if optimize else "N", precision=model.precision, model=model.label,
-                size_mb=model.size_mb, batch=settings.batch)
+                size_mb=model.size_mb, batch=settings.batch, threads=settings.threads)
     try:
         if provider == "openvino":
             runner = runners.openvino_runner(model.onnx, settings.threads, settings.batch, model.input_size)
@@ -169,7 +200,8 @@ def _onnx_row(model: _Model, provider: str, optimize: bool, settings: BenchSetti
 def _torch_row(checkpoint: Path, settings: BenchSettings, device: str, meters: _Meters, root: Path) -> Row:
     runner, _ = runners.torch_runner(checkpoint, settings.threads, settings.batch, device)
     base = dict(device=_device(settings, runner.device_kind, root), provider="pytorch", graph_optimization="N",
-                precision="fp32", model=checkpoint.name, size_mb=_state_dict_mb(checkpoint), batch=settings.batch)
+                precision="fp32", model=checkpoint.name, size_mb=_state_dict_mb(checkpoint), batch=settings.batch,
+                threads=settings.threads)
     return _measure(runner, base, settings, meters)
 
 
@@ -205,8 +237,8 @@ def _failed(base: dict[str, Any], note: str) -> Row:
 
 def _measure(runner: runners.Runner, base: dict[str, Any], settings: BenchSettings, meters: _Meters) -> Row:
     console.print(f"{base['model']}: {runner.provider}, GO {runner.graph_optimization} ...")
-    try:
-        for _ in range(settings.warmup):
+    try:  # at least one call: a graph that loads but cannot run fails here, not inside the timed window
+        for _ in range(max(settings.warmup, 1)):
             runner.call()
     except Exception as exc:  # a provider that loads a graph but fails to run it
         return _failed(base, f"{runner.provider} failed to run: {str(exc).strip().splitlines()[0][:160]}")

@@ -41,7 +41,7 @@ def parse_providers(text: str) -> list[str]:
     if text == "auto":
         return ["cpu", *(name for name in ("cuda", "tensorrt") if ORT_PROVIDERS[name] in available_providers()),
                 *(["openvino"] if _has_openvino() else [])]
-    names = [name.strip() for name in text.split(",") if name.strip()]
+    names = list(dict.fromkeys(name.strip() for name in text.split(",") if name.strip()))  # cpu,cpu: one row
     unknown = [name for name in names if name not in PROVIDERS]
     if unknown or not names:
         raise VinetrainError(f"--providers {text!r}: unknown provider(s) {', '.join(unknown) or '(none given)'}; "
@@ -73,6 +73,9 @@ def onnxruntime_runner(path: Path, provider: str, optimize: bool, threads: int |
     except VinetrainError as exc:  # a provider that cannot build this graph
         raise Unavailable(f"{name}: {exc}") from exc
     model_input = session.get_inputs()[0]
+    if len(model_input.shape) != 4 or model_input.shape[1] != 3:
+        raise Unavailable(f"{path.name} takes input of shape {model_input.shape}; vinetrain models take "
+                          "N x 3 x H x W (channels first)")
     if model_input.shape[0] == 1 and batch != 1:
         raise Unavailable(f"{path.name} was exported at batch 1; export it with --dynamic-batch for --batch {batch}")
     feed = {model_input.name: random_input(batch, input_size)}

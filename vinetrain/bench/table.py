@@ -3,6 +3,7 @@ bar chart, and merged from several devices (`vinetrain bench-table`)."""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,10 @@ ORDER = ("device", "provider", "graph_optimization", "precision", "model")
 JSON_KEYS = ("device", "provider", "graph_optimization", "precision", "model", "latency_ms_mean", "latency_ms_std",
              "latency_ms_p50", "latency_ms_p90", "throughput_fps", "energy_mj", "energy_source", "size_mb",
              "peak_rss_mb")
+TEXT_KEYS = ("device", "provider", "graph_optimization", "precision", "model", "energy_source")
+# Null when the row did not run or had no energy meter; size_mb is known for every row.
+NUMBER_OR_NULL_KEYS = ("latency_ms_mean", "latency_ms_std", "latency_ms_p50", "latency_ms_p90", "throughput_fps",
+                       "energy_mj", "peak_rss_mb")
 
 
 def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
@@ -24,22 +29,48 @@ def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
 
 
 def read_rows(path: str | Path) -> list[dict[str, Any]]:
-    rows = read_json(path)
+    try:
+        rows = read_json(path)
+    except UnicodeDecodeError as exc:  # e.g. an ONNX file given for a JSON one
+        raise VinetrainError(f"{path}: not a JSON file of `vinetrain bench --json` (binary data)") from exc
     if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
         raise VinetrainError(f"{path}: expected a list of rows, as `vinetrain bench --json` writes")
-    for index, row in enumerate(rows):
+    for index, row in enumerate(rows, 1):
         missing = [key for key in JSON_KEYS if key not in row]
         if missing:
-            raise VinetrainError(f"{path}: row {index + 1} lacks {', '.join(missing)}; not a `vinetrain bench` file")
+            raise VinetrainError(f"{path}: row {index} lacks {', '.join(missing)}; not a `vinetrain bench` file")
+        _check_types(path, index, row)
     return rows
 
 
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _check_types(path: str | Path, index: int, row: dict[str, Any]) -> None:
+    """Each value of the type `vinetrain bench` writes, so that a hand-edited file fails here with its row, not
+    in the middle of laying out the table."""
+    wrong = [f"{key} = {row[key]!r} (expected text)" for key in TEXT_KEYS if not isinstance(row[key], str)]
+    wrong += [f"{key} = {row[key]!r} (expected a number or null)" for key in NUMBER_OR_NULL_KEYS
+              if row[key] is not None and not _is_number(row[key])]
+    if not _is_number(row["size_mb"]):
+        wrong.append(f"size_mb = {row['size_mb']!r} (expected a number)")
+    # Older files may lack batch and threads; threads is null for the runtime's default.
+    for key, value in (("batch", row.get("batch", 1)), ("threads", row.get("threads"))):
+        whole = isinstance(value, int) and not isinstance(value, bool) and value >= 1
+        if not whole and (value is not None or key == "batch"):
+            wrong.append(f"{key} = {value!r} (expected a whole number >= 1)")
+    if wrong:
+        raise VinetrainError(f"{path}: row {index}: {'; '.join(wrong)}")
+
+
 def merge(files: Sequence[str | Path]) -> list[dict[str, Any]]:
-    """The rows of several bench files in one list, sorted by device, then provider, GO, WP and model."""
+    """The rows of several bench files in one list, sorted by device, then provider, GO, WP and model; a row
+    found twice (the same file given twice) is kept once."""
     if not files:
         raise VinetrainError("bench-table: give at least one JSON file from `vinetrain bench --json`")
-    rows = [row for path in files for row in read_rows(path)]
-    return sorted(rows, key=lambda r: tuple(str(r[key]) for key in ORDER))
+    rows = {json.dumps(row, sort_keys=True): row for path in files for row in read_rows(path)}
+    return sorted(rows.values(), key=lambda r: tuple(str(r[key]) for key in ORDER))
 
 
 def _number(value: float | None, digits: int) -> str:
@@ -53,8 +84,8 @@ def _latency(row: dict[str, Any]) -> str:
     return f"{row['latency_ms_mean']:.{digits}f} +- {row['latency_ms_std']:.{digits}f}"
 
 
-COLUMNS = ("Device", "Provider", "GO", "WP", "Latency [ms]", "p50 / p90 [ms]", "FPS", "E_net [mJ]", "Energy source",
-           "Size [MB]", "Peak RSS [MB]", "Model")
+COLUMNS = ("Device", "Provider", "GO", "WP", "Batch", "Threads", "Latency [ms]", "p50 / p90 [ms]", "FPS",
+           "E_net [mJ]", "Energy source", "Size [MB]", "Peak RSS [MB]", "Model")
 
 
 def _cells(row: dict[str, Any], reasons: list[str]) -> list[str]:
@@ -65,13 +96,15 @@ def _cells(row: dict[str, Any], reasons: list[str]) -> list[str]:
         if reason not in reasons:
             reasons.append(reason)
         source = f"n/a [{reasons.index(reason) + 1}]"
-    return [row["device"], row["provider"], row["graph_optimization"], row["precision"].upper(), _latency(row),
-            p50_p90, _number(row["throughput_fps"], 1), _number(row["energy_mj"], 1), source,
+    # Files written before the thread count was recorded lack it: unknown, not the runtime's default.
+    batch, threads = (str(row.get(key, "n/a") or "default") for key in ("batch", "threads"))
+    return [row["device"], row["provider"], row["graph_optimization"], row["precision"].upper(), batch, threads,
+            _latency(row), p50_p90, _number(row["throughput_fps"], 1), _number(row["energy_mj"], 1), source,
             f"{row['size_mb']:.2f}", _number(row["peak_rss_mb"], 0), row["model"]]
 
 
 def _paper_cells(ref: dict[str, Any]) -> list[str]:
-    return [f"{ref['device']} (paper)", "paper's runtime", ref["go"], ref["wp"],
+    return [f"{ref['device']} (paper)", "paper's runtime", ref["go"], ref["wp"], "", "",
             f"{ref['latency_ms']:g} +- {ref['latency_std_ms']:g}", "", "", f"{ref['energy_mj']:g}", "paper",
             f"{ref['size_mb']:g}", "", "Aghi et al. 2021"]
 

@@ -16,6 +16,14 @@ def register(app: typer.Typer) -> None:
     common.command(app, "bench-table", bench_table_command)
 
 
+def _check(json_path: Path | None, markdown: Path | None, plot: Path | None, inputs: list[Path | None],
+           overwrite: bool) -> None:
+    """The outputs, before any work: none may be an input or another output, nor exist unless `overwrite`."""
+    from vinetrain.core.io import check_outputs
+
+    check_outputs({"--json": json_path, "--markdown": markdown, "--plot": plot}, inputs, overwrite)
+
+
 def _outputs(rows: list[dict], json_path: Path | None, markdown: Path | None, plot: Path | None,
              compare_paper: bool) -> None:
     from vinetrain.bench import table
@@ -55,6 +63,7 @@ def bench_command(
                                   "paper's Table I."),
     plot: Path = typer.Option(None, "--plot", help="Write a bar chart (PNG) of latency and size per row."),
     compare_paper: bool = typer.Option(False, help="Add the paper's Table I rows to the table and the plot."),
+    overwrite: bool = typer.Option(False, help="Replace --json, --markdown and --plot files that exist."),
     settings: SettingsInput | None = None,
 ) -> None:
     """Latency (mean +- std, p50, p90), throughput, energy per inference (measured, never estimated), size and
@@ -63,7 +72,10 @@ def bench_command(
     """
     from vinetrain.bench.run import bench
 
-    rows = [row.as_dict() for row in bench(models or [], settings.build(), torch_checkpoint, device)]
+    chosen = settings.build()
+    meter_log = Path(chosen.energy.removeprefix("csv:")) if chosen.energy.startswith("csv:") else None
+    _check(json_path, markdown, plot, [*(models or []), torch_checkpoint, meter_log], overwrite)
+    rows = [row.as_dict() for row in bench(models or [], chosen, torch_checkpoint, device)]
     _show(rows, compare_paper)
     _outputs(rows, json_path, markdown, plot, compare_paper)
 
@@ -73,10 +85,12 @@ def bench_table_command(
     markdown: Path = typer.Option(..., "--markdown", help="Markdown table to write."),
     plot: Path = typer.Option(None, "--plot", help="Also a bar chart (PNG) of latency and size per row."),
     compare_paper: bool = typer.Option(False, help="Add the paper's Table I rows."),
+    overwrite: bool = typer.Option(False, help="Replace --markdown and --plot files that exist."),
 ) -> None:
     """Merge the rows measured on several boards into one Table I, sorted by device."""
     from vinetrain.bench.table import merge
 
+    _check(None, markdown, plot, list(files), overwrite)
     rows = merge(files)
     _show(rows, compare_paper)
     _outputs(rows, None, markdown, plot, compare_paper)

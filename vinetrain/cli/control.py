@@ -25,39 +25,47 @@ def control_command(
     rgb: Path = typer.Option(None, "--rgb", help="Folder of RGB frames (name order), a video, or a ROS 1/2 or "
                              "RealSense bag (its colour and aligned depth topics)."),
     depth: Path = typer.Option(None, "--depth", help="Folder of aligned depth PNGs (uint16 millimetres), one per "
-                               "frame; without it the depth cut is skipped."),
+                               "frame and named as it (frame_0001.jpg: frame_0001.png); without it the depth cut is "
+                               "skipped."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
+    overwrite: bool = typer.Option(False, help="Replace --out if it exists."),
     settings: SettingsInput | None = None,
 ) -> None:
     """Run the per-frame pipeline (network, threshold, temporal fusion, depth cut, SPC, EMA) over a sequence."""
     from vinetrain.control.sequence import control
 
     chosen = settings.build()
-    rows = control(out, model, masks, rgb, depth, on_fault=chosen.on_fault, config=chosen.spc(), device=device)
+    rows = control(out, model, masks, rgb, depth, on_fault=chosen.on_fault, config=chosen.spc(), device=device,
+                   overwrite=overwrite)
     faults = sum(int(r["fault"]) for r in rows)
     typer.echo(f"wrote {len(rows)} commands to {out} ({faults} fault frames)")
 
 
 @common.settings_options(SPCSettings, panel="Controller settings")
 def control_eval_command(
-    model: Path = typer.Option(..., "--model", help="Checkpoint or ONNX file."),
+    model: Path = typer.Option(None, "--model", help="Checkpoint or ONNX file."),
+    oracle: bool = typer.Option(False, "--oracle", help="Run the controller on the site's true masks (masks/) "
+                                "instead of a model: the controller's own Table II."),
     data: Path = typer.Option(..., "--data", help="Site folder: images/, depth/ and manifest.csv with orientation "
                               "and sequence_index (a site of `vinetrain synth`), or a bag of one drive named after "
                               "its orientation (e.g. row3_left.bag)."),
     json_path: Path = typer.Option(None, "--json", help="Write the results as JSON."),
     markdown: Path = typer.Option(None, "--markdown", help="Write our Table II beside the paper's as Markdown."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
+    overwrite: bool = typer.Option(False, help="Replace --json and --markdown if they exist."),
     settings: SettingsInput | None = None,
 ) -> None:
     """The paper's Table II: per camera orientation, mean and std of the corridor abscissa, v_x and w_z, and the
     fault rate, beside the paper's figures."""
     from vinetrain.control.table2 import control_eval
     from vinetrain.control.table2 import markdown as table2_markdown
-    from vinetrain.core.io import atomic_write_text
+    from vinetrain.core.errors import VinetrainError
     from vinetrain.core.progress import console
 
-    results = control_eval(model, data, json_path, config=settings.build().spc(), device=device)
-    text = table2_markdown(results)
-    console.print(text, markup=False)
+    if (model is None) == (not oracle):
+        raise VinetrainError("control-eval: give either --model or --oracle (the site's true masks)")
+    results = control_eval(model, data, json_path, config=settings.build().spc(), device=device,
+                           markdown_path=markdown, overwrite=overwrite)
+    console.print(table2_markdown(results), markup=False)
     if markdown is not None:
-        typer.echo(f"wrote {atomic_write_text(markdown, text)}")
+        typer.echo(f"wrote {markdown}")

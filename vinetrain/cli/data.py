@@ -35,9 +35,11 @@ def extract_frames_command(
     From a bag: one colour frame in EVERY, each with the depth frame nearest in time, as OUT/images/, OUT/depth/
     (uint16 mm) and OUT/manifest.csv, the layout of one `vinetrain synth` site.
     """
+    from vinetrain.core.io import check_outputs
     from vinetrain.frames.bags import is_bag
 
     chosen = settings.build()
+    check_outputs({"--out": out}, videos, overwrite, folders=("--out",))
     bags = [v for v in videos if is_bag(v)]
     if bags:
         if len(videos) > 1:

@@ -19,9 +19,12 @@ def register(app: typer.Typer) -> None:
 def simulate_command(
     model: Path = typer.Option(None, "--model", help="Checkpoint or ONNX file that segments the camera frames."),
     oracle: bool = typer.Option(False, help="Use the renderer's true canopy masks instead of a network."),
-    json_path: Path = typer.Option(None, "--json", help="Write mae_m, fault_rate, completed, trials as JSON."),
-    plot: Path = typer.Option(None, "--plot", help="Write the paths against the midline (PNG)."),
-    video: Path = typer.Option(None, "--video", help="Write the controller's frames with their masks (an .mp4 file)."),
+    json_path: Path = typer.Option(None, "--json", help="Write mae_m, mae_std_m (over seeds), fault_rate, completed, "
+                                   "trials and the MAE per seed and per trial as JSON."),
+    plot: Path = typer.Option(None, "--plot", help="Write the paths against the midline (PNG; the first seed's)."),
+    video: Path = typer.Option(None, "--video", help="Write the controller's frames with their masks (an .mp4 file; "
+                               "the first seed's)."),
+    overwrite: bool = typer.Option(False, help="Replace --json, --plot and --video files that exist."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
     settings: SettingsInput | None = None,
 ) -> None:
@@ -29,7 +32,7 @@ def simulate_command(
     error of its path to the row midline (the paper, in Gazebo: about 8 cm on straight rows, 19 cm on curved)."""
     from vinetrain.core.errors import VinetrainError
     from vinetrain.core.figures import check_video_path
-    from vinetrain.core.io import write_json
+    from vinetrain.core.io import check_outputs, write_json
     from vinetrain.runtime.predictor import load_model
     from vinetrain.sim.loop import simulate
     from vinetrain.sim.plot import plot_paths, write_video
@@ -39,11 +42,13 @@ def simulate_command(
     config = settings.build()
     if video is not None:
         check_video_path(video)  # before the drive, not after it
+    check_outputs({"--json": json_path, "--plot": plot, "--video": video}, [model], overwrite)
     frames: list | None = [] if video is not None else None
     result = simulate(load_model(model, device) if model is not None else None, config, frames)
     summary = result.summary()
-    typer.echo(f"{config.world} rows, {summary['model']}: MAE {summary['mae_m']:.4f} m (paper {summary['paper_mae_m']}"
-               f" m), {summary['completed']}/{summary['trials']} rows completed, fault rate "
+    spread = f" +- {summary['mae_std_m']:.4f} (std over {config.seeds} seeds)" if config.seeds > 1 else ""
+    typer.echo(f"{config.world} rows, {summary['model']}: MAE {summary['mae_m']:.4f}{spread} m (paper "
+               f"{summary['paper_mae_m']} m), {summary['completed']}/{summary['trials']} rows completed, fault rate "
                f"{summary['fault_rate']:.1%}")
     if json_path is not None:
         typer.echo(f"wrote {write_json(json_path, summary)}")

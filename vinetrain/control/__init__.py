@@ -2,7 +2,7 @@
 
 Pure numpy, no model and no file I/O: `SPCController.step(mask, depth)` turns one thresholded segmentation mask
 (and optionally the aligned depth) into a `Command` (v_x, w_z); the pipeline's steps are also public functions.
-See `vinetrain.control.spc` for the conventions (abscissa, zero depth, EMA start, faults).
+See `vinetrain.control.spc` for the conventions (abscissa, zero depth, blind frames, EMA start, faults).
 """
 
 from vinetrain.control.spc import (
@@ -20,6 +20,7 @@ from vinetrain.control.spc import (
     depth_cut,
     free_clusters,
     fuse,
+    too_wide,
 )
 
 __all__ = [
@@ -37,4 +38,5 @@ __all__ = [
     "depth_cut",
     "free_clusters",
     "fuse",
+    "too_wide",
 ]

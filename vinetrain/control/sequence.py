@@ -4,23 +4,23 @@
 
 `raw` values are the control law's, before the EMA; on a fault the abscissa and raw values are empty and
 `fault` is 1. Frames are taken in name order (images in a folder) or in order (a video); depth frames, when
-given, pair with the colour frames by position and must be as many and of the same size.
+given, pair with the colour frames (or masks) by name and must be of the same size (`vinetrain.control.inputs`).
 """
 
 from __future__ import annotations
 
 import contextlib
-import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from vinetrain.control.inputs import listed, paired_depth, read_single_channel_mask, warn_no_depth
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.spc import Command, FaultPolicy, SPCConfig
-from vinetrain.core.errors import VinetrainError, VinetrainWarning
-from vinetrain.core.io import list_images, read_depth, read_mask, read_rgb, refuse_overlap, write_csv
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import IMAGE_SUFFIXES, check_outputs, read_depth, read_rgb, write_csv
 from vinetrain.core.progress import track
 from vinetrain.frames.bags import extracted, is_bag
 from vinetrain.frames.video import frame_stem, read_video
@@ -47,36 +47,30 @@ def command_row(name: str, command: Command) -> dict[str, object]:
             "w_z": number(command.w_z), "fault": int(command.fault)}
 
 
-def _listed(folder: Path, what: str) -> list[Path]:
-    if not folder.is_dir():
-        raise VinetrainError(f"{folder}: {what} folder not found")
-    files = list_images(folder)
-    if not files:
-        raise VinetrainError(f"{folder}: no image files in this {what} folder")
-    return files
-
-
 def frames(rgb: Path | None, depth: Path | None, masks: Path | None) -> tuple[Iterator[Frame], int | None]:
     """The sequence's frames (lazily) and how many there are (None for a video, known only at its end)."""
-    depth_files = _listed(depth, "depth") if depth is not None else None
     if masks is not None:
-        mask_files = _listed(masks, "masks")
-        _same_length(mask_files, depth_files, masks, depth)
+        mask_files = listed(masks, "--masks", "masks")
+        depth_files = _paired(mask_files, depth)
 
         def read_given(i: int, path: Path) -> Frame:
-            mask = read_mask(path)
+            mask = read_single_channel_mask(path)
             return Frame(path.stem, None, mask, _depth(depth_files, i, mask.shape))
 
         return (read_given(i, p) for i, p in enumerate(mask_files)), len(mask_files)
     if rgb is None:
         raise VinetrainError("control: give --rgb (a folder of frames or a video) or --masks")
-    if rgb.is_file() and rgb.suffix.lower() in VIDEO_SUFFIXES:
-        if depth_files is not None:
+    if rgb.is_file():
+        if rgb.suffix.lower() not in VIDEO_SUFFIXES:
+            one = "one image" if rgb.suffix.lower() in IMAGE_SUFFIXES else "not a video"
+            raise VinetrainError(f"--rgb {rgb}: {one}; --rgb takes a folder of frames, a video "
+                                 f"({', '.join(VIDEO_SUFFIXES)}) or a bag (a single frame goes in a folder of its own)")
+        if depth is not None:
             raise VinetrainError(f"{rgb}: a video has no depth frames to pair by name; extract its frames first "
                                  "(`vinetrain extract-frames --every 1`) to use --depth")
         return (Frame(frame_stem(rgb, i), image, None, None) for i, image in read_video(rgb)), None
-    rgb_files = _listed(rgb, "RGB")
-    _same_length(rgb_files, depth_files, rgb, depth)
+    rgb_files = listed(rgb, "--rgb", "RGB frames")
+    depth_files = _paired(rgb_files, depth)
 
     def read(i: int, path: Path) -> Frame:
         image = read_rgb(path)
@@ -85,10 +79,8 @@ def frames(rgb: Path | None, depth: Path | None, masks: Path | None) -> tuple[It
     return (read(i, p) for i, p in enumerate(rgb_files)), len(rgb_files)
 
 
-def _same_length(files: list[Path], depth_files: list[Path] | None, folder: Path, depth: Path | None) -> None:
-    if depth_files is not None and len(depth_files) != len(files):
-        raise VinetrainError(f"{folder} has {len(files)} frames but {depth} has {len(depth_files)} depth frames: "
-                             "each colour frame needs its aligned depth frame")
+def _paired(files: list[Path], depth: Path | None) -> list[Path] | None:
+    return paired_depth(files, depth, "--depth") if depth is not None else None
 
 
 def _depth(depth_files: list[Path] | None, index: int, shape: tuple[int, int]) -> np.ndarray | None:
@@ -103,22 +95,20 @@ def _depth(depth_files: list[Path] | None, index: int, shape: tuple[int, int]) -
 
 def control(out: str | Path, model: str | Path | None = None, masks: str | Path | None = None,
             rgb: str | Path | None = None, depth: str | Path | None = None, on_fault: FaultPolicy = "stop",
-            config: SPCConfig = SPCConfig(), device: str = "auto") -> list[dict[str, object]]:
+            config: SPCConfig = SPCConfig(), device: str = "auto", overwrite: bool = False) -> list[dict[str, object]]:
     """Commands for every frame of a sequence, written to the CSV `out`; returns the rows."""
     if (model is None) == (masks is None):
         raise VinetrainError("control: give either --model (run the network on --rgb) or --masks (given masks)")
     out = Path(out)
-    inputs = [Path(p) for p in (model, masks, rgb, depth) if p is not None]
-    refuse_overlap(out, inputs, replaces_out=False)
     if out.suffix.lower() != ".csv":
         raise VinetrainError(f"--out {out}: the commands file must be a .csv")
-    predictor = load_model(model, device) if model is not None else None
+    check_outputs({"--out": out}, [model, masks, rgb, depth], overwrite)
     with from_bag(rgb, depth) as (rgb, depth):
         sequence, total = frames(Path(rgb) if rgb else None, Path(depth) if depth else None,
-                                 Path(masks) if masks else None)
+                                 Path(masks) if masks else None)  # the frames' errors before the model loads
+        predictor = load_model(model, device) if model is not None else None
         if depth is None:
-            warnings.warn("no --depth: the depth cut is skipped, so canopy of far rows counts as obstacle",
-                          VinetrainWarning, stacklevel=2)
+            warn_no_depth("no --depth")
         pipeline = FramePipeline(predictor, config, on_fault)
         rows = []
         for frame in track(sequence, "controlling", total=total):
@@ -141,4 +131,4 @@ def from_bag(rgb: str | Path | None, depth: str | Path | None) -> Iterator[tuple
     if depth is not None:
         raise VinetrainError(f"--rgb {rgb} is a bag, which holds its own depth: leave out --depth")
     with extracted(rgb) as site:
-        yield site.images, site.depth
+        yield site.images, site.depth if site.has_depth() else None

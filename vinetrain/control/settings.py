@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from vinetrain.control.spc import FAULT_POLICIES, MIN_CLUSTER_COLUMNS, SPCConfig
+from vinetrain.control.spc import FAULT_POLICIES, MAX_CORRIDOR_SHARE, MIN_CLUSTER_COLUMNS, SPCConfig
 from vinetrain.core import paper
 from vinetrain.core.config import setting
 
@@ -20,6 +20,8 @@ class SPCSettings:
                                   "fullest row are noise.")
     min_cluster_share: float = setting(MIN_CLUSTER_COLUMNS / paper.INPUT_SIZE, "Shortest free run of columns "
                                        "kept, as a share of the width (4 of 224 columns).")
+    max_corridor_share: float = setting(MAX_CORRIDOR_SHARE, "A corridor wider than this share of the width is a "
+                                        "fault (the row's end, or nothing seen), as is a frame without canopy.")
     ema_alpha: float = setting(paper.EMA_ALPHA, "a of the EMA: out_t = out_(t-1) (1 - a) + cmd_t a.")
     v_max: float = setting(paper.V_MAX, "Top linear speed, m/s.")
     w_max: float = setting(paper.W_MAX, "Top yaw rate, rad/s.")
@@ -30,11 +32,12 @@ class SPCSettings:
     def spc(self) -> SPCConfig:
         return SPCConfig(fusion_window=self.fusion_window, depth_factor=self.depth_factor,
                          noise_factor=self.noise_factor, min_cluster_share=self.min_cluster_share,
-                         ema_alpha=self.ema_alpha, v_max=self.v_max, w_max=self.w_max)
+                         max_corridor_share=self.max_corridor_share, ema_alpha=self.ema_alpha, v_max=self.v_max,
+                         w_max=self.w_max)
 
 
 @dataclass(frozen=True)
 class ControlSettings(SPCSettings):
-    on_fault: Literal["stop", "hold"] = setting("stop", f"On a frame without a usable corridor: "
+    on_fault: Literal["stop", "hold"] = setting("stop", f"On a fault (no usable corridor, or a blind frame): "
                                                 f"{' or '.join(FAULT_POLICIES)} (stop: zero velocity; hold: repeat "
                                                 "the last command).")

@@ -24,10 +24,17 @@ Conventions, decided here because the paper leaves them open:
   at all (no depth, no cut). The cut is a ratio to the maximum, so any unit works (metres or raw millimetres).
 * EMA: it starts from out_0 = 0 (the robot is at rest), so the first commands ramp up from standstill instead of
   jumping to the first, possibly noisy, command.
-* Faults (no usable cluster): with ``on_fault="stop"`` the output is v_x = w_z = 0 and the EMA restarts from 0, so
-  the robot stops and ramps up again from rest; with ``"hold"`` the last EMA output is repeated and the EMA is not
-  updated. Either way the previous abscissa is kept, so that the next good frame can find its corridor again, and
-  the mask still enters the fusion window (fusion comes before SPC).
+* Blind frames are faults (beyond the paper's text, after the authors' code): a frame whose control mask (fused,
+  depth-cut) holds no canopy at all, or whose chosen corridor is wider than ``SPCConfig.max_corridor_share`` of
+  the width (the authors: 80%), gives no command. The paper's rules alone take a fully free frame as one cluster
+  centred at 111.5 and drive straight at full speed: what a blind network, an over-exposed camera or the end of
+  the row (every vine beyond the depth cut) looks like. On the synthetic vineyard's true masks the widest free run
+  between two rows is 53-61 of 224 columns, a quarter of the frame.
+* Faults (no usable cluster, or a blind frame): with ``on_fault="stop"`` the output is v_x = w_z = 0 and the EMA
+  restarts from 0, so the robot stops and ramps up again from rest; with ``"hold"`` the last EMA output is
+  repeated and the EMA is not updated (so a blind network under "hold" drives on at its last command: "stop" is
+  the default of `control` and the ROS node). Either way the previous abscissa is kept, so that the next good
+  frame can find its corridor again, and the mask still enters the fusion window (fusion comes before SPC).
 """
 
 from __future__ import annotations
@@ -48,6 +55,8 @@ MIN_CLUSTER_COLUMNS = 4
 SIDE_SHARE = 0.2
 # Authors' code: on later frames a cluster within +-2% of w of the previous abscissa continues the corridor.
 NEIGHBOURHOOD_SHARE = 0.02
+# Authors' code: a free corridor wider than 80% of w is the row's end or nothing seen, not a corridor.
+MAX_CORRIDOR_SHARE = 0.8
 
 FaultPolicy = Literal["stop", "hold"]
 FAULT_POLICIES: tuple[str, ...] = ("stop", "hold")
@@ -85,6 +94,7 @@ class SPCConfig:
     min_cluster_share: float = MIN_CLUSTER_COLUMNS / INPUT_SIZE  # shortest free run kept, as a share of w
     side_share: float = SIDE_SHARE  # first frame: clusters with a column < side w or > (1 - side) w are dropped
     neighbourhood_share: float = NEIGHBOURHOOD_SHARE  # later frames: a cluster this close to x_prev continues it
+    max_corridor_share: float = MAX_CORRIDOR_SHARE  # a chosen corridor wider than this share of w is a fault
     ema_alpha: float = EMA_ALPHA  # a in out_t = out_{t-1} (1 - a) + cmd_t a
     v_max: float = V_MAX  # m/s
     w_max: float = W_MAX  # rad/s
@@ -98,6 +108,10 @@ class SPCConfig:
         _check_real("min_cluster_share", self.min_cluster_share, 0.0, 1.0, True, False)
         _check_real("side_share", self.side_share, 0.0, 0.5, False, True)
         _check_real("neighbourhood_share", self.neighbourhood_share, 0.0, 1.0, False, False)
+        _check_real("max_corridor_share", self.max_corridor_share, 0.0, 1.0, True, False)
+        if self.max_corridor_share < self.min_cluster_share:  # every corridor would be too short or too wide
+            raise VinetrainError(f"spc: max_corridor_share {self.max_corridor_share!r} is below min_cluster_share "
+                                 f"{self.min_cluster_share!r}: no corridor could be kept")
         _check_real("ema_alpha", self.ema_alpha, 0.0, 1.0, True, False)
         _check_real("v_max", self.v_max, 0.0, math.inf, True, True)
         _check_real("w_max", self.w_max, 0.0, math.inf, True, True)
@@ -218,7 +232,8 @@ def cluster_centre(cluster: np.ndarray | Sequence[int]) -> float:
 def choose_cluster(
     clusters: np.ndarray, width: int, previous_abscissa: float | None, config: SPCConfig = SPCConfig()
 ) -> int | None:
-    """Index of the corridor cluster in `clusters` (from free_clusters), or None for a fault.
+    """Index of the corridor cluster in `clusters` (from free_clusters), or None for a fault (the caller then
+    refuses a blind frame: no canopy, or the chosen cluster too wide, see too_wide).
 
     * no cluster: fault;
     * exactly one: that one, on the first frame too;
@@ -247,6 +262,11 @@ def choose_cluster(
     distance = np.maximum(np.maximum(starts - 0.5 - x, x - (lasts + 0.5)), 0.0)
     best = int(np.argmin(distance))
     return best if distance[best] <= config.neighbourhood_share * width else None
+
+
+def too_wide(cluster: np.ndarray | Sequence[int], width: int, max_share: float = MAX_CORRIDOR_SHARE) -> bool:
+    """Whether a cluster [start, stop) is wider than max_share of the width (180 or more of 224 columns at 0.8)."""
+    return int(cluster[1]) - int(cluster[0]) > max_share * width
 
 
 def control_law(abscissa: float, width: int, v_max: float = V_MAX, w_max: float = W_MAX) -> tuple[float, float]:
@@ -350,9 +370,11 @@ class SPCController:
             x = control_mask(x, depth_cut(depth, cfg.depth_factor))
         x = denoise_rows(x, cfg.noise_factor)
         clusters = free_clusters(column_sums(x), cfg.min_length(width))
-        chosen = choose_cluster(clusters, width, self.previous_abscissa, cfg)
+        # No canopy at all: seeing nothing is no evidence of a corridor (see the module doc); denoising keeps the
+        # fullest row, so this is the same as asking before it.
+        chosen = choose_cluster(clusters, width, self.previous_abscissa, cfg) if x.any() else None
         self.frames += 1
-        if chosen is None:
+        if chosen is None or too_wide(clusters[chosen], width, cfg.max_corridor_share):
             return self._fault()
         abscissa = cluster_centre(clusters[chosen])
         self.previous_abscissa = abscissa

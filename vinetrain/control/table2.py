@@ -4,7 +4,10 @@ The manifest (as `vinetrain synth` writes it, or a user's of the same layout) gi
 orientation (centre, left, right) and its index in the drive; the controller runs over each orientation's
 sequence in that order, from rest. Per class: mean and std of the abscissa of the chosen corridor and of v_x and
 w_z, and the fault rate. v_x and w_z are the control law's raw outputs, before the EMA: the EMA starts from rest
-and smooths over about 1 / alpha = 10 frames, so on short drives its ramp-up would dominate the means.
+and smooths over about 1 / alpha = 10 frames, so on short drives its ramp-up would dominate the means. Without
+a model (`model=None`, the CLI's `--oracle`) the site's true masks (masks/) stand for the network: the controller's
+own Table II. Depth frames pair with the images by name and a site without depth/ is warned of, as in `control`
+(`vinetrain.control.inputs`).
 
 JSON: {"centre" | "left" | "right": {abscissa_mean, abscissa_std, v_x_mean, v_x_std, w_z_mean, w_z_std,
 fault_rate, frames}}.
@@ -16,15 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
+from vinetrain.control.inputs import paired_depth, read_single_channel_mask, warn_no_depth
 from vinetrain.control.pipeline import FramePipeline
-from vinetrain.control.spc import SPCConfig
+from vinetrain.control.spc import Command, SPCConfig
 from vinetrain.core import paper
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import read_depth, read_rgb, refuse_overlap, write_csv, write_json
+from vinetrain.core.io import atomic_write_text, check_outputs, read_depth, read_rgb, write_csv, write_json
 from vinetrain.core.progress import track
 from vinetrain.core.site import Site
 from vinetrain.frames.bags import extracted, is_bag
-from vinetrain.runtime.predictor import load_model
+from vinetrain.runtime.predictor import Predictor, load_model
 
 
 def _orientation_from_name(site: Site, bag: Path) -> None:
@@ -44,27 +48,49 @@ def _stats(values: list[float]) -> tuple[float | None, float | None]:
     return float(np.mean(values)), float(np.std(values))
 
 
-def control_eval(model: str | Path, data: str | Path, json_path: str | Path | None = None,
-                 config: SPCConfig = SPCConfig(), device: str = "auto") -> dict[str, dict]:
-    """Table II of `model` on the site folder `data`; written to `json_path` when given."""
+def control_eval(model: str | Path | None, data: str | Path, json_path: str | Path | None = None,
+                 config: SPCConfig = SPCConfig(), device: str = "auto", markdown_path: str | Path | None = None,
+                 overwrite: bool = False) -> dict[str, dict]:
+    """Table II of `model` (None: the site's true masks) on the site folder or bag `data`; written to
+    `json_path` and `markdown_path` when given."""
+    if model is None and is_bag(data):
+        raise VinetrainError(f"{data}: a bag has no true masks; give --model")
+    check_outputs({"--json": json_path, "--markdown": markdown_path}, [data, model], overwrite)
     if is_bag(data):
+        predictor = _predictor(model, device)
         with extracted(data) as site:
             _orientation_from_name(site, Path(data))
-            return control_eval(model, site.root, json_path, config, device)
-    site = Site(Path(data))
+            results = _table2(site, site.drives(), predictor, config)
+    else:
+        site = Site(Path(data))
+        groups = site.drives()  # the site's errors before the model is loaded
+        results = _table2(site, groups, _predictor(model, device), config)
     if json_path is not None:
-        refuse_overlap(json_path, [site.root, model], replaces_out=False)
-    groups = site.drives()
-    predictor = load_model(model, device)
-    has_depth = site.has_depth()
+        write_json(json_path, results)
+    if markdown_path is not None:
+        atomic_write_text(markdown_path, markdown(results))
+    return results
+
+
+def _predictor(model: str | Path | None, device: str) -> Predictor | None:
+    return load_model(model, device) if model is not None else None
+
+
+def _table2(site: Site, groups: dict[str, list[dict[str, str]]], predictor: Predictor | None,
+            config: SPCConfig) -> dict[str, dict]:
+    if predictor is None and not site.masks.is_dir():
+        raise VinetrainError(f"{site.root}: no masks/ folder, so no true masks to run the controller on; give --model")
+    if not site.has_depth():
+        warn_no_depth(f"{site.root}: no depth/ folder")
     results = {}
     for orientation, rows in groups.items():
+        images = [site.images / row["file"] for row in rows]
+        depths = paired_depth(images, site.depth, "depth/") if site.has_depth() else [None] * len(images)
         pipeline = FramePipeline(predictor, config, on_fault="hold")
         abscissa, v_x, w_z, faults = [], [], [], 0
-        for row in track(rows, f"control-eval {orientation}", total=len(rows)):
-            rgb = read_rgb(site.images / row["file"])
-            depth = read_depth(site.depth_for(row["file"])) if has_depth else None
-            command, _ = pipeline.step(rgb, depth)
+        for image, depth_file in track(list(zip(images, depths, strict=True)), f"control-eval {orientation}",
+                                       total=len(rows)):
+            command = _step(pipeline, site, image, read_depth(depth_file) if depth_file is not None else None)
             if command.fault:
                 faults += 1
                 continue
@@ -75,9 +101,18 @@ def control_eval(model: str | Path, data: str | Path, json_path: str | Path | No
         results[orientation] = {"abscissa_mean": a_mean, "abscissa_std": a_std, "v_x_mean": v_mean, "v_x_std": v_std,
                                 "w_z_mean": w_mean, "w_z_std": w_std, "fault_rate": faults / len(rows),
                                 "frames": len(rows)}
-    if json_path is not None:
-        write_json(json_path, results)
     return results
+
+
+def _step(pipeline: FramePipeline, site: Site, image: Path, depth: np.ndarray | None) -> Command:
+    """One frame through the network, or (no network) its true mask, checked against its depth's size."""
+    if pipeline.predictor is not None:
+        return pipeline.step(read_rgb(image), depth)[0]
+    mask = read_single_channel_mask(site.masks / f"{image.stem}.png")
+    if depth is not None and depth.shape != mask.shape:
+        raise VinetrainError(f"{image.stem}: its mask is {mask.shape[1]}x{mask.shape[0]} but its depth "
+                             f"{depth.shape[1]}x{depth.shape[0]}: the depth must be aligned to the frame")
+    return pipeline.step_mask(mask, depth)[0]
 
 
 def markdown(results: dict[str, dict]) -> str:

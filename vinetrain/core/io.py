@@ -289,16 +289,39 @@ def refuse_overlap(out: str | Path, inputs: Iterable[str | Path], replaces_out: 
                                  "delete; choose another output")
 
 
-def check_new_file(out: Path, suffix: str, inputs: Iterable[str | Path], overwrite: bool) -> None:
-    """Refuse, before any work, an output file of the wrong kind, one that exists without `overwrite`, a folder,
-    or one that would touch an input."""
-    if out.suffix.lower() != suffix:
-        raise VinetrainError(f"-o {out}: the output must be a {suffix} file")
-    if out.is_dir():
-        raise VinetrainError(f"{out}: is a folder")
-    if out.exists() and not overwrite:
-        raise VinetrainError(f"{out}: exists (pass --overwrite to replace it)")
-    refuse_overlap(out, inputs, replaces_out=False)
+def require_suffix(flag: str, path: Path, suffix: str) -> None:
+    if path.suffix.lower() != suffix:
+        raise VinetrainError(f"{flag} {path}: the output must be a {suffix} file")
+
+
+def check_outputs(outputs: Mapping[str, str | Path | None], inputs: Iterable[str | Path | None],
+                  overwrite: bool, folders: Iterable[str] = ()) -> None:
+    """The one check of what a command will write, made before any work starts.
+
+    `outputs` maps each output's option (e.g. "--json") to its path (None: not asked for); `folders` names those
+    that are folders, replaced whole. Refused: an output equal to, inside, or (a folder) holding an input; two
+    outputs at one path; an output that exists, unless `overwrite`; a file output that is a folder, and a folder
+    output that is a file. A flag may be any label that names the output for the user ("the report").
+    """
+    given = {flag: Path(path) for flag, path in outputs.items() if path is not None}
+    sources = [Path(path) for path in inputs if path is not None]
+    folder_flags = set(folders)
+    seen: dict[Path, str] = {}
+    for flag, path in given.items():
+        resolved = path.resolve()
+        if resolved in seen:
+            raise VinetrainError(f"{flag} {path}: the same path as {seen[resolved]}; give each output its own")
+        seen[resolved] = flag
+        is_folder = flag in folder_flags
+        refuse_overlap(path, sources, replaces_out=is_folder)
+        if not is_folder and path.is_dir():
+            raise VinetrainError(f"{flag} {path}: is a folder; give a file name")
+        if is_folder and path.exists() and not path.is_dir():
+            raise VinetrainError(f"{flag} {path}: exists and is not a folder")
+        if not overwrite and is_folder and is_nonempty_dir(path):
+            raise VinetrainError(f"{flag} {path}: folder exists and is not empty (pass --overwrite to replace it)")
+        if not overwrite and not is_folder and path.exists():
+            raise VinetrainError(f"{flag} {path}: exists (pass --overwrite to replace it)")
 
 
 def check_data_folder(data: str | Path | None) -> None:

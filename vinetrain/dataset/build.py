@@ -25,10 +25,10 @@ from vinetrain.core import paper
 from vinetrain.core.config import at_least, setting
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import (
+    check_outputs,
     read_depth,
     read_mask,
     read_rgb,
-    refuse_overlap,
     staged_dir,
     write_csv,
     write_depth,
@@ -89,7 +89,7 @@ def build_dataset(
         sites[source.name] = source
     if test_site is not None and test_site not in sites:
         raise VinetrainError(f"--test-site {test_site!r} is none of the sources' sites: {', '.join(sites)}")
-    refuse_overlap(out, sources)
+    check_outputs({"--out": out}, sources, overwrite, folders=("--out",))
     items = [item for source in sources for item in _items(source)]
     splits = _split(items, test_site, val, seed)
     with staged_dir(out, overwrite) as staging:

@@ -1,5 +1,9 @@
 """Which demo stages can be reused: each records in OUT/<stage>/stage.json a fingerprint of its settings and of
 the stages it reads, with its result; a re-run reuses the stages whose fingerprint is unchanged.
+
+stage.json is also how the demo knows a folder is its own: it is written before the stage's work starts (without
+a fingerprint until the work is done), so a stage that failed or was killed is still the demo's to redo, and a
+stage folder without it holds files of someone else, which no run replaces, --overwrite or not.
 """
 
 from __future__ import annotations
@@ -8,7 +12,7 @@ import hashlib
 import json
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +20,21 @@ from rich.console import Console
 
 from vinetrain import __version__
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import read_json, write_json
+from vinetrain.core.io import is_nonempty_dir, read_json, write_json
+
+RECORD = "stage.json"
+
+
+def refuse_foreign(folders: Iterable[Path]) -> None:
+    """Refuse, before any stage runs, a stage folder that holds files without the demo's stage.json."""
+    for folder in folders:
+        if folder.exists() and not folder.is_dir():
+            raise VinetrainError(f"{folder}: exists and is not a folder; the demo writes its {folder.name} stage "
+                                 "there (move it, or choose another --out)")
+        if is_nonempty_dir(folder) and not (folder / RECORD).is_file():
+            raise VinetrainError(f"{folder}: holds files the demo did not write (no {RECORD}), and the demo "
+                                 f"would replace it with its {folder.name} stage; move them, or choose another "
+                                 "--out (--overwrite replaces only the demo's own folders)")
 
 
 class Stages:
@@ -31,7 +49,7 @@ class Stages:
     def run(self, name: str, settings: dict[str, Any], inputs: tuple[str, ...],
             work: Callable[[Path], dict[str, Any]]) -> dict[str, Any]:
         folder = self.out / name
-        record_path = folder / "stage.json"
+        record_path = folder / RECORD
         text = json.dumps({"vinetrain": __version__, "settings": settings,
                            "inputs": [self.fingerprints[i] for i in inputs]}, sort_keys=True, default=str)
         fingerprint = hashlib.sha256(text.encode()).hexdigest()
@@ -42,6 +60,7 @@ class Stages:
         else:
             self.console.rule(f"[bold]{name}")
             shutil.rmtree(folder, ignore_errors=True)  # the stage owns its folder: nothing stale survives a redo
+            write_json(record_path, {"fingerprint": None})  # the demo's folder, from now on, even if the work fails
             start = time.perf_counter()
             try:
                 result = work(folder)

@@ -16,6 +16,8 @@ from pathlib import Path
 from vinetrain.core import paper
 from vinetrain.core.io import atomic_write_text
 
+REPORT_TITLE = "vinetrain demo report"  # also how a re-run tells its own report.html from a file of the user's
+
 STYLE = """
 body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; color: #222; line-height: 1.4; }
 h1 { font-size: 1.6em; } h2 { font-size: 1.25em; margin-top: 2em; border-bottom: 1px solid #ccc; }
@@ -164,6 +166,6 @@ def write_report(out: Path, results: dict) -> Path:
                     "paper's notebook maps (G - R) / (G + R - B).") for p in sorted((out / "vegindex").glob("*.png"))),
         "</div>",
     ]
-    page = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>vinetrain demo report</title>"
+    page = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{REPORT_TITLE}</title>"
             f"<style>{STYLE}</style><script>{COUNT_IMAGES}</script></head><body>{''.join(sections)}</body></html>\n")
     return atomic_write_text(out / "report.html", page)

@@ -33,10 +33,10 @@ from rich.table import Table
 from vinetrain.core import paper
 from vinetrain.core.config import at_least, find_config, setting
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import write_json
+from vinetrain.core.io import check_outputs, read_json, write_json
 from vinetrain.core.progress import console as shared_console
-from vinetrain.demo.cache import Stages
-from vinetrain.demo.report import summary_rows, write_report
+from vinetrain.demo.cache import Stages, refuse_foreign
+from vinetrain.demo.report import REPORT_TITLE, summary_rows, write_report
 from vinetrain.synth import SynthConfig
 
 PAPER_FIGURES = {
@@ -107,6 +107,7 @@ def demo(out: str | Path, config: DemoConfig = DemoConfig(), overwrite: bool = F
     console = console or shared_console
     if out.exists() and not out.is_dir():
         raise VinetrainError(f"{out}: exists and is not a folder")
+    _refuse_foreign_files(out)
     results = run_stages(out, config, overwrite, console)
     write_json(out / "results.json", results)
     report = write_report(out, results)
@@ -124,12 +125,37 @@ def run_stages(out: Path, config: DemoConfig, overwrite: bool, console: Console,
     if last not in names:
         raise VinetrainError(f"demo: no stage {last!r}; the stages are {', '.join(names)}")
     train_config = find_config(config.train_config)
+    run = names[: names.index(last) + 1]
+    # overwrite=True: whether a stage folder of the demo's own is redone is the reuse check's to say (or
+    # --overwrite's); here, an input inside one is refused, and refuse_foreign refuses one of the user's.
+    folders = {f"the {name} stage": out / name for name in run}
+    check_outputs(folders, [train_config], overwrite=True, folders=folders)
+    refuse_foreign(folders.values())
     stages = Stages(out, overwrite, console)
-    for stage in _STAGES[: names.index(last) + 1]:
+    for stage in _STAGES[: len(run)]:
         stage(stages, config, out, train_config)
     return {"train_site": ", ".join(config.train_sites), "test_site": config.test_site,
             "config": dataclasses.asdict(config),
             **stages.results, "seconds_per_stage": stages.seconds, "paper": PAPER_FIGURES}
+
+
+def _refuse_foreign_files(out: Path) -> None:
+    """results.json and report.html are rewritten by every run: refused when they are not the demo's own."""
+    results, report = out / "results.json", out / "report.html"
+    check_outputs({"results": results, "report": report}, [], overwrite=True)
+    if results.is_file() and not _is_demo_results(results):
+        raise VinetrainError(f"{results}: not the results of a demo, which would replace it; move it or choose "
+                             "another --out")
+    if report.is_file() and REPORT_TITLE not in report.read_text(errors="replace"):
+        raise VinetrainError(f"{report}: not a demo report, which would replace it; move it or choose another --out")
+
+
+def _is_demo_results(path: Path) -> bool:
+    try:
+        data = read_json(path)
+    except VinetrainError:  # not JSON: not the demo's
+        return False
+    return isinstance(data, dict) and "seconds_per_stage" in data
 
 
 # --- the stages ----------------------------------------------------------------------------------------------
@@ -193,7 +219,7 @@ def _train(stages: Stages, config: DemoConfig, out: Path, train_config: Path) ->
 
     def work(folder: Path) -> dict[str, Any]:
         result = train(out / "dataset" / "data", folder / "run", train_config, {"epochs": config.epochs},
-                       overwrite=True)
+                       overwrite=True, on_interrupt="run the demo again to redo the train stage")
         network = load_config(TrainConfig, train_config).model
         return {"model": network, "epochs": result.epochs, "best_epoch": result.best_epoch, "stopped": result.stopped,
                 "images_per_second": result.images_per_s, "best": str(result.best)}
@@ -311,16 +337,9 @@ def _vegindex(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
     def work(folder: Path) -> dict[str, Any]:
         images = out / "synth" / config.test_site / "images"
-        picks = folder.parent / ".vegindex-frames"
-        shutil.rmtree(picks, ignore_errors=True)
-        picks.mkdir(parents=True)
-        for name in sorted(p.name for p in images.iterdir())[:: max(1, config.frames)][:3]:
-            (picks / name).symlink_to(os.path.relpath(images / name, picks))
-        try:
-            rows = vegindex(out / "export" / "fp32.onnx", picks, folder, overwrite=True, device="cpu")
-        finally:
-            shutil.rmtree(picks, ignore_errors=True)
-        return {"rows": rows}
+        picks = sorted(p.name for p in images.iterdir())[:: max(1, config.frames)][:3]
+        return {"rows": vegindex(out / "export" / "fp32.onnx", images, folder, overwrite=True, device="cpu",
+                                 only=picks)}
 
     stages.run("vegindex", {}, ("export",), work)
 

@@ -17,7 +17,7 @@ from vinetrain import __version__
 from vinetrain.core import paper
 from vinetrain.core.config import at_least, one_of, setting
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import atomic_write_bytes, check_data_folder, check_new_file
+from vinetrain.core.io import atomic_write_bytes, check_data_folder, check_outputs, require_suffix
 from vinetrain.export import graph, parity, precision
 from vinetrain.export.inference import inference_form
 from vinetrain.export.metadata import set_metadata, sha256_of
@@ -124,7 +124,8 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
 
 def _check_paths(checkpoint: Path, out: Path, data: str | Path | None, settings: ExportSettings,
                  overwrite: bool) -> None:
-    check_new_file(out, ".onnx", [checkpoint] + ([data] if data is not None else []), overwrite)
+    require_suffix("-o", out, ".onnx")
+    check_outputs({"-o": out, "the copy kept if parity fails": rejected_path(out)}, [checkpoint, data], overwrite)
     if settings.int8 and data is None:
         raise VinetrainError("--int8 needs --data: INT8 quantization is calibrated on real frames (a data set "
                              "from `vinetrain build-dataset` at the model's size)")

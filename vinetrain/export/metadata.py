@@ -17,6 +17,7 @@ from typing import Any
 import onnx
 
 from vinetrain.core.errors import VinetrainError
+from vinetrain.model.checkpoint import describe_file
 from vinetrain.runtime.metadata import KEY, parse_metadata
 
 FORMAT = "vinetrain-onnx-1"
@@ -40,10 +41,13 @@ def get_metadata(model: onnx.ModelProto) -> dict[str, Any]:
 def read_metadata(path: str | Path) -> dict[str, Any]:
     """The vinetrain metadata of an ONNX file, read without its weights."""
     path = Path(path)
+    if not path.is_file():
+        raise VinetrainError(f"{path}: ONNX file not found")
     try:
         model = onnx.load(str(path), load_external_data=False)
     except Exception as exc:  # onnx raises DecodeError and others for files that are not ONNX
-        raise VinetrainError(f"{path}: not an ONNX model ({type(exc).__name__})") from exc
+        # protobuf's DecodeError says nothing a user can act on; what the file holds does.
+        raise VinetrainError(f"{path}: not an ONNX model: {describe_file(path)}") from exc
     return get_metadata(model)
 
 

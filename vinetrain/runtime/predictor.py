@@ -18,8 +18,9 @@ from vinetrain.core import paper
 from vinetrain.core.device import resolve_device
 from vinetrain.core.errors import VinetrainError
 from vinetrain.model import WithSigmoid
-from vinetrain.model.checkpoint import load_checkpoint, restore_model
+from vinetrain.model.checkpoint import describe_file, is_onnx_file, load_checkpoint, restore_model
 from vinetrain.runtime.metadata import checkpoint_threshold, onnx_threshold, session_metadata
+from vinetrain.runtime.model_checks import check_model
 from vinetrain.runtime.sessions import ort_session
 
 
@@ -55,19 +56,20 @@ class TorchPredictor:
 
 
 class OnnxPredictor:
-    """An ONNX file in ONNX Runtime. Files of `vinetrain export` carry their input size and threshold in their
-    metadata; other files are taken at the sizes their input declares and the paper's threshold."""
+    """An ONNX file in ONNX Runtime, checked against what the pipeline feeds and reads before it runs
+    (vinetrain.runtime.model_checks). Files of `vinetrain export` carry their input size and threshold in their
+    metadata; other files are taken at the size their input declares and the paper's threshold."""
 
     def __init__(self, path: Path, device: torch.device, threads: int | None = None) -> None:
+        if not is_onnx_file(path):  # before ONNX Runtime, whose protobuf error does not say what the file is
+            raise VinetrainError(f"{path}: not an ONNX model: {describe_file(path)}")
         providers = ("CUDAExecutionProvider",) if device.type == "cuda" else ()
         self.session = ort_session(path, providers=(*providers, "CPUExecutionProvider"), threads=threads)
         self.metadata = session_metadata(self.session, str(path))
-        model_input = self.session.get_inputs()[0]
-        self.input_name = model_input.name
-        batch, _, height, width = model_input.shape
-        self.single_batch = batch == 1
-        declared = (height, width) if isinstance(height, int) and isinstance(width, int) else (0, 0)
-        self.input_size = tuple(self.metadata.get("input_size", declared))
+        fit = check_model(self.session.get_inputs(), self.session.get_outputs(), self.metadata, str(path))
+        self.input_name = fit.input_name
+        self.single_batch = fit.single_batch
+        self.input_size = fit.input_size
         self.threshold = onnx_threshold(self.metadata)
         self.precision = self.metadata.get("precision", "fp32")
         self.name = f"onnx:{path.name}"
@@ -81,7 +83,8 @@ class OnnxPredictor:
 
 
 def load_model(path: str | Path, device: str = "auto") -> Predictor:
-    """A Predictor for a vinetrain checkpoint (.pt) or an ONNX file (.onnx)."""
+    """A Predictor for a vinetrain checkpoint (.pt) or an ONNX file (.onnx), refused with VinetrainError
+    before any frame when it is not what its suffix says or does not fit the pipeline."""
     path = Path(path)
     torch_device = resolve_device(device)
     if path.suffix.lower() == ".onnx":

@@ -12,6 +12,10 @@ The error is the robot's lateral distance to the corridor's midline, from the ro
 step; the trial's MAE is its mean absolute value, as the paper reports it. A trial is completed when the robot
 reaches the end of the row within the time limit without touching a plant (its side within the canopy of a row).
 The oracle uses the renderer's true canopy masks: the controller's own limit, without segmentation errors.
+
+The MAE depends on the seed (the world's plants, the starts, the noise, the terrain) more than on the trials of
+one seed: with `seeds` > 1 each seed is a run of its own, and the figure is the mean +- sample std of the runs'
+MAEs.
 """
 
 from __future__ import annotations
@@ -42,7 +46,9 @@ START_A_M = 8.0  # far enough into the rows that the camera looks down a corrido
 class SimConfig:
     world: Literal["straight", "curved"] = setting("straight", "straight or curved rows.")
     trials: int = setting(5, "Trials, each from its own random start.")
-    seed: int = setting(0, "Seed of the world, the starts, the noise and the terrain.")
+    seed: int = setting(0, "Seed of the world, the starts, the noise and the terrain (the first, with seeds > 1).")
+    seeds: int = setting(1, "Runs of `trials` each, on seeds seed, seed + 1, ...: the MAE is then their mean +- "
+                         "std (it moves by seed; use 10 or more for a figure).")
     site: str = setting("baone", "Synthetic site (the demo model is trained on grugliasco, so baone is unseen).")
     row_length: float = setting(20.0, "Metres to drive along the row.")
     curve_radius: float = setting(30.0, "Radius of the curved world's rows in metres (> 0 bends left).")
@@ -62,6 +68,7 @@ class SimConfig:
         one_of(SOURCE, "world", self.world, WORLDS)
         one_of(SOURCE, "on_fault", self.on_fault, ("stop", "hold"))
         at_least(SOURCE, "trials", self.trials, 1)
+        at_least(SOURCE, "seeds", self.seeds, 1)
         in_range(SOURCE, "row_length", self.row_length, 1.0, 100.0)
         in_range(SOURCE, "rate_hz", self.rate_hz, 0.0, self.camera_fps, low_open=True)
         in_range(SOURCE, "image_size", self.image_size, 32, 1024)
@@ -86,26 +93,45 @@ class Trial:
 
 
 @dataclass(frozen=True)
-class SimResult:
+class SeedRun:
+    seed: int
     world: World
     midline: float  # l of the corridor's midline
     trials: list[Trial]
+
+    @property
+    def mae(self) -> float:
+        return float(np.mean([t.mae for t in self.trials]))
+
+
+@dataclass(frozen=True)
+class SimResult:
+    runs: list[SeedRun]  # one per seed
     config: SimConfig
     model: str
 
+    @property
+    def trials(self) -> list[Trial]:
+        return [trial for run in self.runs for trial in run.trials]
+
     def summary(self) -> dict:
-        frames = sum(t.frames for t in self.trials)
-        return {"mae_m": float(np.mean([t.mae for t in self.trials])),
-                "fault_rate": sum(t.faults for t in self.trials) / frames if frames else 0.0,
-                "completed": sum(t.completed for t in self.trials), "trials": len(self.trials),
+        trials = self.trials
+        frames = sum(t.frames for t in trials)
+        per_seed = [run.mae for run in self.runs]
+        return {"mae_m": float(np.mean(per_seed)),
+                # the sample std over seeds; none from one seed
+                "mae_std_m": float(np.std(per_seed, ddof=1)) if len(per_seed) > 1 else None,
+                "fault_rate": sum(t.faults for t in trials) / frames if frames else 0.0,
+                "completed": sum(t.completed for t in trials), "trials": len(trials),
                 "world": self.config.world, "model": self.model,
-                "mae_per_trial_m": [t.mae for t in self.trials],
+                "seeds": [run.seed for run in self.runs], "mae_per_seed_m": per_seed,
+                "mae_per_trial_m": [t.mae for t in trials],
                 "paper_mae_m": paper.CLOSED_LOOP_MAE_M[self.config.world]}
 
 
-def build_world(config: SimConfig) -> World:
+def build_world(config: SimConfig, seed: int) -> World:
     radius = config.curve_radius if config.world == "curved" else None
-    return make_world(config.site, config.seed, curve_radius=radius, length=START_A_M + config.row_length + 30.0)
+    return make_world(config.site, seed, curve_radius=radius, length=START_A_M + config.row_length + 30.0)
 
 
 def clearance(world: World) -> float:
@@ -115,19 +141,26 @@ def clearance(world: World) -> float:
 
 
 def simulate(predictor: Predictor | None, config: SimConfig = SimConfig(), video: list | None = None) -> SimResult:
-    """Run the trials with `predictor` (None: oracle masks). Frames go to `video` (a list) when given."""
-    world = build_world(config)
-    layout = world.layout
-    corridor = len(layout.corridor_midlines()) // 2
-    midline = float(layout.corridor_midlines()[corridor])
-    trials = [_trial(world, predictor, config, index, midline, video)
-              for index in track(range(config.trials), f"simulating {config.world} rows", total=config.trials)]
-    return SimResult(world, midline, trials, config, "oracle" if predictor is None else predictor.name)
+    """Run the trials of every seed with `predictor` (None: oracle masks). The first seed's frames go to `video`
+    (a list) when given."""
+    seeds = range(config.seed, config.seed + config.seeds)
+    runs = [_seed_run(predictor, config, seed, video if seed == config.seed else None) for seed in seeds]
+    return SimResult(runs, config, "oracle" if predictor is None else predictor.name)
 
 
-def _trial(world: World, predictor: Predictor | None, config: SimConfig, index: int, midline: float,
+def _seed_run(predictor: Predictor | None, config: SimConfig, seed: int, video: list | None) -> SeedRun:
+    world = build_world(config, seed)
+    midlines = world.layout.corridor_midlines()
+    midline = float(midlines[len(midlines) // 2])
+    title = f"simulating {config.world} rows" + (f", seed {seed}" if config.seeds > 1 else "")
+    trials = [_trial(world, predictor, config, seed, index, midline, video)
+              for index in track(range(config.trials), title, total=config.trials)]
+    return SeedRun(seed, world, midline, trials)
+
+
+def _trial(world: World, predictor: Predictor | None, config: SimConfig, seed: int, index: int, midline: float,
            video: list | None) -> Trial:
-    rng = np.random.default_rng([config.seed, index])
+    rng = np.random.default_rng([seed, index])
     layout = world.layout
     offset = config.start_offset_m * rng.standard_normal()
     heading = math.radians(config.start_heading_deg) * rng.standard_normal()

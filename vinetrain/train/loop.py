@@ -23,7 +23,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 from vinetrain.core.config import to_dict
 from vinetrain.core.device import resolve_device
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import refuse_overlap, write_csv
+from vinetrain.core.io import check_outputs, write_csv
 from vinetrain.core.metrics import per_image_scores
 from vinetrain.core.parallel import free_cores
 from vinetrain.model import build_model
@@ -56,12 +56,15 @@ class NonFiniteLoss(Exception):
 
 def train(data: str | Path | None, out: str | Path | None = None, config: str | Path | None = None,
           overrides: dict[str, Any] | None = None, device: str = "auto", resume: str | Path | None = None,
-          overwrite: bool = False, start_from: str | Path | None = None) -> TrainResult:
+          overwrite: bool = False, start_from: str | Path | None = None,
+          on_interrupt: str | None = None) -> TrainResult:
     """Train a segmenter on DS `data` into the run folder `out` (or continue the run folder `resume`).
 
     `config` is a YAML file of TrainConfig keys and `overrides` a dict of keys that replace it (None values are
     ignored). `start_from` is a checkpoint whose weights (and pruned shape) the run starts from instead of
-    `pretrained`: how pruning fine-tunes. Under torchrun each process calls this; only the first writes files.
+    `pretrained`: how pruning fine-tunes. `on_interrupt` tells the user what to do after Ctrl-C (default: resume
+    with --resume, which only `vinetrain train` has). Under torchrun each process calls this; only the first
+    writes files.
     """
     cfg, checkpoint = resolve_config(config, overrides, resume)
     initial = load_checkpoint(start_from) if start_from is not None and resume is None else None
@@ -72,14 +75,28 @@ def train(data: str | Path | None, out: str | Path | None = None, config: str | 
         data = data if data is not None else checkpoint["data"]
     if data is None or out is None:
         raise VinetrainError("train: --data and --out are required (unless resuming a run with --resume)")
+    _check_run_folder(Path(out), data, config, resume, overwrite)
     torch_device = resolve_device(device)
     context = distributed.setup(torch_device.type)
     try:
         if context.distributed and torch_device.type == "cuda":
             torch_device = torch.device("cuda", context.local_rank)
-        return Trainer(Path(data), Path(out), cfg, torch_device, context, checkpoint, overwrite, initial).run()
+        hint = on_interrupt if on_interrupt is not None else f"resume with --resume {out}"
+        return Trainer(Path(data), Path(out), cfg, torch_device, context, checkpoint, overwrite, initial).run(hint)
     finally:
         distributed.cleanup(context)
+
+
+def _check_run_folder(out: Path, data: str | Path, config: str | Path | None, resume: str | Path | None,
+                      overwrite: bool) -> None:
+    """The output check, made by every process before they meet (distributed.setup): once the first has started
+    the run folder, a later check would find it not empty."""
+    if resume is not None and out.resolve() == Path(resume).resolve():
+        return  # continued in place, not replaced
+    # A run folder of a failed start is taken again without --overwrite (run_folder.start).
+    replaceable = overwrite or (out.is_dir() and run_folder.is_unstarted(out))
+    config_file = config if config is not None and Path(config).is_file() else None  # not a bundled name
+    check_outputs({"--out": out}, [data, config_file, resume], replaceable, folders=("--out",))
 
 
 class Trainer:
@@ -88,7 +105,6 @@ class Trainer:
                  initial: dict[str, Any] | None = None) -> None:
         if cfg.batch_size % context.world_size:
             raise VinetrainError(f"batch_size {cfg.batch_size} does not split over {context.world_size} processes")
-        refuse_overlap(out, [data], replaces_out=overwrite)
         self.data, self.out, self.cfg, self.device, self.context = data, out, cfg, device, context
         self.train_set, self.val_set, self.input_size = training_splits(data, cfg.augment, cfg.seed)
         self._set_up_compute()
@@ -291,7 +307,7 @@ class Trainer:
         last_epoch_s = self.rows[-1]["seconds"]
         return self.elapsed + last_epoch_s > self.cfg.max_minutes * 60
 
-    def run(self) -> TrainResult:
+    def run(self, on_interrupt: str) -> TrainResult:
         cfg = self.cfg
         try:
             while not self.stopped:
@@ -307,7 +323,7 @@ class Trainer:
             if self.context.is_main:
                 self.stopped = "interrupted"
                 save_checkpoint(self.out / "last.pt", self.checkpoint(full=True))
-                report.console.print(f"interrupted: saved {self.out / 'last.pt'} (resume with --resume {self.out})")
+                report.console.print(f"interrupted: saved {self.out / 'last.pt'} ({on_interrupt})")
             raise
         except NonFiniteLoss as exc:
             kept = f"{self.out / 'last.pt'} keeps epoch {self.epoch}" if self.epoch else "no epoch completed"
