@@ -41,8 +41,8 @@ def test_table2_on_synthetic_drives_follows_the_camera_orientation(site, monkeyp
     assert list(results) == ["centre", "left", "right"]
     for row in results.values():
         assert set(row) == {"abscissa_mean", "abscissa_std", "v_x_mean", "v_x_std", "w_z_mean", "w_z_std",
-                            "fault_rate", "frames"}
-        assert row["frames"] == 6 and row["fault_rate"] <= 1 / 6
+                            "fault_rate", "frames", "mask_width"}
+        assert row["frames"] == 6 and row["fault_rate"] <= 1 / 6 and row["mask_width"] == 224
     # The paper's Table II: the corridor near the middle for centre drives, left of it (turn left, w_z > 0) for
     # left drives, right of it for right drives.
     assert abs(results["centre"]["abscissa_mean"] - 112) <= 8 and abs(results["centre"]["w_z_mean"]) < 0.05
@@ -180,3 +180,13 @@ def test_control_eval_warns_without_depth_and_runs_on_true_masks(site, tmp_path)
     results = table2.control_eval(None, site)
     assert all(row["fault_rate"] == 0 for row in results.values())
     assert results["left"]["abscissa_mean"] < 80 < 144 < results["right"]["abscissa_mean"]
+
+
+def test_table2_markdown_scales_abscissae_of_another_width_to_the_papers_224():
+    from vinetrain.control.table2 import markdown
+
+    row = {"abscissa_mean": 160.0, "abscissa_std": 8.0, "v_x_mean": 1.0, "v_x_std": 0.0, "w_z_mean": 0.0,
+           "w_z_std": 0.0, "fault_rate": 0.0, "frames": 4}
+    wide = markdown({"centre": {**row, "mask_width": 320}})
+    assert "| centre | vinetrain | 112.00 / 5.60 (160.00 / 8.00 of 320 px) |" in wide  # 160 * 224 / 320 = 112
+    assert "| centre | vinetrain | 160.00 / 8.00 |" in markdown({"centre": {**row, "mask_width": 224}})

@@ -52,6 +52,8 @@ def place(tmp_path):
     ({"--json": "full"}, (), "--json full: is a folder"),
     ({"--out": "old.json"}, ("--out",), "--out old.json: exists and is not a folder"),
     ({"--out": "full"}, ("--out",), "--out full: folder exists and is not empty (pass --overwrite"),
+    ({"--markdown": "old.json/deep/t.md"}, (), "--markdown old.json/deep/t.md: old.json is a file, not a folder"),
+    ({"--markdown": "/proc/vinetrain-t.md"}, (), "--markdown /proc/vinetrain-t.md: cannot write in /proc"),
 ])
 def test_check_outputs_refuses(place, outputs, folders, message, monkeypatch):
     monkeypatch.chdir(place)
@@ -64,6 +66,8 @@ def test_check_outputs_lets_through_what_touches_nothing(place, monkeypatch):
     check_outputs({"--json": "new.json", "--out": "empty", "--plot": None}, ["inputs"], overwrite=False,
                   folders=("--out",))
     check_outputs({"--json": "old.json", "--out": "full"}, ["inputs"], overwrite=True, folders=("--out",))
+    check_outputs({"--json": "new/deeper/m.json"}, ["inputs"], overwrite=False)  # folders made on writing
+    assert sorted(p.name for p in place.iterdir()) == ["empty", "full", "inputs", "old.json"]  # no probe left
     with pytest.raises(VinetrainError, match="the output is the input"):  # --overwrite never replaces an input
         check_outputs({"--json": "inputs/a.txt"}, ["inputs/a.txt"], overwrite=True)
 
@@ -112,6 +116,26 @@ def test_train_and_the_data_commands_check_their_folders(files, tmp_path):
     refused(["annotate-refine", tmp_path / "via.json", "--images", ds / "images", "--out", tmp_path / "masks"],
             "exists and is not a folder")
     refused(["extract-frames", tmp_path / "v.mp4", "--out", run], "folder exists and is not empty")
+    assert digest(root) == before
+
+
+def test_evaluate_refuses_an_earlier_result_without_overwrite(files, tmp_path):
+    root, checkpoint, ds = files
+    before = digest(root)
+    metrics = tmp_path / "m.json"
+    metrics.write_text("{}")
+    refused(["evaluate", checkpoint, "--data", ds, "--json", metrics, "--device", "cpu"], f"--json {metrics}: exists")
+    assert metrics.read_text() == "{}"
+    refused(["evaluate", checkpoint, "--data", ds, "--json", checkpoint, "--device", "cpu"], "the output is the input")
+    overlays = tmp_path / "overlays"
+    overlays.mkdir()
+    (overlays / "mine.png").write_bytes(b"not ours")
+    refused(["evaluate", checkpoint, "--data", ds, "--out", overlays, "--device", "cpu"],
+            f"--out {overlays}: folder exists and is not empty")
+    result = runner.invoke(app, [str(a) for a in ["evaluate", checkpoint, "--data", ds, "--json", metrics,
+                                                    "--device", "cpu", "--overwrite"]])
+    assert result.exit_code == 0, result.output
+    assert '"n_images": 1' in metrics.read_text().replace("\n", "")
     assert digest(root) == before
 
 

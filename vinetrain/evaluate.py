@@ -21,7 +21,7 @@ from rich.table import Table
 from vinetrain.core import paper
 from vinetrain.core.config import at_least, in_range, one_of, setting
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
-from vinetrain.core.io import refuse_overlap, write_json, write_rgb
+from vinetrain.core.io import check_outputs, refuse_overlap, write_json, write_rgb
 from vinetrain.core.metrics import per_image_scores, summarize
 from vinetrain.core.overlay import paint
 from vinetrain.core.progress import console as shared_console
@@ -91,22 +91,25 @@ def score_images(predictor: Predictor, dataset: SegmentationDataset, threshold: 
 
 def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold: float | None = None,
              json_path: str | Path | None = None, out: str | Path | None = None, device: str = "auto",
-             batch_size: int = 16, n_overlays: int = 3) -> Evaluation:
+             batch_size: int = 16, n_overlays: int = 3, overwrite: bool = False) -> Evaluation:
     """Score checkpoint (or ONNX file) `model` on `split` of DS `data`; write the JSON and the overlays.
 
     `threshold` defaults to the model's own (its training config's, or an exported file's metadata; the paper's
     0.9 unless changed).
 
     Files go to `out` (default: MODEL's folder / eval-SPLIT); the JSON to `json_path` (default out/metrics.json),
-    and when only `json_path` is given the overlays go next to it.
+    and when only `json_path` is given the overlays go next to it. An existing JSON, or an overlay folder of its
+    own that is not empty, is refused unless `overwrite`.
     """
     EvaluateSettings(split, threshold, batch_size, n_overlays)  # the same checks as on the command line
+    beside_json = out is None and json_path is not None  # the user's folder: only our files in it are checked
     if out is None:
         out = Path(json_path).parent if json_path is not None else Path(model).parent / f"eval-{split}"
     out = Path(out)
     json_path = Path(json_path) if json_path is not None else out / "metrics.json"
-    for target in (out, json_path):
-        refuse_overlap(target, [data, model], replaces_out=False)
+    refuse_overlap(out, [data, model], replaces_out=False)
+    check_outputs({"--json": json_path, **({} if beside_json else {"--out": out})}, [data, model], overwrite,
+                  folders=("--out",))
     predictor = load_model(model, device)
     threshold = predictor.threshold if threshold is None else threshold
     dataset = SegmentationDataset(data, split)

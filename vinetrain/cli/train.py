@@ -61,6 +61,7 @@ def evaluate_command(
     out: Path = typer.Option(None, "--out", help="Folder for the overlays (default: next to --json, or "
                              "MODEL's folder/eval-SPLIT)."),
     device: str = typer.Option("auto", help="auto, cpu or cuda."),
+    overwrite: bool = typer.Option(False, help="Replace an existing --json, and overlays in a non-empty --out."),
     settings: SettingsInput | None = None,
 ) -> None:
     """The paper's metrics on a split: IoU, pixel accuracy, precision at IoU > 0.4...0.7, per site and
@@ -70,4 +71,4 @@ def evaluate_command(
 
     chosen = settings.build()
     print_report(run_evaluation(model, data, chosen.split, chosen.threshold, json_path, out, device, chosen.batch_size,
-                                chosen.overlays))
+                                chosen.overlays, overwrite))

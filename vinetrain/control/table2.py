@@ -10,7 +10,7 @@ own Table II. Depth frames pair with the images by name and a site without depth
 (`vinetrain.control.inputs`).
 
 JSON: {"centre" | "left" | "right": {abscissa_mean, abscissa_std, v_x_mean, v_x_std, w_z_mean, w_z_std,
-fault_rate, frames}}.
+fault_rate, frames, mask_width (the abscissae are pixels of a mask this wide; the markdown scales them to 224)}}.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def _table2(site: Site, groups: dict[str, list[dict[str, str]]], predictor: Pred
         (a_mean, a_std), (v_mean, v_std), (w_mean, w_std) = _stats(abscissa), _stats(v_x), _stats(w_z)
         results[orientation] = {"abscissa_mean": a_mean, "abscissa_std": a_std, "v_x_mean": v_mean, "v_x_std": v_std,
                                 "w_z_mean": w_mean, "w_z_std": w_std, "fault_rate": faults / len(rows),
-                                "frames": len(rows)}
+                                "frames": len(rows), "mask_width": pipeline.mask_size[1]}
     return results
 
 
@@ -116,14 +116,25 @@ def _step(pipeline: FramePipeline, site: Site, image: Path, depth: np.ndarray | 
 
 
 def markdown(results: dict[str, dict]) -> str:
-    """Ours beside the paper's Table II (mean / std; FR in percent)."""
-    lines = ["| Class | | abscissa | v_x [m/s] | w_z [rad/s] | FR [%] | frames |", "|---|---|---|---|---|---|---|"]
+    """Ours beside the paper's Table II (mean / std; FR in percent). Abscissae are pixels of the mask the
+    controller saw; a network of another width than the paper's 224 gets its abscissae scaled to 224 beside them,
+    so the columns compare."""
+    lines = ["| Class | | abscissa (of 224 px) | v_x [m/s] | w_z [rad/s] | FR [%] | frames |",
+             "|---|---|---|---|---|---|---|"]
 
     def pair(mean: float | None, std: float | None, digits: int) -> str:
         return "n/a" if mean is None else f"{mean:.{digits}f} / {std:.{digits}f}"
 
+    def abscissa(row: dict) -> str:
+        width = row.get("mask_width", paper.INPUT_SIZE)
+        own = pair(row["abscissa_mean"], row["abscissa_std"], 2)
+        if width == paper.INPUT_SIZE or row["abscissa_mean"] is None:
+            return own
+        scale = paper.INPUT_SIZE / width
+        return f"{pair(row['abscissa_mean'] * scale, row['abscissa_std'] * scale, 2)} ({own} of {width} px)"
+
     for name, row in results.items():
-        lines.append(f"| {name} | vinetrain | {pair(row['abscissa_mean'], row['abscissa_std'], 2)} | "
+        lines.append(f"| {name} | vinetrain | {abscissa(row)} | "
                      f"{pair(row['v_x_mean'], row['v_x_std'], 4)} | {pair(row['w_z_mean'], row['w_z_std'], 4)} | "
                      f"{100 * row['fault_rate']:.2f} | {row['frames']} |")
         ref = paper.TABLE2[name]

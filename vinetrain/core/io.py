@@ -322,6 +322,24 @@ def check_outputs(outputs: Mapping[str, str | Path | None], inputs: Iterable[str
             raise VinetrainError(f"{flag} {path}: folder exists and is not empty (pass --overwrite to replace it)")
         if not overwrite and not is_folder and path.exists():
             raise VinetrainError(f"{flag} {path}: exists (pass --overwrite to replace it)")
+        _check_writable(flag, path)
+
+
+def _check_writable(flag: str, path: Path) -> None:
+    """Refuse a path whose nearest existing folder is a file or cannot be written, before hours of work are lost
+    at the last step. Probed by creating (and removing) a file: permission bits say nothing on /proc or a
+    read-only mount, and nothing at all to root."""
+    parent = path.parent if not path.is_dir() else path
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise VinetrainError(f"{flag} {path}: {parent} is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".vinetrain-probe-", dir=parent)
+    except OSError as exc:
+        raise VinetrainError(f"{flag} {path}: cannot write in {parent} ({exc.strerror or exc})") from exc
+    os.close(fd)
+    os.unlink(probe)
 
 
 def check_data_folder(data: str | Path | None) -> None:

@@ -79,6 +79,13 @@ def _table2(results: dict) -> str:
     return table(["class", "abscissa", "v_x [m/s]", "w_z [rad/s]", "fault rate [%]"], rows)
 
 
+def _mae(summary: dict) -> str:
+    """MAE in metres, with its std over seeds when there are several (an older stage has no std)."""
+    std = summary.get("mae_std_m")
+    seeds = len(summary.get("seeds", [0]))
+    return f"{summary['mae_m']:.4f}" + (f" +- {std:.4f} over {seeds} seeds" if std is not None else "")
+
+
 def summary_rows(results: dict) -> list[tuple[str, str, str]]:
     """(figure, ours, the paper's) for the terminal table and the report."""
     test, reference = results["evaluate"], results["paper"]
@@ -119,7 +126,7 @@ def summary_rows(results: dict) -> list[tuple[str, str, str]]:
         sim = results["simulate"][f"{world}_model"]
         oracle = results["simulate"][f"{world}_oracle"]
         rows.append((f"closed loop, {world} rows: MAE (m), completed",
-                     f"{sim['mae_m']:.4f} ({oracle['mae_m']:.4f} with true masks), {sim['completed']}/{sim['trials']}",
+                     f"{_mae(sim)} ({_mae(oracle)} with true masks), {sim['completed']}/{sim['trials']}",
                      f"{paper_mae} (Gazebo)"))
     return rows
 
@@ -157,7 +164,7 @@ def write_report(out: Path, results: dict) -> Path:
         "<h2>Closed loop</h2>",
         '<div class="grid">',
         *(figure(out / "simulate" / f"{world}_model.png",
-                 f"{world} rows with the trained network: MAE {sim[f'{world}_model']['mae_m']:.3f} m to the midline "
+                 f"{world} rows with the trained network: MAE {_mae(sim[f'{world}_model'])} m to the midline "
                  f"(paper, Gazebo: {paper_mae} m).") for world, paper_mae in paper.CLOSED_LOOP_MAE_M.items()),
         "</div>",
         "<h2>Vegetation maps</h2>",

@@ -63,7 +63,9 @@ class DemoConfig:
     epochs: int | None = setting(None, "Maximum training epochs (unset: the training config's).")
     finetune_epochs: int = setting(3, "Fine-tuning epochs after pruning.")
     bench_seconds: float = setting(3.0, "Seconds each benchmark row runs.")
-    sim_trials: int = setting(5, "Closed-loop trials per world.")
+    sim_trials: int = setting(1, "Closed-loop trials per world and seed.")
+    sim_seeds: int = setting(10, "Seeds of the closed loop (worlds, starts, noise): its MAE is the mean +- std "
+                             "over them, since one seed's figure can be off by half.")
     sim_row_length: float = setting(20.0, "Metres driven in each closed-loop trial.")
 
     def __post_init__(self) -> None:
@@ -79,6 +81,7 @@ class DemoConfig:
         for name in ("workers", "finetune_epochs", "companion_sites"):
             at_least("demo", name, getattr(self, name), 0)
         at_least("demo", "sim_trials", self.sim_trials, 1)
+        at_least("demo", "sim_seeds", self.sim_seeds, 1)
         at_least("demo", "bench_seconds", self.bench_seconds, 0.0)
         if self.epochs is not None:
             at_least("demo", "epochs", self.epochs, 1)
@@ -87,7 +90,7 @@ class DemoConfig:
     def quick(cls, **changes: object) -> DemoConfig:
         """Tiny sizes that still run every stage (a test, or a first look): about half a minute on 2 cores."""
         tiny = {"frames": 2, "width": 160, "height": 120, "workers": 1, "epochs": 1, "finetune_epochs": 1,
-                "bench_seconds": 0.0, "sim_trials": 1, "sim_row_length": 3.0}
+                "bench_seconds": 0.0, "sim_trials": 1, "sim_seeds": 1, "sim_row_length": 3.0}
         return cls(**{**tiny, **changes})
 
     @property
@@ -232,7 +235,7 @@ def _evaluate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
     stages.run("evaluate", {}, ("train",),
                lambda folder: evaluate(out / "train" / "run" / "best.pt", out / "dataset" / "data", "test",
-                                       out=folder).metrics)
+                                       out=folder, overwrite=True).metrics)  # the stage's own folder
 
 
 def _prune(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
@@ -320,8 +323,8 @@ def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
         predictor = load_model(out / "export" / "fp32.onnx", "cpu")
         results = {}
         for world in ("straight", "curved"):
-            sim = SimConfig(world=world, trials=config.sim_trials, row_length=config.sim_row_length,
-                            site=config.test_site, seed=config.seed)
+            sim = SimConfig(world=world, trials=config.sim_trials, seeds=config.sim_seeds,
+                            row_length=config.sim_row_length, site=config.test_site, seed=config.seed)
             for name, model in (("model", predictor), ("oracle", None)):
                 result = simulate(model, sim)
                 results[f"{world}_{name}"] = result.summary()
@@ -329,7 +332,8 @@ def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
                 plot_paths(result, folder / f"{world}_{name}.png")
         return results
 
-    stages.run("simulate", {"trials": config.sim_trials, "row_length": config.sim_row_length}, ("export",), work)
+    fingerprint = {"trials": config.sim_trials, "seeds": config.sim_seeds, "row_length": config.sim_row_length}
+    stages.run("simulate", fingerprint, ("export",), work)
 
 
 def _vegindex(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
