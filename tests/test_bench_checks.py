@@ -146,7 +146,7 @@ def test_hand_edited_rows_are_one_error_line(rows_file, tmp_path, change, messag
 
 def test_model_files_in_the_wrong_place_are_one_error_line(fp32, tmp_path):
     code, lines = invoke("bench-table", fp32, "--markdown", tmp_path / "t.md")
-    assert code == 2 and lines == [f"error: {fp32}: not a JSON file of `vinetrain bench --json` (binary data)"]
+    assert code == 2 and lines == [f"error: {fp32}: not a JSON file (not UTF-8 text; a model or an image?)"]
     code, lines = invoke("bench", fp32, *QUICK, "--torch", fp32)
     assert code == 2 and len(lines) == 1 and "PyTorch eager runs a vinetrain checkpoint (.pt)" in lines[0]
     code, lines = invoke("bench", fp32, *QUICK, "--torch", tmp_path / "missing.pt")

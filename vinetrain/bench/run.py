@@ -24,7 +24,7 @@ from vinetrain.bench import energy, runners
 from vinetrain.bench.device_info import device_name
 from vinetrain.core.config import at_least, setting
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import _signals_raise
+from vinetrain.core.io import signals_raise
 from vinetrain.core.progress import console
 from vinetrain.export.exporter import ExportSettings, export
 from vinetrain.export.metadata import read_metadata
@@ -112,7 +112,7 @@ def bench(models: Sequence[str | Path], settings: BenchSettings = BenchSettings(
         _check_checkpoint(Path(torch_checkpoint))
     providers = runners.parse_providers(settings.providers)
     # SIGTERM raises inside, so the temporary folder goes as on an error or Ctrl-C.
-    with _signals_raise(), tempfile.TemporaryDirectory(prefix="vinetrain-bench-") as folder:
+    with signals_raise(), tempfile.TemporaryDirectory(prefix="vinetrain-bench-") as folder:
         prepared = [_prepare(Path(m), Path(folder)) for m in models]
         meters = _Meters(settings, root)
         rows = []

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from vinetrain.core.errors import VinetrainError
+from vinetrain.runtime.metadata import session_metadata
+from vinetrain.runtime.model_checks import check_model
 from vinetrain.runtime.sessions import ORT_PROVIDERS, available_providers, ort_session
 
 PROVIDERS = ("cpu", "cuda", "tensorrt", "openvino")
@@ -72,10 +74,11 @@ def onnxruntime_runner(path: Path, provider: str, optimize: bool, threads: int |
         session = ort_session(path, providers=(name,), threads=threads, optimization="all" if optimize else "none")
     except VinetrainError as exc:  # a provider that cannot build this graph
         raise Unavailable(f"{name}: {exc}") from exc
+    try:  # the same rule as every other command that runs a model
+        check_model(session.get_inputs(), session.get_outputs(), session_metadata(session, path.name), path.name)
+    except VinetrainError as exc:
+        raise Unavailable(str(exc)) from exc
     model_input = session.get_inputs()[0]
-    if len(model_input.shape) != 4 or model_input.shape[1] != 3:
-        raise Unavailable(f"{path.name} takes input of shape {model_input.shape}; vinetrain models take "
-                          "N x 3 x H x W (channels first)")
     if model_input.shape[0] == 1 and batch != 1:
         raise Unavailable(f"{path.name} was exported at batch 1; export it with --dynamic-batch for --batch {batch}")
     feed = {model_input.name: random_input(batch, input_size)}

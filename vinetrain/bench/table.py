@@ -29,10 +29,7 @@ def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
 
 
 def read_rows(path: str | Path) -> list[dict[str, Any]]:
-    try:
-        rows = read_json(path)
-    except UnicodeDecodeError as exc:  # e.g. an ONNX file given for a JSON one
-        raise VinetrainError(f"{path}: not a JSON file of `vinetrain bench --json` (binary data)") from exc
+    rows = read_json(path)
     if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
         raise VinetrainError(f"{path}: expected a list of rows, as `vinetrain bench --json` writes")
     for index, row in enumerate(rows, 1):

@@ -78,6 +78,8 @@ def read_json(path: str | Path) -> object:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise VinetrainError(f"{path}: cannot read ({exc.strerror or exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise VinetrainError(f"{path}: not a JSON file (not UTF-8 text; a model or an image?)") from exc
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
@@ -214,7 +216,7 @@ def _raise_on_signal(signum: int, frame: object) -> None:
 
 
 @contextlib.contextmanager
-def _signals_raise() -> Iterator[None]:
+def signals_raise() -> Iterator[None]:
     """SIGTERM and SIGINT raise an exception while inside, so that the `except` and `finally` clauses of the
     block run, as on Ctrl-C; SIGTERM would otherwise end the process on the spot.
 
@@ -255,7 +257,7 @@ def staged_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     remove_stale_staging(out)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.{_PARTIAL}-{os.getpid()}-", dir=out.parent))
     try:
-        with _signals_raise():
+        with signals_raise():
             yield staging
         os.chmod(staging, 0o777 & ~UMASK)  # mkdtemp makes it 0700, private to its owner
     except BaseException:
