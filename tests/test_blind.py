@@ -75,3 +75,12 @@ def test_the_ros_node_stops_on_white_frames():
         core.on_rgb(0.0, np.full((224, 224, 3), 255, np.uint8))
         output = core.tick()
         assert output.reason == "fault" and (output.v_x, output.w_z) == (0.0, 0.0)
+
+
+def test_a_blind_model_does_not_complete_a_closed_loop_row(blind, tmp_path):
+    out = tmp_path / "sim.json"
+    result = runner.invoke(app, ["simulate", "--model", str(blind), "--trials", "1", "--row-length", "2",
+                                 "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = read_json(out)
+    assert (summary["completed"], summary["trials"], summary["fault_rate"]) == (0, 1, 1.0)
