@@ -104,3 +104,14 @@ def test_outputs_are_checked_before_the_drive(tmp_path):
 def test_bad_options(args, message):
     result = runner.invoke(app, ["simulate", *args])
     assert result.exit_code == 2 and message in result.output, result.output
+
+
+def test_the_controller_settings_reach_the_closed_loop():
+    def top_speed(config: SimConfig) -> float:
+        (trial,) = simulate(None, config).trials
+        steps = np.diff(np.asarray(trial.path), axis=0)
+        return float(np.hypot(steps[:, 0], steps[:, 1]).max() * config.camera_fps)
+
+    quiet = dict(trials=1, row_length=3.0, speed_noise=0.0, turn_noise=0.0)
+    assert top_speed(SimConfig(**quiet)) > 0.6  # the paper's v_max of 1 m/s, approached after the EMA's ramp
+    assert top_speed(SimConfig(**quiet, v_max=0.4)) <= 0.4 + 1e-9

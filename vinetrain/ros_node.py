@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.settings import SPCSettings
 from vinetrain.core.config import at_least, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.frames.messages import MM, decode_colour, decode_depth, stamp_ns
@@ -30,7 +31,9 @@ SOURCE = "ros-node settings"
 
 
 @dataclass(frozen=True)
-class NodeSettings:
+class NodeSettings(SPCSettings):
+    """Topics, rates and, from SPCSettings, the controller's parameters (the same as `control`'s)."""
+
     rgb_topic: str = setting("/camera/color/image_raw", "Colour topic (sensor_msgs/Image or CompressedImage).")
     depth_topic: str = setting("/camera/aligned_depth_to_color/image_raw", "Depth aligned to colour (16UC1 mm or "
                                "32FC1 m); an empty name runs without the depth cut.")
@@ -41,6 +44,7 @@ class NodeSettings:
     on_fault: str = setting("stop", "On a frame without a corridor: stop (zero velocity) or hold.")
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         at_least(SOURCE, "rate", self.rate, 0.1)
         at_least(SOURCE, "watchdog", self.watchdog, 0.0)
         if self.on_fault not in ("stop", "hold"):

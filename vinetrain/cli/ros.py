@@ -36,5 +36,5 @@ def ros_node_command(
         raise VinetrainError(f"--ros {ros!r}: choose 1, 2 or auto")
     if ros == "auto":
         ros = "1" if importlib.util.find_spec("rospy") else "2" if importlib.util.find_spec("rclpy") else "1"
-    core = NodeCore(FramePipeline(load_model(model, device), on_fault=settings.on_fault), settings)
+    core = NodeCore(FramePipeline(load_model(model, device), settings.spc(), on_fault=settings.on_fault), settings)
     (run_ros1 if ros == "1" else run_ros2)(core, settings)

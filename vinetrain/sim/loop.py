@@ -27,7 +27,7 @@ from typing import Literal
 import numpy as np
 
 from vinetrain.control.pipeline import FramePipeline
-from vinetrain.control.spc import SPCConfig
+from vinetrain.control.settings import SPCSettings
 from vinetrain.core import paper
 from vinetrain.core.config import at_least, in_range, one_of, setting
 from vinetrain.core.errors import VinetrainError
@@ -43,7 +43,9 @@ START_A_M = 8.0  # far enough into the rows that the camera looks down a corrido
 
 
 @dataclass(frozen=True)
-class SimConfig:
+class SimConfig(SPCSettings):
+    """The world, the robot and, from SPCSettings, the controller's parameters (the same as `control`'s)."""
+
     world: Literal["straight", "curved"] = setting("straight", "straight or curved rows.")
     trials: int = setting(5, "Trials, each from its own random start.")
     seed: int = setting(0, "Seed of the world, the starts, the noise and the terrain (the first, with seeds > 1).")
@@ -65,6 +67,7 @@ class SimConfig:
                                                 "stop (a stopped robot sees the same frame again and may stay).")
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         one_of(SOURCE, "world", self.world, WORLDS)
         one_of(SOURCE, "on_fault", self.on_fault, ("stop", "hold"))
         at_least(SOURCE, "trials", self.trials, 1)
@@ -168,10 +171,10 @@ def _trial(world: World, predictor: Predictor | None, config: SimConfig, seed: i
     state = robot.State(start.x, start.y, start.yaw)
     pitch = Wobble.draw(rng, math.radians(config.bump_deg), (0.4, 2.0))
     roll = Wobble.draw(rng, math.radians(config.bump_deg), (0.5, 2.5))
-    pipeline = FramePipeline(predictor, SPCConfig(), config.on_fault, mask_size=(config.image_size,) * 2)
+    pipeline = FramePipeline(predictor, config.spc(), config.on_fault, mask_size=(config.image_size,) * 2)
     dt = 1.0 / config.camera_fps
     every = max(1, round(config.camera_fps / config.rate_hz))
-    steps = int(config.time_limit_factor * config.row_length / paper.V_MAX / dt)
+    steps = int(config.time_limit_factor * config.row_length / config.v_max / dt)
     limit, trial, command = clearance(world), Trial(), (0.0, 0.0)
     travelled = 0.0
     for step_index in range(steps):
