@@ -102,7 +102,7 @@ def untrained_onnx(folder: Path) -> Path:
     import onnx
 
     from vinetrain.export import graph
-    from vinetrain.model import build_model
+    from vinetrain.model.registry import build_model
 
     path = folder / "paper-untrained.onnx"
     onnx.save(graph.optimize(graph.to_onnx(build_model("paper"), (INPUT_SIZE, INPUT_SIZE), 17, False)), str(path))
@@ -110,13 +110,9 @@ def untrained_onnx(folder: Path) -> Path:
 
 
 def load_predictor(path: Path, threads: int | None):  # noqa: ANN201 (a vinetrain.runtime.Predictor)
-    import torch
+    from vinetrain.runtime.predictor import OnnxPredictor
 
-    from vinetrain.runtime.predictor import OnnxPredictor, load_model
-
-    if threads is None:  # ONNX Runtime's default: one thread per core
-        return load_model(path, "cpu")
-    return OnnxPredictor(path, torch.device("cpu"), threads=threads)
+    return OnnxPredictor(path, "cpu", threads=threads)  # threads None: ONNX Runtime's default, one per core
 
 
 def loop_frame(predictor, controller: SPCController, rgb_path: Path, depth_path: Path) -> tuple[list[float], Command]:  # noqa: ANN001

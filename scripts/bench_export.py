@@ -21,7 +21,7 @@ import numpy as np
 
 from vinetrain.evaluate import evaluate
 from vinetrain.export.exporter import ExportSettings, export
-from vinetrain.prune import PruneSettings, prune
+from vinetrain.prune.pruner import PruneSettings, prune
 from vinetrain.runtime.sessions import ort_session
 from vinetrain.runtime.timing import ort_latency
 

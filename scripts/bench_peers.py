@@ -30,9 +30,9 @@ import numpy as np
 import torch
 
 from vinetrain.export.exporter import ExportSettings, export
-from vinetrain.model import WithSigmoid
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
 from vinetrain.model.lraspp import LRASPPSegmenter
+from vinetrain.model.registry import WithSigmoid
 from vinetrain.runtime.sessions import ort_session
 from vinetrain.runtime.timing import time_calls
 

@@ -1,6 +1,8 @@
-"""Write docs/synth_samples.png: RGB, depth, true mask and rough VIA polygons of the synthetic sites.
+"""Write docs/synth_samples.png (RGB, depth, true mask and rough VIA polygons of the synthetic sites) and
+docs/field_samples.png (the same drives at the `clean` and `field` realism levels side by side).
 
-python scripts/contact_sheet.py [--out docs/synth_samples.png] [--sites grugliasco,baone] [--seed 0]
+python scripts/contact_sheet.py [--out docs/synth_samples.png] [--field-out docs/field_samples.png]
+                                [--sites grugliasco,baone] [--seed 0]
 """
 
 from __future__ import annotations
@@ -16,6 +18,9 @@ from vinetrain.core.io import read_depth, read_json, read_mask, read_rgb, write_
 from vinetrain.synth import SynthConfig, synth
 
 TILE = (320, 240)
+# (site, orientation) rows of the field sheet: the presets, an overcast random site, one with puddles, low sun.
+FIELD_ROWS = (("grugliasco", "centre"), ("baone", "left"), ("site0", "right"), ("site3", "centre"),
+              ("site2", "left"))
 
 
 def label(tile: np.ndarray, text: str) -> np.ndarray:
@@ -32,37 +37,63 @@ def depth_tile(depth: np.ndarray) -> np.ndarray:
     return colour
 
 
+def mask_tile(mask: np.ndarray) -> np.ndarray:
+    return np.repeat(mask[..., None] * 255, 3, 2).astype(np.uint8)
+
+
+def frame_tiles(root: Path, site: str, name: str, title: str) -> list[np.ndarray]:
+    return [
+        label(read_rgb(root / site / "images" / f"{name}.jpg"), title),
+        label(depth_tile(read_depth(root / site / "depth" / f"{name}.png")), "depth 0-10 m"),
+        label(mask_tile(read_mask(root / site / "masks" / f"{name}.png")), "true canopy mask"),
+    ]
+
+
+def synth_sheet(tmp: Path, sites: list[str], seed: int) -> np.ndarray:
+    root = synth(tmp / "s", SynthConfig(sites=sites, frames=2, seed=seed, width=TILE[0], height=TILE[1]))
+    rows = []
+    for site in sites:
+        via = read_json(root / site / "via.json")["_via_img_metadata"]
+        polygons = {entry["filename"]: entry["regions"] for entry in via.values()}
+        for orientation in ("centre", "left", "right"):
+            name = f"{site}_{orientation}_0001"
+            tiles = frame_tiles(root, site, name, f"{site} / {orientation}")
+            overlay = read_rgb(root / site / "images" / f"{name}.jpg")
+            for region in polygons[f"{name}.jpg"]:
+                shape = region["shape_attributes"]
+                points = np.stack([shape["all_points_x"], shape["all_points_y"]], 1).astype(np.int32)
+                cv2.polylines(overlay, [points.reshape(-1, 1, 2)], True, (255, 230, 0), 2, cv2.LINE_AA)
+            rows.append(np.concatenate([*tiles, label(overlay, "rough VIA polygons")], axis=1))
+    return np.concatenate(rows, axis=0)
+
+
+def field_sheet(tmp: Path, seed: int) -> np.ndarray:
+    sites = list(dict.fromkeys(site for site, _ in FIELD_ROWS))
+    roots = {
+        realism: synth(tmp / realism, SynthConfig(sites=sites, frames=2, seed=seed, width=TILE[0], height=TILE[1],
+                                                  realism=realism))
+        for realism in ("clean", "field")
+    }
+    rows = []
+    for site, orientation in FIELD_ROWS:
+        name = f"{site}_{orientation}_0001"
+        tiles = [tile for realism, root in roots.items()
+                 for tile in frame_tiles(root, site, name, f"{realism}: {site} / {orientation}")]
+        rows.append(np.concatenate(tiles, axis=1))
+    return np.concatenate(rows, axis=0)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("docs/synth_samples.png"))
+    parser.add_argument("--field-out", type=Path, default=Path("docs/field_samples.png"))
     parser.add_argument("--sites", default="grugliasco,baone")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    sites = args.sites.split(",")
     with tempfile.TemporaryDirectory() as tmp:
-        root = synth(Path(tmp) / "s", SynthConfig(sites=sites, frames=2, seed=args.seed, width=TILE[0], height=TILE[1]))
-        rows = []
-        for site in sites:
-            via = read_json(root / site / "via.json")["_via_img_metadata"]
-            polygons = {entry["filename"]: entry["regions"] for entry in via.values()}
-            for orientation in ("centre", "left", "right"):
-                name = f"{site}_{orientation}_0001"
-                rgb = read_rgb(root / site / "images" / f"{name}.jpg")
-                mask = read_mask(root / site / "masks" / f"{name}.png")
-                overlay = rgb.copy()
-                for region in polygons[f"{name}.jpg"]:
-                    shape = region["shape_attributes"]
-                    points = np.stack([shape["all_points_x"], shape["all_points_y"]], 1).astype(np.int32)
-                    cv2.polylines(overlay, [points.reshape(-1, 1, 2)], True, (255, 230, 0), 2, cv2.LINE_AA)
-                tiles = [
-                    label(rgb, f"{site} / {orientation}"),
-                    label(depth_tile(read_depth(root / site / "depth" / f"{name}.png")), "depth 0-10 m"),
-                    label(np.repeat(mask[..., None] * 255, 3, 2).astype(np.uint8), "true canopy mask"),
-                    label(overlay, "rough VIA polygons"),
-                ]
-                rows.append(np.concatenate(tiles, axis=1))
-    write_rgb(args.out, np.concatenate(rows, axis=0))
-    print(f"wrote {args.out} ({len(rows)} rows of {len(tiles)} tiles)")
+        write_rgb(args.out, synth_sheet(Path(tmp), args.sites.split(","), args.seed))
+        write_rgb(args.field_out, field_sheet(Path(tmp), args.seed))
+    print(f"wrote {args.out} and {args.field_out}")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,8 @@
 import hashlib
 import os
+import shutil
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -7,6 +10,8 @@ import pytest
 import torch
 from dsfixture import make_dataset, train_small
 from hypothesis import settings
+
+ROOT = Path(__file__).resolve().parent.parent
 
 # Tests share a small machine: quiet progress bars, few threads.
 os.environ["VINETRAIN_PROGRESS"] = "0"
@@ -41,3 +46,17 @@ def trained(tmp_path_factory) -> Trained:
     before = digest()
     yield found
     assert digest() == before, "a test changed the shared data set or checkpoint (tests/conftest.py: trained)"
+
+
+@pytest.fixture(scope="session")
+def wheel(tmp_path_factory) -> Path:
+    """The wheel of the checkout as it is now, built from a copy of its sources: an in-place build would reuse
+    the checkout's build/ folder, where setuptools leaves behind modules since moved or deleted."""
+    dist, source = tmp_path_factory.mktemp("dist"), tmp_path_factory.mktemp("source")
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, source / name)
+    for name in ("vinetrain", "configs"):
+        shutil.copytree(ROOT / name, source / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(dist),
+                    str(source)], check=True, capture_output=True, timeout=300)
+    return next(dist.glob("vinetrain-*.whl"))

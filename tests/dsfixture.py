@@ -69,8 +69,8 @@ def untrained_checkpoint(path: Path, model: str = "paper", size: int = 64, seed:
     import torch
 
     from vinetrain.core.config import to_dict
-    from vinetrain.model import build_model
     from vinetrain.model.checkpoint import save_checkpoint
+    from vinetrain.model.registry import build_model
     from vinetrain.train.config import TrainConfig
 
     torch.manual_seed(seed)

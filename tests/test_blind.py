@@ -63,7 +63,8 @@ def test_table2_of_a_blind_model_is_all_faults(site, blind, tmp_path):
                                  str(tmp_path / "t2.json")])
     assert result.exit_code == 0, result.output
     results = read_json(tmp_path / "t2.json")
-    for row in results.values():
+    assert list(results) == ["settings", "centre", "left", "right"]
+    for row in (results[orientation] for orientation in ("centre", "left", "right")):
         assert row["fault_rate"] == 1.0 and row["frames"] == 3
         assert row["abscissa_mean"] is None and row["v_x_mean"] is None
     assert "| centre | vinetrain | n/a | n/a | n/a | 100.00 | 3 |" in table2.markdown(results)

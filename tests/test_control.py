@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import cv2
 import numpy as np
 import pytest
@@ -9,9 +11,11 @@ from typer.testing import CliRunner
 
 from vinetrain.annotations.refine import excess_green
 from vinetrain.cli import app
-from vinetrain.control import table2
+from vinetrain.control import sequence, table2
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.sequence import COLUMNS
+from vinetrain.control.settings import ControlSettings, SPCSettings
+from vinetrain.core.config import to_dict
 from vinetrain.core.io import read_csv, write_depth, write_mask
 from vinetrain.synth import SynthConfig, synth
 
@@ -26,6 +30,15 @@ class GreenPredictor:
     def predict(self, images):
         rgb = np.asarray(images).transpose(0, 2, 3, 1)
         return (excess_green(rgb) > 0.12).astype(np.float32)[:, None]
+
+
+class GradedGreenPredictor(GreenPredictor):
+    """GreenPredictor's masks at its threshold (0.5), as probabilities that grow with the excess green, so that a
+    higher threshold keeps fewer pixels."""
+
+    def predict(self, images):
+        rgb = np.asarray(images).transpose(0, 2, 3, 1)
+        return np.clip((excess_green(rgb) - 0.12) * 5 + 0.5, 0, 1).astype(np.float32)[:, None]
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +66,42 @@ def test_table2_on_synthetic_drives_follows_the_camera_orientation(site, monkeyp
     assert results["centre"]["v_x_mean"] == pytest.approx(1 - d * d / 112**2, abs=0.01)
     markdown = table2.markdown(results)
     assert "| left | paper | 44.42 / 7.67 |" in markdown
+    # The JSON holds the same results and the settings they came from, the model's threshold among them.
+    written = json.loads((tmp_path / "t2.json").read_text())
+    assert written == {"settings": {**to_dict(SPCSettings()), "threshold": 0.5}, **results}
+
+
+def test_v_max_caps_every_command_and_the_csv_replays(site, monkeypatch, tmp_path):
+    """The issue's check: v_max 0.5 gives v_x <= 0.5 in every row and the CSV records it; the CSV given back as
+    --config replays the drive to the same bytes; --threshold changes the masks the controller sees."""
+    monkeypatch.setattr(sequence, "load_model", lambda model, device: GradedGreenPredictor())
+    drive = ["--model", "green", "--rgb", str(site / "images"), "--depth", str(site / "depth")]
+    first = tmp_path / "first.csv"
+    result = runner.invoke(app, ["control", *drive, "--out", str(first), "--v-max", "0.5", "--ema-alpha", "0.5"])
+    assert result.exit_code == 0, result.output
+    rows = [r for r in read_csv(first) if r["fault"] == "0"]
+    assert rows and max(float(r["v_x"]) for r in rows) <= 0.5
+    # alpha 0.5 from rest reaches 0.75 of a steady command after two frames: the cap matters, not the EMA's ramp.
+    assert max(float(r["v_x_raw"]) for r in rows) == pytest.approx(0.5, abs=0.05)
+    recorded = json.loads(first.read_text().splitlines()[0].removeprefix("# settings: "))
+    assert recorded["v_max"] == 0.5 and recorded["ema_alpha"] == 0.5 and recorded["threshold"] == 0.5
+    replay = tmp_path / "replay.csv"
+    result = runner.invoke(app, ["control", *drive, "--out", str(replay), "--config", str(first)])
+    assert result.exit_code == 0, result.output
+    assert replay.read_bytes() == first.read_bytes()
+    # A higher threshold keeps only the greenest pixels: other masks, so other commands, and the CSV says so.
+    strict = tmp_path / "strict.csv"
+    result = runner.invoke(app, ["control", *drive, "--out", str(strict), "--config", str(first),
+                                 "--threshold", "0.95"])
+    assert result.exit_code == 0, result.output
+    assert [r["abscissa"] for r in read_csv(strict)] != [r["abscissa"] for r in read_csv(first)]
+    assert json.loads(strict.read_text().splitlines()[0].removeprefix("# settings: "))["threshold"] == 0.95
+
+
+def test_a_threshold_out_of_range_is_refused(tmp_path):
+    result = runner.invoke(app, ["control", "--masks", str(tmp_path), "--out", str(tmp_path / "c.csv"),
+                                 "--threshold", "1.5"])
+    assert result.exit_code == 2 and "threshold" in result.output and "Traceback" not in result.output
 
 
 def test_control_csv_from_masks(tmp_path):
@@ -71,7 +120,8 @@ def test_control_csv_from_masks(tmp_path):
     result = runner.invoke(app, ["control", "--masks", str(masks), "--depth", str(depth), "--out", str(out)])
     assert result.exit_code == 0, result.output
     lines = out.read_text().splitlines()
-    assert lines[0] == ",".join(COLUMNS)
+    assert lines[0].startswith("# settings: {") and lines[1] == ",".join(COLUMNS)
+    assert json.loads(lines[0].removeprefix("# settings: ")) == {**to_dict(ControlSettings()), "threshold": None}
     rows = read_csv(out)
     assert [r["frame"] for r in rows] == ["f0", "f1", "f2", "f3"]
     assert rows[0]["abscissa"] == "109.50" and rows[0]["fault"] == "0"

@@ -12,6 +12,8 @@ import pytest
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
+from vinetrain.control.settings import SPCSettings
+from vinetrain.core.config import to_dict
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_csv, read_json
 from vinetrain.dataset.layout import read_manifest
@@ -53,7 +55,8 @@ def test_every_stage_leaves_its_output(demo_run):
     report = read_json(out / "prune" / "pruned.report.json")
     assert {key: results["prune"][key] for key in report} == report
     assert read_json(out / "bench" / "rows.json") == results["bench"]["rows"]
-    assert read_json(out / "control" / "table2.json") == results["control"]
+    table2 = read_json(out / "control" / "table2.json")
+    assert table2 == {"settings": {**to_dict(SPCSettings()), "threshold": 0.9}, **results["control"]}
     for name, summary in results["simulate"].items():
         assert read_json(out / "simulate" / f"{name}.json") == summary
     for name, row in results["export"].items():

@@ -31,7 +31,8 @@ INLINE_CODE = re.compile(r"(`+)((?:(?!\n[ \t]*\n).)+?)\1", re.DOTALL)  # may wra
 # command name. `vinetrain.world`, `vinetrain/` and `vinetrain[bags]` are not command lines.
 COMMAND = re.compile(r"(?:^|(?<=[\s/(]))vinetrain[ \t]+(\S+)(.*)", re.DOTALL)
 OPTION = re.compile(r"(?<![\w.-])(--?[A-Za-z][\w-]*)")
-SHELL_SEPARATOR = re.compile(r"\s(?:&&|\|\||;|\||>|<)\s|`")
+# `--ros-args` hands the rest of a ros-node line to ROS, whose arguments are not vinetrain's options.
+SHELL_SEPARATOR = re.compile(r"\s(?:&&|\|\||;|\||>|<|--ros-args)\s|`")
 LINK = re.compile(r"!?\[(?:[^\]\\]|\\.)*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
 REFERENCE = re.compile(r"^\s{0,3}\[[^\]]+\]:\s*<?(\S+?)>?(?:\s|$)")
 HEADING = re.compile(r"^\s{0,3}(#{1,6})\s+(.*?)\s*#*\s*$")

@@ -144,7 +144,7 @@ def test_bad_input_is_refused_before_anything_is_written(checkpoint, ds, tmp_pat
 def test_a_file_that_is_not_onnx_is_named_for_what_it_is(tmp_path):
     from dsfixture import untrained_checkpoint
 
-    from vinetrain.model.checkpoint import describe_file
+    from vinetrain.core.model_files import describe_file
 
     renamed = untrained_checkpoint(tmp_path / "model.onnx")  # a checkpoint under an ONNX name
     (tmp_path / "junk.onnx").write_bytes(b"\x00\xff not protobuf at all")

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from vinetrain.export.graph import to_onnx
 from vinetrain.export.inference import SubtractMean, inference_form
-from vinetrain.model import build_model
+from vinetrain.model.registry import build_model
 from vinetrain.model.upsample import MatrixBilinear, bilinear_matrix
 
 

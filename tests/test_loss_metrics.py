@@ -1,5 +1,6 @@
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -61,9 +62,9 @@ def test_per_image_scores_on_hand_made_masks():
         masks("0000", "0000", "0000", "0000"),  # no canopy to find -> IoU undefined (NaN), accuracy 1
         masks("1111", "1111", "0000", "0000") * 0.9,  # exactly at the threshold is not canopy -> IoU 0
     ])
-    iou, accuracy = per_image_scores(probabilities, truth, threshold=0.9)
+    iou, accuracy = per_image_scores(probabilities.numpy(), truth.numpy(), threshold=0.9)
     assert iou[[0, 2]].tolist() == pytest.approx([3 / 7, 0.0])
-    assert iou[1].isnan()
+    assert np.isnan(iou[1])
     assert accuracy.tolist() == pytest.approx([12 / 16, 1.0, 8 / 16])
 
 

@@ -9,10 +9,11 @@ from typer.testing import CliRunner
 from vinetrain.cli import app
 from vinetrain.core import paper
 from vinetrain.core.errors import VinetrainError
-from vinetrain.model import MODELS, WithSigmoid, build_model
+from vinetrain.model import MODEL_NAMES
 from vinetrain.model.info import count_macs, count_parameters
 from vinetrain.model.paper import pool_geometry
 from vinetrain.model.pretrained import init_backbone
+from vinetrain.model.registry import MODELS, WithSigmoid, build_model
 
 
 def test_paper_model_has_the_papers_parameter_count_and_macs():
@@ -81,6 +82,10 @@ def test_lraspp_reference_outputs_one_channel_at_input_size():
     model = build_model("lraspp").eval()
     with torch.no_grad():
         assert model(torch.rand(1, 3, 64, 64)).shape == (1, 1, 64, 64)
+
+
+def test_every_name_has_a_network():
+    assert tuple(MODELS) == MODEL_NAMES
 
 
 def test_unknown_model_name():

@@ -12,7 +12,7 @@ import torch
 from onnx_models import conv_model
 
 from vinetrain.core.errors import VinetrainError
-from vinetrain.model.checkpoint import describe_file, is_onnx_file
+from vinetrain.core.model_files import describe_file, is_onnx_file
 from vinetrain.runtime.model_checks import check_model
 from vinetrain.runtime.predictor import load_model
 

@@ -5,15 +5,14 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import sysconfig
-import tomllib
 import zipfile
 from pathlib import Path
 
 import pytest
+import tomllib
 import yaml
 from dsfixture import make_dataset
 
@@ -24,20 +23,6 @@ def test_every_package_of_the_source_tree_is_listed():
     listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "vinetrain").rglob("__init__.py")}
     assert found | {"vinetrain.configs"} == listed
-
-
-@pytest.fixture(scope="module")
-def wheel(tmp_path_factory) -> Path:
-    """The wheel of the checkout as it is now, built from a copy of its sources: an in-place build would reuse
-    the checkout's build/ folder, where setuptools leaves behind modules since moved or deleted."""
-    dist, source = tmp_path_factory.mktemp("dist"), tmp_path_factory.mktemp("source")
-    for name in ("pyproject.toml", "README.md"):
-        shutil.copy2(ROOT / name, source / name)
-    for name in ("vinetrain", "configs"):
-        shutil.copytree(ROOT / name, source / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(dist),
-                    str(source)], check=True, capture_output=True, timeout=300)
-    return next(dist.glob("vinetrain-*.whl"))
 
 
 def test_the_wheel_carries_the_configs(wheel):

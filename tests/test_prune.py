@@ -18,7 +18,7 @@ from vinetrain.export import parity
 from vinetrain.export.exporter import ExportSettings, export
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
 from vinetrain.model.info import count_macs, count_parameters
-from vinetrain.prune import PruneSettings, prune
+from vinetrain.prune.pruner import PruneSettings, prune
 from vinetrain.runtime.predictor import load_model
 
 runner = CliRunner()

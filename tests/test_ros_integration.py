@@ -1,5 +1,7 @@
-"""`vinetrain ros-node` against a real ROS 1 master: frames played on the topics, Twists compared with
-`vinetrain control` on the same frames, and the watchdog stopping the robot when the frames stop.
+"""`vinetrain ros-node --ros 1` as a user runs it, against a real ROS 1 master: vinetrain installed with pip into a
+virtual environment over Debian's Python and its ROS packages, frames played on the topics by a stand-in camera
+(tests/rosdrive.py), Twists compared with `vinetrain control` on the same frames, the watchdog stopping the robot
+when the frames stop, a private parameter (`_v_max:=...`) taken, and Ctrl-C ending the node with a zero Twist.
 
 ROS 1 comes from Debian's packages (python3-rospy, the message packages, rosmaster), which the test installs as
 root when they are missing, or skips with a message. Everything talks over loopback only.
@@ -7,73 +9,27 @@ root when they are missing, or skips with a message. Everything talks over loopb
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
+import signal
 import socket
 import subprocess
-import sys
-import time
 from pathlib import Path
 
-import numpy as np
 import pytest
-from dsfixture import make_dataset, train_small
+from rosfixture import check_drive, drive, install_vinetrain, resume_frame, scene
 
-from vinetrain.control.sequence import control
-from vinetrain.core.io import read_mask, read_rgb, write_depth, write_rgb
-from vinetrain.dataset.layout import read_manifest
-from vinetrain.export.exporter import ExportSettings, export
+from vinetrain.control.settings import ControlSettings
 
 pytestmark = pytest.mark.slow
 
 SYSTEM_PYTHON = "/usr/bin/python3"  # Debian's ROS packages are built for it
-DIST_PACKAGES = "/usr/lib/python3/dist-packages"
-PACKAGES = ("python3-rospy", "python3-geometry-msgs", "python3-sensor-msgs", "python3-rosmaster")
-FRAMES = 5
-
-# Played with Debian's Python (rospy, no numpy there): depth then colour per frame, the same stamp, one frame per
-# 0.6 s so that the node (5 Hz) sees each exactly once; the last Twist after each frame is recorded, then the
-# frames stop and the Twist after the watchdog is recorded too.
-DRIVER = r"""
-import json, sys, time
-import rospy
-from geometry_msgs.msg import Twist
-from sensor_msgs.msg import Image
-
-folder, count = sys.argv[1], int(sys.argv[2])
-meta = json.load(open(folder + "/meta.json"))
-rospy.init_node("driver", anonymous=True)
-received = []
-rospy.Subscriber("/cmd_vel", Twist, lambda t: received.append((t.linear.x, t.angular.z)))
-rgb = rospy.Publisher("/camera/color/image_raw", Image, queue_size=1)
-depth = rospy.Publisher("/camera/aligned_depth_to_color/image_raw", Image, queue_size=1)
-deadline = time.time() + 60
-while (rgb.get_num_connections() == 0 or depth.get_num_connections() == 0 or not received) and time.time() < deadline:
-    time.sleep(0.1)
-
-def image(data, encoding, step, stamp):
-    message = Image()
-    message.header.stamp = stamp
-    message.height, message.width = meta["height"], meta["width"]
-    message.encoding, message.is_bigendian, message.step, message.data = encoding, 0, step, data
-    return message
-
-after_frames = []
-for i in range(count):
-    stamp = rospy.Time.now()
-    depth.publish(image(open(f"{folder}/{i}.depth", "rb").read(), "16UC1", 2 * meta["width"], stamp))
-    time.sleep(0.05)
-    rgb.publish(image(open(f"{folder}/{i}.rgb", "rb").read(), "rgb8", 3 * meta["width"], stamp))
-    time.sleep(0.6)
-    after_frames.append(received[-1])
-time.sleep(1.8)
-json.dump({"after_frames": after_frames, "after_watchdog": received[-1]}, open(folder + "/twists.json", "w"))
-"""
+PACKAGES = ("python3-rospy", "python3-geometry-msgs", "python3-sensor-msgs", "python3-rosmaster", "python3-venv")
+V_MAX = 0.5  # a private parameter of the node, to check that parameters are taken
 
 
 def _ros_available() -> bool:
-    probe = [SYSTEM_PYTHON, "-c", "import rospy, geometry_msgs.msg, sensor_msgs.msg"]
+    probe = [SYSTEM_PYTHON, "-c", "import rospy, geometry_msgs.msg, sensor_msgs.msg, ensurepip"]
     if not Path(SYSTEM_PYTHON).exists():
         return False
     if subprocess.run(probe, capture_output=True).returncode == 0 and shutil.which("rosmaster"):
@@ -91,55 +47,31 @@ def _free_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def scene(tmp_path_factory):
+def venv(tmp_path_factory):
+    """vinetrain installed as the README says, in a venv that sees Debian's rospy."""
     if not _ros_available():
         pytest.skip(f"ROS 1 is not installed and could not be installed (apt-get install {' '.join(PACKAGES)})")
-    root = tmp_path_factory.mktemp("ros")
-    ds = make_dataset(root / "ds")
-    checkpoint = train_small(ds, root / "run")
-    model = export(checkpoint, root / "model.onnx", settings=ExportSettings(frames=2)).path
-    # The data set's own frames (green blobs the network learnt), with the blobs near and the rest far in depth,
-    # so that the commands are not all faults.
-    played = root / "played"
-    samples = [s for s in read_manifest(ds) if s.split == "test"][:FRAMES]
-    for i, sample in enumerate(samples):
-        rgb = read_rgb(ds / sample.image)
-        depth_mm = np.where(read_mask(ds / sample.mask), 1000, 4000).astype("<u2")
-        write_rgb(played / "images" / f"{i:03d}.png", rgb)
-        write_depth(played / "depth" / f"{i:03d}.png", depth_mm / 1000.0)
-        (played / f"{i}.rgb").write_bytes(rgb.tobytes())
-        (played / f"{i}.depth").write_bytes(depth_mm.tobytes())
-    (played / "meta.json").write_text(json.dumps({"height": 64, "width": 64}))
-    return model, played
+    root = tmp_path_factory.mktemp("ros1")
+    pip = install_vinetrain(root / "venv", SYSTEM_PYTHON, system_site_packages=True, cache=root / "pip-cache")
+    assert pip.returncode == 0, pip.stdout[-3000:] + pip.stderr[-3000:]
+    return root / "venv"
 
 
-def test_the_node_publishes_the_commands_of_vinetrain_control_and_stops_when_frames_stop(scene, tmp_path):
-    model, played = scene
-    expected = control(tmp_path / "c.csv", model=model, rgb=played / "images", depth=played / "depth", device="cpu")
+def test_the_node_publishes_the_commands_of_vinetrain_control_and_stops_when_frames_stop(venv, tmp_path_factory,
+                                                                                         tmp_path):
+    played = scene(tmp_path_factory)
+    expected = played.expected(tmp_path / "c.csv", ControlSettings(v_max=V_MAX))
     port = _free_port()
     env = {**os.environ, "ROS_MASTER_URI": f"http://127.0.0.1:{port}", "ROS_HOSTNAME": "127.0.0.1",
            "ROS_HOME": str(tmp_path / "ros_home"), "PYTHONPATH": ""}
     master = subprocess.Popen(["rosmaster", "--core", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL)
-    node_code = (f"import sys; sys.path.append({DIST_PACKAGES!r}); sys.argv = ['vinetrain', 'ros-node', '--model', "
-                 f"{str(model)!r}, '--ros', '1', '--rate', '5', '--watchdog', '1.0', '--device', 'cpu']; "
-                 "from vinetrain.cli import main; main()")
-    node = subprocess.Popen([sys.executable, "-c", node_code], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    node = [str(venv / "bin" / "vinetrain"), "ros-node", "--model", str(played.model), "--ros", "1", "--rate", "5",
+            "--watchdog", "1.0", "--device", "cpu", f"_v_max:={V_MAX}"]
     try:
-        time.sleep(1.0)
-        driver = subprocess.run([SYSTEM_PYTHON, "-c", DRIVER, str(played), str(FRAMES)], env=env,
-                                capture_output=True, text=True, timeout=180)
-        assert driver.returncode == 0, driver.stdout[-2000:] + driver.stderr[-2000:]
+        seen = drive([str(venv / "bin" / "python")], played, tmp_path / "drive", node, ros=1, stop=signal.SIGINT,
+                     resume=resume_frame(expected), env=env)
     finally:
-        node.terminate()
         master.terminate()
-        output = node.communicate(timeout=30)[0]
         master.wait(timeout=30)
-    twists = json.loads((played / "twists.json").read_text())
-    assert len(twists["after_frames"]) == FRAMES, output
-    for (v_x, w_z), row in zip(twists["after_frames"], expected, strict=True):
-        assert v_x == pytest.approx(float(row["v_x"]), abs=1e-5), output
-        assert w_z == pytest.approx(float(row["w_z"]), abs=1e-5), output
-    assert any(int(row["fault"]) == 0 and float(row["v_x"]) > 0 for row in expected)  # real commands, not only faults
-    assert twists["after_watchdog"] == [0.0, 0.0]
+    check_drive(seen, expected, watchdog=1.0, approx=pytest.approx)

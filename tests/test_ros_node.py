@@ -1,7 +1,8 @@
 """`vinetrain ros-node`: the node's logic and its rospy wiring, against `vinetrain control` on the same frames.
 
 The wiring is driven through a stand-in for rospy (ROS itself is an optional system install), which records the
-subscriptions, the timer and every Twist published.
+subscriptions, the timer and every Twist published, and plays the frames while the node waits for a signal. The
+real ROS 1 and ROS 2 nodes: tests/test_ros_integration.py and tests/test_ros2_integration.py.
 """
 
 from __future__ import annotations
@@ -16,19 +17,33 @@ from test_control import GreenPredictor
 
 from vinetrain.control import sequence
 from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.settings import ControlSettings
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_rgb
 from vinetrain.frames.messages import MM, decode_colour, decode_depth, stamp_ns
-from vinetrain.ros_node import NodeCore, NodeSettings, run_ros1
+from vinetrain.ros_node import NodeCore, NodeSettings, run_ros1, with_parameters
 from vinetrain.synth import SynthConfig, synth
 
 
 class FakeRospy:
-    def __init__(self):
-        self.subscribers, self.published, self.timers = {}, {}, []
+    """rospy as the node uses it; `while_running` is called once the node is up, in place of its wait for a
+    signal, with the private parameters set by `params`."""
 
-    def init_node(self, *args, **kwargs):
-        pass
+    def __init__(self, while_running=lambda: None, params=None):
+        self.subscribers, self.published, self.timers = {}, {}, []
+        self.while_running, self.params, self.argv = while_running, params or {}, None
+
+    def init_node(self, name, argv, **kwargs):
+        self.argv = argv
+
+    def get_name(self):
+        return "/vinetrain_spc"
+
+    def get_param_names(self):
+        return ["/rosdistro", *(f"/vinetrain_spc/{name}" for name in self.params)]
+
+    def get_param(self, name):
+        return self.params[name.removeprefix("/vinetrain_spc/")]
 
     def Publisher(self, topic, cls, queue_size):  # noqa: N802 (rospy's names)
         sent = self.published.setdefault(topic, [])
@@ -42,8 +57,13 @@ class FakeRospy:
 
     def Timer(self, period, callback):  # noqa: N802
         self.timers.append((period, callback))
+        return SimpleNamespace(shutdown=lambda: None, join=lambda: None)
 
-    def spin(self):
+    def is_shutdown(self):
+        self.while_running()
+        return True
+
+    def signal_shutdown(self, reason):
         pass
 
 
@@ -87,29 +107,57 @@ def test_twists_match_vinetrain_control_and_the_watchdog_stops_the_robot(drive, 
         (folder / "rgb" / frame.name).symlink_to(frame)
         (folder / "depth" / f"{frame.stem}.png").symlink_to(site / "depth" / f"{frame.stem}.png")
     monkeypatch.setattr(sequence, "load_model", lambda model, device: GreenPredictor())
-    rows = sequence.control(tmp_path / "c.csv", model="green", rgb=folder / "rgb", depth=folder / "depth")
+    rows = sequence.control(tmp_path / "c.csv", model="green", rgb=folder / "rgb", depth=folder / "depth",
+                            settings=ControlSettings(v_max=0.6))
     assert sum(int(r["fault"]) for r in rows) <= 1
 
-    rospy, clock, settings = FakeRospy(), Clock(), NodeSettings(watchdog=1.0)
-    core = NodeCore(FramePipeline(GreenPredictor()), settings, clock=clock)
-    run_ros1(core, settings, rospy=rospy, msgs=MSGS)
-    (period, publish), = rospy.timers
-    assert period == pytest.approx(0.2)  # 5 Hz
-    for index, frame in enumerate(frames):
-        clock.now = 0.2 * index
-        depth_mm = cv2.imread(str(site / "depth" / f"{frame.stem}.png"), cv2.IMREAD_UNCHANGED)
-        rospy.subscribers[settings.depth_topic](image_message(depth_mm, "16UC1", clock.now))
-        rgb = read_rgb(frame)
-        rospy.subscribers[settings.rgb_topic](image_message(np.ascontiguousarray(rgb[:, :, ::-1]), "bgr8", clock.now))
+    clock = Clock()
+
+    def play():  # the camera streams, then stops
+        (period, publish), = rospy.timers
+        assert period == pytest.approx(0.2)  # 5 Hz
+        for index, frame in enumerate(frames):
+            clock.now = 0.2 * index
+            depth_mm = cv2.imread(str(site / "depth" / f"{frame.stem}.png"), cv2.IMREAD_UNCHANGED)
+            rospy.subscribers[settings.depth_topic](image_message(depth_mm, "16UC1", clock.now))
+            rgb = read_rgb(frame)
+            bgr = np.ascontiguousarray(rgb[:, :, ::-1])
+            rospy.subscribers[settings.rgb_topic](image_message(bgr, "bgr8", clock.now))
+            publish(None)
+        clock.now += 1.5
         publish(None)
-    sent = rospy.published["/cmd_vel"]
-    assert [t.linear.x for t in sent] == pytest.approx([float(r["v_x"]) for r in rows], abs=1e-5)
-    assert [t.angular.z for t in sent] == pytest.approx([float(r["w_z"]) for r in rows], abs=1e-5)
-    assert max(t.angular.z for t in sent) > 0.02  # a left drive turns left
-    # The camera stops: after the watchdog the robot gets zero velocity.
-    clock.now += 1.5
-    publish(None)
-    assert (sent[-1].linear.x, sent[-1].angular.z) == (0.0, 0.0)
+
+    def make_core(final):
+        return NodeCore(FramePipeline(GreenPredictor(), final.spc()), final, clock=clock)
+
+    rospy, settings = FakeRospy(play, params={"v_max": 0.6}), NodeSettings(watchdog=1.0, v_max=0.3)
+    run_ros1(settings, make_core, ["_v_max:=0.6"], rospy=rospy, msgs=MSGS)
+    assert rospy.argv == ["vinetrain_spc", "_v_max:=0.6"]  # rospy reads remaps and private parameters from it
+    *commands, watchdog, stopped = rospy.published["/cmd_vel"]
+    # The private parameter v_max = 0.6 over the option's 0.3.
+    assert [t.linear.x for t in commands] == pytest.approx([float(r["v_x"]) for r in rows], abs=1e-5)
+    assert [t.angular.z for t in commands] == pytest.approx([float(r["w_z"]) for r in rows], abs=1e-5)
+    assert max(t.angular.z for t in commands) > 0.02  # a left drive turns left
+    # The camera stopped: after the watchdog the robot gets zero velocity; and once more when the node ends.
+    assert (watchdog.linear.x, watchdog.angular.z) == (stopped.linear.x, stopped.angular.z) == (0.0, 0.0)
+
+
+def test_ros_parameters_override_the_options_through_the_same_checks():
+    settings = NodeSettings(v_max=0.3, rate=10.0)
+    updated = with_parameters(settings, {"v_max": 0.5, "rate": 4, "on_fault": "hold"}, "ROS parameters")
+    assert (updated.v_max, updated.rate, updated.on_fault) == (0.5, 4.0, "hold")
+    assert updated.watchdog == settings.watchdog
+    with pytest.raises(VinetrainError, match="rate = 0.0 is out of range"):
+        with_parameters(settings, {"rate": 0.0}, "ROS parameters")
+    with pytest.raises(VinetrainError, match="ROS parameters: v_max: expected a number, got 'fast'"):
+        with_parameters(settings, {"v_max": "fast"}, "ROS parameters")
+    with pytest.raises(VinetrainError, match="ROS parameters: unknown key.* vmax"):
+        with_parameters(settings, {"vmax": 0.5}, "ROS parameters")
+
+
+def test_an_unknown_private_parameter_is_refused():
+    with pytest.raises(VinetrainError, match="ROS parameters of /vinetrain_spc: unknown key.* vmax"):
+        run_ros1(NodeSettings(), lambda final: None, rospy=FakeRospy(params={"vmax": 0.5}), msgs=MSGS)
 
 
 def test_no_frame_yet_and_a_fault_give_zero_velocity():

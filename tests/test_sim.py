@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from vinetrain.cli import app
 from vinetrain.sim import robot
-from vinetrain.sim.loop import SimConfig, simulate
+from vinetrain.sim.loop import SimConfig, build_world, simulate
 
 runner = CliRunner()
 
@@ -115,3 +115,20 @@ def test_the_controller_settings_reach_the_closed_loop():
     quiet = dict(trials=1, row_length=3.0, speed_noise=0.0, turn_noise=0.0)
     assert top_speed(SimConfig(**quiet)) > 0.6  # the paper's v_max of 1 m/s, approached after the EMA's ramp
     assert top_speed(SimConfig(**quiet, v_max=0.4)) <= 0.4 + 1e-9
+
+
+def test_the_field_world_is_driven_and_the_json_records_the_settings(tmp_path):
+    """`--realism field` renders the field world in the loop (the oracle sees its true masks, so it still drives
+    the row), and the JSON records every setting, which `--config` takes back."""
+    out = tmp_path / "field.json"
+    result = runner.invoke(app, ["simulate", "--oracle", "--trials", "1", "--row-length", "3", "--realism", "field",
+                                 "--v-max", "0.6", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(out.read_text())
+    assert summary["completed"] == 1
+    assert summary["settings"] == {**dataclasses.asdict(SimConfig(trials=1, row_length=3.0, realism="field",
+                                                                  v_max=0.6)), "threshold": None}
+    again = tmp_path / "again.json"
+    assert runner.invoke(app, ["simulate", "--oracle", "--config", str(out), "--json", str(again)]).exit_code == 0
+    assert json.loads(again.read_text()) == summary
+    assert [build_world(SimConfig(realism=level), 0).realism for level in ("clean", "field")] == ["clean", "field"]

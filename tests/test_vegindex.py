@@ -180,3 +180,12 @@ def test_only_the_named_images_are_mapped(predictor, tmp_path):
     assert [r["image"] for r in rows] == ["a.png", "c.png"] and not (tmp_path / "out" / "b.png").exists()
     with pytest.raises(VinetrainError, match="no image d.png"):
         vi.vegindex(tmp_path / "m.onnx", images, tmp_path / "out2", only=["d.png"])
+
+
+def test_the_palette_is_matplotlibs_rdylgn():
+    """vinetrain draws the maps without matplotlib (the runtime install has none); its colours are the same."""
+    import matplotlib
+
+    values = np.arange(256) / 255  # the points of matplotlib's 256-entry table, where it is exact
+    expected = matplotlib.colormaps["RdYlGn"](values)[:, :3]
+    assert np.abs(vi.palette(values) - expected).max() < 1e-6

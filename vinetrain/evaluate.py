@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 from rich.console import Console
 from rich.table import Table
 
@@ -25,7 +24,7 @@ from vinetrain.core.io import check_outputs, refuse_overlap, write_json, write_r
 from vinetrain.core.metrics import per_image_scores, summarize
 from vinetrain.core.overlay import paint
 from vinetrain.core.progress import console as shared_console
-from vinetrain.dataset.segmentation import SegmentationDataset
+from vinetrain.dataset.split import SplitImages
 from vinetrain.runtime.predictor import Predictor, load_model
 
 OVERLAY_COLOURS = {"tp": (0, 200, 0), "fp": (230, 0, 0), "fn": (0, 90, 255)}
@@ -56,14 +55,7 @@ class Evaluation:
     overlays: list[Path]
 
 
-def _batches(dataset: SegmentationDataset, indices: list[int], size: int):
-    for start in range(0, len(indices), size):
-        chunk = indices[start : start + size]
-        pairs = [dataset[i] for i in chunk]
-        yield chunk, torch.stack([p[0] for p in pairs]), torch.stack([p[1] for p in pairs])
-
-
-def _check_sizes(dataset: SegmentationDataset, predictor: Predictor) -> None:
+def _check_sizes(dataset: SplitImages, predictor: Predictor) -> None:
     image, _ = dataset.load(0)
     if tuple(image.shape[:2]) != tuple(predictor.input_size):
         raise VinetrainError(
@@ -79,13 +71,12 @@ def overlay(image: np.ndarray, predicted: np.ndarray, truth: np.ndarray) -> np.n
     return np.concatenate([image, paint(image, regions, 0.55)], axis=1)
 
 
-def score_images(predictor: Predictor, dataset: SegmentationDataset, threshold: float,
+def score_images(predictor: Predictor, dataset: SplitImages, threshold: float,
                  batch_size: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """Per-image IoU (NaN without true canopy) and pixel accuracy of `predictor` on every image of `dataset`."""
     ious, accuracies = np.zeros(len(dataset)), np.zeros(len(dataset))
-    for chunk, images, masks in _batches(dataset, list(range(len(dataset))), batch_size):
-        iou, accuracy = per_image_scores(torch.from_numpy(predictor.predict(images)), masks, threshold)
-        ious[chunk], accuracies[chunk] = iou.numpy(), accuracy.numpy()
+    for chunk, images, masks in dataset.batches(list(range(len(dataset))), batch_size):
+        ious[chunk], accuracies[chunk] = per_image_scores(predictor.predict(images), masks, threshold)
     return ious, accuracies
 
 
@@ -112,7 +103,7 @@ def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold
                   folders=("--out",))
     predictor = load_model(model, device)
     threshold = predictor.threshold if threshold is None else threshold
-    dataset = SegmentationDataset(data, split)
+    dataset = SplitImages(data, split)
     if len(dataset) == 0:
         raise VinetrainError(f"{data}: the {split!r} split is empty; nothing to evaluate")
     _check_sizes(dataset, predictor)
@@ -136,7 +127,7 @@ def evaluate(model: str | Path, data: str | Path, split: str = "test", threshold
     return Evaluation(metrics=metrics, json=json_path, overlays=overlays)
 
 
-def _write_overlays(predictor: Predictor, dataset: SegmentationDataset, ious: np.ndarray, threshold: float,
+def _write_overlays(predictor: Predictor, dataset: SplitImages, ious: np.ndarray, threshold: float,
                     out: Path, n: int, batch_size: int) -> list[Path]:
     order = np.argsort(ious, kind="stable")
     n = min(n, len(order) // 2 if len(order) > 1 else len(order))
@@ -144,11 +135,11 @@ def _write_overlays(predictor: Predictor, dataset: SegmentationDataset, ious: np
     picks += [("worst", rank, int(i)) for rank, i in enumerate(order[:n], 1)]
     names = {i: f"{kind}{rank}_{dataset.samples[i].id}.png" for kind, rank, i in picks}
     paths = []
-    for chunk, images, masks in _batches(dataset, [i for _, _, i in picks], batch_size):
+    for chunk, images, masks in dataset.batches([i for _, _, i in picks], batch_size):
         predicted = predictor.predict(images)[:, 0] > threshold
         for j, index in enumerate(chunk):
-            rgb = (images[j].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
-            paths.append(write_rgb(out / names[index], overlay(rgb, predicted[j], masks[j, 0].numpy() > 0.5)))
+            rgb = (images[j].transpose(1, 2, 0) * 255).round().astype(np.uint8)
+            paths.append(write_rgb(out / names[index], overlay(rgb, predicted[j], masks[j, 0] > 0.5)))
     return paths
 
 

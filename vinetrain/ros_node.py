@@ -6,15 +6,24 @@ depth frame nearest to it in time. Zero velocity is published on a fault, and wh
 for `watchdog` seconds (the camera stopped or its driver died): the robot stops rather than drive on an old
 command. The thresholded mask can be published as a mono8 sensor_msgs/Image for RViz.
 
+Settings come from the command line (defaults < --config < --set < flags) and then from the node's ROS
+parameters, which have the last word: ROS 1 private parameters (`_v_max:=0.5`, a launch file's `~v_max`), ROS 2
+parameters (`--ros-args -p v_max:=0.5`, `--ros-args --params-file F`). They pass the same checks as a config file.
+SIGINT (Ctrl-C) and SIGTERM stop the node after a last zero Twist.
+
 `NodeCore` holds the logic and knows nothing of ROS, so it is tested without it; `run_ros1` (rospy) and `run_ros2`
-(rclpy) only wire it to topics. ROS is an optional dependency: rospy and rclpy come from a ROS installation
-(Debian: `apt-get install python3-rospy python3-geometry-msgs python3-sensor-msgs`), never from pip.
+(rclpy) only wire it to topics. ROS is an optional dependency: rospy from a ROS 1 installation (Debian:
+`apt-get install python3-rospy python3-geometry-msgs python3-sensor-msgs`), rclpy from a ROS 2 installation or
+from PyPI (`pip install vinetrain[ros2]`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any
@@ -23,11 +32,14 @@ import numpy as np
 
 from vinetrain.control.pipeline import FramePipeline
 from vinetrain.control.settings import SPCSettings
-from vinetrain.core.config import at_least, setting
+from vinetrain.core.config import at_least, from_mapping, setting, to_dict
 from vinetrain.core.errors import VinetrainError
 from vinetrain.frames.messages import MM, decode_colour, decode_depth, stamp_ns
 
 SOURCE = "ros-node settings"
+NODE_NAME = "vinetrain_spc"
+# rospy sends from a thread of its own and cannot be asked whether a message went out: time for the last Twist.
+ROS1_FLUSH_S = 0.3
 
 
 @dataclass(frozen=True)
@@ -57,6 +69,12 @@ class Output:
     w_z: float
     reason: str  # "command", "fault", "watchdog" or "waiting"
     mask: np.ndarray | None = None
+
+
+def with_parameters(settings: NodeSettings, parameters: Mapping[str, Any], source: str) -> NodeSettings:
+    """`settings` with the node's ROS parameters on top, through the checks of a config file (names, types,
+    ranges)."""
+    return from_mapping(NodeSettings, {**to_dict(settings), **parameters}, source)
 
 
 class NodeCore:
@@ -117,8 +135,29 @@ def _mask_message(image_class: Any, mask: np.ndarray) -> Any:
     return message
 
 
-def run_ros1(core: NodeCore, settings: NodeSettings, rospy: Any = None, msgs: Any = None) -> None:
-    """Spin a rospy node until shutdown; `rospy`/`msgs` (a namespace with Twist, Image, CompressedImage) for tests."""
+def _twist(twist_class: Any, v_x: float, w_z: float) -> Any:
+    twist = twist_class()
+    twist.linear.x, twist.angular.z = float(v_x), float(w_z)
+    return twist
+
+
+@contextlib.contextmanager
+def _stop_on_signals() -> Iterator[threading.Event]:
+    """An event set by SIGINT (Ctrl-C) and SIGTERM, in place of ROS's own handlers, which end the node before it
+    can tell the robot to stop; the previous handlers are back afterwards."""
+    stop = threading.Event()
+    previous = {number: signal.signal(number, lambda *_: stop.set()) for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+def run_ros1(settings: NodeSettings, make_core: Callable[[NodeSettings], NodeCore], ros_args: Sequence[str] = (),
+             rospy: Any = None, msgs: Any = None) -> None:
+    """Run a rospy node until SIGINT or SIGTERM. `ros_args`: remaps (`name:=value`) and private parameters
+    (`_name:=value`). `rospy`/`msgs` (a namespace with Twist, Image, CompressedImage) for tests."""
     if rospy is None:
         try:
             import rospy
@@ -129,58 +168,93 @@ def run_ros1(core: NodeCore, settings: NodeSettings, rospy: Any = None, msgs: An
                                  "apt-get install python3-rospy python3-geometry-msgs python3-sensor-msgs), or use "
                                  "--ros 2 with rclpy") from exc
         msgs = SimpleNamespace(Twist=Twist, Image=Image, CompressedImage=CompressedImage)
-    rospy.init_node("vinetrain_spc", anonymous=False, disable_signals=False)
-    publisher = rospy.Publisher(settings.cmd_topic, msgs.Twist, queue_size=1)
-    mask_publisher = rospy.Publisher(settings.mask_topic, msgs.Image, queue_size=1) if settings.mask_topic else None
-    compressed = settings.rgb_topic.endswith("/compressed")
-    on_colour, on_depth = _callbacks(core, settings)
-    rospy.Subscriber(settings.rgb_topic, msgs.CompressedImage if compressed else msgs.Image, on_colour,
-                     queue_size=1, buff_size=2**24)
-    if settings.depth_topic:
-        rospy.Subscriber(settings.depth_topic, msgs.Image, on_depth, queue_size=2, buff_size=2**24)
+    # Until the master takes the node (init_node waits for it), Ctrl-C and SIGTERM end the program as usual.
+    rospy.init_node(NODE_NAME, argv=[NODE_NAME, *ros_args], disable_signals=True)
+    with _stop_on_signals() as stop:
+        private = rospy.get_name() + "/"
+        parameters = {name.removeprefix(private): rospy.get_param(name) for name in rospy.get_param_names()
+                      if name.startswith(private)}
+        settings = with_parameters(settings, parameters, f"ROS parameters of {rospy.get_name()}")
+        core = make_core(settings)
+        publisher = rospy.Publisher(settings.cmd_topic, msgs.Twist, queue_size=1)
+        mask_publisher = rospy.Publisher(settings.mask_topic, msgs.Image, queue_size=1) if settings.mask_topic \
+            else None
+        compressed = settings.rgb_topic.endswith("/compressed")
+        on_colour, on_depth = _callbacks(core, settings)
+        rospy.Subscriber(settings.rgb_topic, msgs.CompressedImage if compressed else msgs.Image, on_colour,
+                         queue_size=1, buff_size=2**24)
+        if settings.depth_topic:
+            rospy.Subscriber(settings.depth_topic, msgs.Image, on_depth, queue_size=2, buff_size=2**24)
 
-    def publish(_event: Any = None) -> None:
-        output = core.tick()
-        twist = msgs.Twist()
-        twist.linear.x, twist.angular.z = output.v_x, output.w_z
-        publisher.publish(twist)
-        if mask_publisher is not None and output.mask is not None:
-            mask_publisher.publish(_mask_message(msgs.Image, output.mask))
+        def publish(_event: Any = None) -> None:
+            output = core.tick()
+            publisher.publish(_twist(msgs.Twist, output.v_x, output.w_z))
+            if mask_publisher is not None and output.mask is not None:
+                mask_publisher.publish(_mask_message(msgs.Image, output.mask))
 
-    rospy.Timer(rospy.Duration(1.0 / settings.rate), publish)
-    rospy.spin()
+        timer = rospy.Timer(rospy.Duration(1.0 / settings.rate), publish)
+        while not stop.wait(0.1) and not rospy.is_shutdown():  # is_shutdown: e.g. another node took the name
+            pass
+        timer.shutdown()
+        timer.join()  # a tick under way would otherwise publish after the zero
+        publisher.publish(_twist(msgs.Twist, 0.0, 0.0))
+        time.sleep(ROS1_FLUSH_S)
+        rospy.signal_shutdown("SIGINT or SIGTERM")
 
 
-def run_ros2(core: NodeCore, settings: NodeSettings) -> None:
+def run_ros2(settings: NodeSettings, make_core: Callable[[NodeSettings], NodeCore],
+             ros_args: Sequence[str] = ()) -> None:
+    """Run an rclpy node until SIGINT or SIGTERM. `ros_args`: what follows `--ros-args` (parameters, remaps)."""
     try:
         import rclpy
         from geometry_msgs.msg import Twist
+        from rcl_interfaces.msg import ParameterDescriptor
+        from rclpy.duration import Duration
+        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import CompressedImage, Image
     except ImportError as exc:
-        raise VinetrainError("ROS 2 is not installed here (rclpy): source your ROS 2 setup, or use --ros 1") from exc
-    rclpy.init()
-    node = rclpy.create_node("vinetrain_spc")
-    publisher = node.create_publisher(Twist, settings.cmd_topic, 1)
-    mask_publisher = node.create_publisher(Image, settings.mask_topic, 1) if settings.mask_topic else None
-    compressed = settings.rgb_topic.endswith("/compressed")
-    on_colour, on_depth = _callbacks(core, settings)
-    node.create_subscription(CompressedImage if compressed else Image, settings.rgb_topic, on_colour, 1)
-    if settings.depth_topic:
-        node.create_subscription(Image, settings.depth_topic, on_depth, 2)
+        raise VinetrainError("ROS 2 is not installed here (rclpy): source your ROS 2 setup or pip install "
+                             "'vinetrain[ros2]', or use --ros 1") from exc
+    with _stop_on_signals() as stop:
+        try:
+            rclpy.init(args=[NODE_NAME, *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+        except RuntimeError as exc:  # rcl's RCLError: an unreadable params file, a malformed -p
+            raise VinetrainError(f"ROS 2 arguments {' '.join(ros_args)}: {exc}") from exc
+        node = rclpy.create_node(NODE_NAME)
+        try:
+            # Every setting is a read-only parameter (`ros2 param get` shows the value in use), declared with the
+            # command line's value, which an override (-p, --params-file) replaces; of any type here, NodeSettings
+            # checks it. Undeclared overrides are ignored, as ROS 2 does: a params file may hold other nodes'.
+            descriptor = ParameterDescriptor(read_only=True, dynamic_typing=True)
+            parameters = {name: node.declare_parameter(name, value, descriptor).value
+                          for name, value in to_dict(settings).items()}
+            settings = with_parameters(settings, parameters, f"ROS parameters of {node.get_fully_qualified_name()}")
+            core = make_core(settings)
+            publisher = node.create_publisher(Twist, settings.cmd_topic, 1)
+            mask_publisher = node.create_publisher(Image, settings.mask_topic, 1) if settings.mask_topic else None
+            compressed = settings.rgb_topic.endswith("/compressed")
+            on_colour, on_depth = _callbacks(core, settings)
+            # Best effort, as camera drivers publish: a reliable subscription gets nothing from such a publisher.
+            node.create_subscription(CompressedImage if compressed else Image, settings.rgb_topic, on_colour,
+                                     qos_profile_sensor_data)
+            if settings.depth_topic:
+                node.create_subscription(Image, settings.depth_topic, on_depth, qos_profile_sensor_data)
 
-    def publish() -> None:
-        output = core.tick()
-        twist = Twist()
-        twist.linear.x, twist.angular.z = float(output.v_x), float(output.w_z)
-        publisher.publish(twist)
-        if mask_publisher is not None and output.mask is not None:
-            message = _mask_message(Image, output.mask)
-            message.header.stamp = node.get_clock().now().to_msg()
-            mask_publisher.publish(message)
+            def publish() -> None:
+                output = core.tick()
+                publisher.publish(_twist(Twist, output.v_x, output.w_z))
+                if mask_publisher is not None and output.mask is not None:
+                    message = _mask_message(Image, output.mask)
+                    message.header.stamp = node.get_clock().now().to_msg()
+                    mask_publisher.publish(message)
 
-    node.create_timer(1.0 / settings.rate, publish)
-    try:
-        rclpy.spin(node)
-    finally:
-        node.destroy_node()
-        rclpy.shutdown()
+            timer = node.create_timer(1.0 / settings.rate, publish)
+            while not stop.is_set() and rclpy.ok():
+                rclpy.spin_once(node, timeout_sec=0.1)  # the timer and the callbacks run here, in this thread
+            node.destroy_timer(timer)
+            publisher.publish(_twist(Twist, 0.0, 0.0))
+            publisher.wait_for_all_acked(Duration(seconds=1.0))
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()

@@ -12,6 +12,7 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -23,9 +24,10 @@ from vinetrain.core.errors import VinetrainError
 from vinetrain.core.figures import write_video
 from vinetrain.core.io import staged_dir, write_csv, write_depth, write_json, write_mask, write_rgb
 from vinetrain.core.progress import track
-from vinetrain.world import Pose, World, make_world, render
+from vinetrain.world import Motion, Pose, World, make_world, render
 from vinetrain.world.annotator import rough_polygons
 from vinetrain.world.appearance import site_seed
+from vinetrain.world.field import check_realism
 
 MANIFEST_COLUMNS = ("file", "site", "orientation", "sequence_index", "x", "y", "yaw", "lateral_offset", "heading_error")
 WALKING_SPEED = 1.1  # m/s
@@ -50,6 +52,10 @@ class SynthConfig:
     heading_amplitude_deg: float = setting(2.0, "Heading noise along a drive, degrees.")
     bump_amplitude_deg: float = setting(1.0, "Terrain pitch and roll of the camera, degrees.")
     jpeg_quality: int = setting(92, "JPEG quality of the RGB frames.")
+    realism: Literal["clean", "field"] = setting(
+        "clean", "How hard the world is to see: 'clean' (even light, clean sky and ground, exact depth) or 'field' "
+        "(leaves, hard sun and shadows, auto-exposure, weeds, tracks, trees past the rows, RealSense-like depth, "
+        "motion blur, JPEG; docs/synthetic.md).")
 
     def __post_init__(self) -> None:
         source = "synth settings"
@@ -69,6 +75,7 @@ class SynthConfig:
         in_range(source, "heading_amplitude_deg", self.heading_amplitude_deg, 0.0, 15.0)
         in_range(source, "bump_amplitude_deg", self.bump_amplitude_deg, 0.0, 10.0)
         in_range(source, "jpeg_quality", self.jpeg_quality, 1, 100)
+        check_realism(source, self.realism)
         if self.curve_radius is not None and not (math.isfinite(self.curve_radius) and self.curve_radius != 0):
             raise VinetrainError(f"{source}: curve_radius = {self.curve_radius!r} is not a radius in metres (leave "
                                  "it unset for straight rows)")
@@ -115,6 +122,14 @@ class Drive:
         pose = Pose(float(x), float(y), float(layout.heading(a)) + heading_error, self.pitch(s), self.roll(s))
         return pose, offset, heading_error
 
+    def motion(self, world: World, video_frame: int) -> Motion:
+        """The camera's motion at a video frame: rates from the pose one video frame later."""
+        pose, _, _ = self.pose(world, video_frame)
+        after, _, _ = self.pose(world, video_frame + 1)
+        fps = paper.CAMERA_FPS
+        return Motion(speed=WALKING_SPEED, yaw_rate=(after.yaw - pose.yaw) * fps,
+                      pitch_rate=(after.pitch - pose.pitch) * fps)
+
 
 def plan_drive(world: World, config: SynthConfig, orientation: str) -> Drive:
     rng = np.random.default_rng([site_seed(world.name, config.seed), paper.ORIENTATIONS.index(orientation)])
@@ -156,6 +171,7 @@ def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path
                 config.seed,
                 curve_radius=config.curve_radius,
                 length=drive_length(config.frames) + 2 * RUN_UP_M + 40.0,
+                realism=config.realism,
             )
             for site in config.sites
         }
@@ -171,7 +187,8 @@ def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path
             drive, world = drives[site, orientation], worlds[site]
             video_frame = index * paper.FRAME_STRIDE
             pose, offset, heading_error = drive.pose(world, video_frame)
-            rgb, depth, mask = render(world, pose, size, rng=_frame_rng(world, config, orientation, video_frame))
+            rgb, depth, mask = render(world, pose, size, rng=_frame_rng(world, config, orientation, video_frame),
+                                      motion=drive.motion(world, video_frame))
             name = frame_name(site, orientation, index)
             site_dir = stage / site
             image_path = write_rgb(site_dir / "images" / f"{name}.jpg", rgb, config.jpeg_quality)
@@ -213,5 +230,6 @@ def _drive_frames(world: World, drive: Drive, config: SynthConfig) -> Iterator[n
     size = (config.width, config.height)
     for video_frame in range(config.frames * paper.FRAME_STRIDE):
         pose, _, _ = drive.pose(world, video_frame)
-        rgb, _, _ = render(world, pose, size, rng=_frame_rng(world, config, drive.orientation, video_frame))
+        rgb, _, _ = render(world, pose, size, rng=_frame_rng(world, config, drive.orientation, video_frame),
+                           motion=drive.motion(world, video_frame))
         yield rgb

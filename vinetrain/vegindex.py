@@ -22,21 +22,25 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from vinetrain.annotations.refine import excess_green
 from vinetrain.control.pipeline import resize_nearest
 from vinetrain.core.config import one_of, setting
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.figures import pyplot, write_figure
-from vinetrain.core.io import check_outputs, list_images, read_rgb, staged_dir, write_csv
+from vinetrain.core.io import check_outputs, list_images, read_rgb, staged_dir, write_csv, write_rgb
 from vinetrain.core.progress import track
 from vinetrain.runtime.predictor import Predictor, load_model
 from vinetrain.runtime.preprocess import to_network_input
 
 STATS_COLUMNS = ("image", "canopy_share", "index", "mean", "std", "p10", "p50", "p90")
 OUTLIER_PERCENTILES = (2.0, 98.0)  # the authors remove outliers before min-max scaling
-COLORMAP = "RdYlGn"  # red (low) to green (high), the usual palette of vegetation maps
+# ColorBrewer's RdYlGn (11 classes), red (low) to green (high), the usual palette of vegetation maps; interpolated
+# linearly between its colours, as matplotlib's "RdYlGn" is, so that the runtime install draws maps without it.
+RDYLGN = ("a50026", "d73027", "f46d43", "fdae61", "fee08b", "ffffbf", "d9ef8b", "a6d96a", "66bd63", "1a9850",
+          "006837")
+_ANCHORS = np.array([[int(code[i:i + 2], 16) / 255.0 for i in (0, 2, 4)] for code in RDYLGN])
 DIM = 0.35  # brightness of the grey background: dark enough that the coloured canopy stands out
 # On [0, 1] values of 8-bit images the smallest non-zero denominator is 1/255; anything below this is the rounding
 # of a sum that is 0 exactly (e.g. G + R - B of 0.2 + 0.3 - 0.5), which would otherwise give a value of ~1e16.
@@ -115,15 +119,19 @@ def scale_canopy(raw: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return scaled
 
 
+def palette(values: np.ndarray) -> np.ndarray:
+    """RGB in [0, 1] (shape values.shape + (3,)) of RdYlGn at `values` in [0, 1]."""
+    stops = np.linspace(0.0, 1.0, len(_ANCHORS))
+    return np.stack([np.interp(values, stops, _ANCHORS[:, channel]) for channel in range(3)], axis=-1)
+
+
 def colour_map(rgb: np.ndarray, scaled: np.ndarray) -> np.ndarray:
     """RGB uint8: the colour map of `scaled` on the canopy (finite values), the image dimmed grey elsewhere."""
-    import matplotlib
-
     unit = _as_unit_rgb(rgb)
     grey = DIM * (unit @ np.array([0.299, 0.587, 0.114]))  # ITU-R 601 luma
     shown = np.repeat(grey[..., None], 3, axis=-1)
     canopy = np.isfinite(scaled)
-    shown[canopy] = matplotlib.colormaps[COLORMAP](scaled[canopy])[:, :3]
+    shown[canopy] = palette(scaled[canopy])
     return np.clip(np.rint(shown * 255.0), 0, 255).astype(np.uint8)
 
 
@@ -138,29 +146,36 @@ def canopy_stats(image: str, raw: np.ndarray, mask: np.ndarray, name: str) -> di
     return row | {key: None if value is None else round(float(value), 6) for key, value in summary.items()}
 
 
-def render(path: Path, rgb: np.ndarray, raw: np.ndarray, mask: np.ndarray, name: str) -> Path:
-    """The image and its index map side by side, the colour bar in raw index units over the outlier range."""
-    import matplotlib
-    from matplotlib.cm import ScalarMappable
-    from matplotlib.colors import Normalize
+PANEL_HEIGHT = 360  # pixels of the image and its map in the figure: small frames are enlarged to it
+TITLE_HEIGHT, BAR_WIDTH, LABELS_WIDTH = 30, 18, 86
+WHITE, BLACK = (255, 255, 255), (0, 0, 0)
 
-    plt = pyplot()
+
+def render(path: Path, rgb: np.ndarray, raw: np.ndarray, mask: np.ndarray, name: str) -> Path:
+    """The image and its index map side by side under their titles, and a colour bar in raw index units over the
+    outlier range (the map is linear in the clipped index, so the bar can give the raw values its colours stand
+    for). Drawn with OpenCV, so that the runtime install writes it."""
     height, width = rgb.shape[:2]
-    figure, (left, right) = plt.subplots(1, 2, figsize=(11, max(2.5, 5.5 * height / width)))
-    left.imshow(rgb)
-    left.set_title(path.stem)
-    right.imshow(colour_map(rgb, scale_canopy(raw, mask)))
-    # The map is linear in the clipped index, so the bar can give the raw values its colours stand for.
+    size = (max(1, round(width * PANEL_HEIGHT / height)), PANEL_HEIGHT)
+    image = cv2.resize(np.ascontiguousarray(rgb), size, interpolation=cv2.INTER_AREA)
+    shown = cv2.resize(colour_map(rgb, scale_canopy(raw, mask)), size, interpolation=cv2.INTER_NEAREST)
     low, high = outlier_range(raw[mask]) if mask.any() else (0.0, 1.0)
-    high = high if high > low else low + 1e-6  # one value throughout: a bar of (almost) no width, still valid
-    right.set_title(f"{LABELS[name]} on canopy ({100 * mask.mean():.1f}% of pixels)" if mask.any() else "no canopy")
-    bar = figure.colorbar(ScalarMappable(Normalize(low, high), matplotlib.colormaps[COLORMAP]), ax=right,
-                          fraction=0.046, pad=0.04)
-    bar.set_label(f"{name}, clipped to p{OUTLIER_PERCENTILES[0]:g}-p{OUTLIER_PERCENTILES[1]:g}")
-    for axes in (left, right):
-        axes.set_axis_off()
-    figure.tight_layout()
-    return write_figure(path, figure)
+    bar = np.full((PANEL_HEIGHT, BAR_WIDTH + LABELS_WIDTH, 3), 255, np.uint8)
+    ramp = np.linspace(1.0, 0.0, PANEL_HEIGHT)[:, None].repeat(BAR_WIDTH, axis=1)  # high at the top
+    bar[:, :BAR_WIDTH] = np.rint(palette(ramp) * 255).astype(np.uint8)
+    for share in (0.0, 0.25, 0.5, 0.75, 1.0):
+        y = int(round((1.0 - share) * (PANEL_HEIGHT - 1)))
+        cv2.line(bar, (BAR_WIDTH, y), (BAR_WIDTH + 4, y), BLACK, 1)
+        label_y = min(max(y + 4, 10), PANEL_HEIGHT - 3)
+        cv2.putText(bar, f"{low + share * (high - low):.3g}", (BAR_WIDTH + 7, label_y), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.4, BLACK, 1, cv2.LINE_AA)
+    body = np.concatenate([image, np.full((PANEL_HEIGHT, 8, 3), 255, np.uint8), shown, bar], axis=1)
+    title = np.full((TITLE_HEIGHT, body.shape[1], 3), 255, np.uint8)
+    right = (f"{LABELS[name]} on canopy ({100 * mask.mean():.1f}% of pixels), clipped to "
+             f"p{OUTLIER_PERCENTILES[0]:g}-p{OUTLIER_PERCENTILES[1]:g}") if mask.any() else "no canopy"
+    for x, text in ((4, path.stem), (size[0] + 12, right)):
+        cv2.putText(title, text, (x, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.45, BLACK, 1, cv2.LINE_AA)
+    return write_rgb(path, np.concatenate([title, body], axis=0))
 
 
 def _images(folder: Path) -> list[Path]:

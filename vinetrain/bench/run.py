@@ -25,9 +25,11 @@ from vinetrain.bench.device_info import device_name
 from vinetrain.core.config import at_least, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import signals_raise
+from vinetrain.core.model_files import describe_file, is_onnx_file
 from vinetrain.core.progress import console
-from vinetrain.export.exporter import ExportSettings, export
-from vinetrain.export.metadata import read_metadata
+from vinetrain.export.settings import ExportSettings
+from vinetrain.runtime.metadata import session_metadata
+from vinetrain.runtime.sessions import ort_session
 from vinetrain.runtime.timing import time_until
 
 SOURCE = "bench settings"
@@ -140,22 +142,25 @@ def _check_checkpoint(path: Path) -> None:
 def _prepare(path: Path, folder: Path) -> _Model:
     if not path.is_file():
         raise VinetrainError(f"{path}: model file not found")
+    name = path.name
     if path.suffix.lower() == ".pt":
-        exported = export(path, folder / f"{path.stem}.onnx", settings=ExportSettings(frames=4)).path
-        metadata = read_metadata(exported)
-        return _Model(f"{path.name} (exported)", exported, "fp32", exported.stat().st_size / 1e6,
-                      tuple(metadata["input_size"]))
-    metadata = read_metadata(path)  # refuses a file that is not ONNX
-    input_size = tuple(metadata.get("input_size") or _declared_size(path))
-    return _Model(path.name, path, metadata.get("precision", "fp32"), path.stat().st_size / 1e6, input_size)
+        from vinetrain.export.exporter import export
+
+        path = export(path, folder / f"{path.stem}.onnx", settings=ExportSettings(frames=4)).path
+        name += " (exported)"
+    if not is_onnx_file(path):
+        raise VinetrainError(f"{path}: not an ONNX model: {describe_file(path)}")
+    # Only read here: whether the model fits the pipeline is each row's check, so one unfit file is a row with
+    # its reason while the others are measured.
+    session = ort_session(path)
+    metadata = session_metadata(session, str(path))
+    input_size = tuple(metadata.get("input_size") or _declared_size(session, path))
+    return _Model(name, path, metadata.get("precision", "fp32"), path.stat().st_size / 1e6, input_size)
 
 
-def _declared_size(path: Path) -> tuple[int, int]:
-    import onnx
-
-    dims = onnx.load(str(path), load_external_data=False).graph.input[0].type.tensor_type.shape.dim
-    height, width = (d.dim_value for d in dims[2:4])
-    if not (height and width):
+def _declared_size(session, path: Path) -> tuple[int, int]:  # noqa: ANN001 (an onnxruntime.InferenceSession)
+    height, width = session.get_inputs()[0].shape[2:4]
+    if not (isinstance(height, int) and isinstance(width, int)):
         raise VinetrainError(f"{path}: the input has no fixed size and no vinetrain metadata; export it with "
                              "`vinetrain export`")
     return height, width

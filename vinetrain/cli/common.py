@@ -7,8 +7,9 @@ vinetrain.core.config.
 
 Errors. The library raises VinetrainError for bad input; every command shows it as one line `error: ...` on
 stderr with exit status 2, and so are usage errors (a bad option value). Warnings of the library
-(VinetrainWarning) are shown as `warning: ...`, without Python's file and line. Anything else is a bug and keeps
-its traceback.
+(VinetrainWarning) are shown as `warning: ...`, without Python's file and line. A module of the training extra
+missing from a runtime install is named with the extra to install. Anything else is a bug and keeps its
+traceback.
 """
 
 from __future__ import annotations
@@ -86,6 +87,21 @@ def _warnings_as_lines() -> Iterator[None]:
         warnings.showwarning = original
 
 
+# Modules of the `train` extra -> the distribution that brings each: a runtime install (`pip install vinetrain`)
+# lacks them, and a command that needs one says which extra to install instead of a traceback.
+TRAIN_EXTRA_MODULES = {"torch": "torch", "torchvision": "torchvision", "sklearn": "scikit-learn", "onnx": "onnx",
+                       "onnxconverter_common": "onnxconverter-common", "onnxslim": "onnxslim",
+                       "torch_pruning": "torch-pruning", "matplotlib": "matplotlib"}
+
+
+def missing_extra_message(exc: ModuleNotFoundError) -> str | None:
+    distribution = TRAIN_EXTRA_MODULES.get((exc.name or "").partition(".")[0])
+    if distribution is None:
+        return None
+    return (f"this command needs {distribution}, which is not installed: it comes with the training side, "
+            "`pip install 'vinetrain[train]'` (a runtime install runs ONNX models only)")
+
+
 def handled(func: F) -> F:
     """The shared policy: VinetrainError and OS errors on files as `error: ...` (exit 2), warnings as lines."""
 
@@ -96,6 +112,11 @@ def handled(func: F) -> F:
                 return func(*args, **kwargs)
             except VinetrainError as exc:
                 raise fail(str(exc)) from exc
+            except ModuleNotFoundError as exc:
+                message = missing_extra_message(exc)
+                if message is None:
+                    raise
+                raise fail(message) from exc
             except OSError as exc:  # e.g. no space left, a read-only output folder
                 if exc.filename is None:
                     raise

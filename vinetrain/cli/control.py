@@ -34,9 +34,7 @@ def control_command(
     """Run the per-frame pipeline (network, threshold, temporal fusion, depth cut, SPC, EMA) over a sequence."""
     from vinetrain.control.sequence import control
 
-    chosen = settings.build()
-    rows = control(out, model, masks, rgb, depth, on_fault=chosen.on_fault, config=chosen.spc(), device=device,
-                   overwrite=overwrite)
+    rows = control(out, model, masks, rgb, depth, settings=settings.build(), device=device, overwrite=overwrite)
     faults = sum(int(r["fault"]) for r in rows)
     typer.echo(f"wrote {len(rows)} commands to {out} ({faults} fault frames)")
 
@@ -64,7 +62,7 @@ def control_eval_command(
 
     if (model is None) == (not oracle):
         raise VinetrainError("control-eval: give either --model or --oracle (the site's true masks)")
-    results = control_eval(model, data, json_path, config=settings.build().spc(), device=device,
+    results = control_eval(model, data, json_path, settings=settings.build(), device=device,
                            markdown_path=markdown, overwrite=overwrite)
     console.print(table2_markdown(results), markup=False)
     if markdown is not None:

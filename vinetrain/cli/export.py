@@ -8,8 +8,8 @@ import typer
 
 from vinetrain.cli import common
 from vinetrain.core.config import SettingsInput
-from vinetrain.export.exporter import ExportSettings
-from vinetrain.prune import PruneSettings
+from vinetrain.export.settings import ExportSettings
+from vinetrain.prune.settings import PruneSettings
 
 
 def register(app: typer.Typer) -> None:
@@ -32,7 +32,7 @@ def prune_command(
 
     The result is a vinetrain checkpoint that evaluate, export and bench take unchanged.
     """
-    from vinetrain.prune import print_report, prune
+    from vinetrain.prune.pruner import print_report, prune
 
     print_report(prune(checkpoint, out, settings.build(), data, overwrite=overwrite, device=device))
 

@@ -33,8 +33,10 @@ class FramePipeline:
     """Network (or given masks) + SPC, one frame at a time, with the controller's state across frames."""
 
     def __init__(self, predictor: Predictor | None, config: SPCConfig = SPCConfig(), on_fault: FaultPolicy = "stop",
-                 mask_size: tuple[int, int] | None = None) -> None:
+                 mask_size: tuple[int, int] | None = None, threshold: float | None = None) -> None:
+        """`threshold` on the network's probabilities: None takes the model's own."""
         self.predictor = predictor
+        self.threshold = None if predictor is None else predictor.threshold if threshold is None else threshold
         self.controller = SPCController(config, on_fault)
         if predictor is not None:
             self.mask_size = tuple(predictor.input_size)
@@ -48,7 +50,7 @@ class FramePipeline:
         if self.predictor is None:
             raise VinetrainError("no network to segment with: this pipeline takes masks")
         probabilities = self.predictor.predict(to_network_input(rgb, self.mask_size))
-        return probabilities[0, 0] > self.predictor.threshold
+        return probabilities[0, 0] > self.threshold
 
     def step(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> tuple[Command, np.ndarray]:
         _check_depth(rgb.shape[:2], depth)

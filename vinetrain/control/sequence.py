@@ -3,8 +3,11 @@
     frame,abscissa,v_x_raw,w_z_raw,v_x,w_z,fault
 
 `raw` values are the control law's, before the EMA; on a fault the abscissa and raw values are empty and
-`fault` is 1. Frames are taken in name order (images in a folder) or in order (a video); depth frames, when
-given, pair with the colour frames (or masks) by name and must be of the same size (`vinetrain.control.inputs`).
+`fault` is 1. The first line, `# settings: {...}`, holds the settings as JSON (the threshold the masks were cut
+at included): saved as a file, `--config` takes them back, so a drive is replayed exactly.
+
+Frames are taken in name order (images in a folder) or in order (a video); depth frames, when given, pair with
+the colour frames (or masks) by name and must be of the same size (`vinetrain.control.inputs`).
 """
 
 from __future__ import annotations
@@ -18,7 +21,9 @@ import numpy as np
 
 from vinetrain.control.inputs import listed, paired_depth, read_single_channel_mask, warn_no_depth
 from vinetrain.control.pipeline import FramePipeline
-from vinetrain.control.spc import Command, FaultPolicy, SPCConfig
+from vinetrain.control.settings import ControlSettings
+from vinetrain.control.spc import Command
+from vinetrain.core.config import record_comment
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import IMAGE_SUFFIXES, check_outputs, read_depth, read_rgb, write_csv
 from vinetrain.core.progress import track
@@ -94,9 +99,11 @@ def _depth(depth_files: list[Path] | None, index: int, shape: tuple[int, int]) -
 
 
 def control(out: str | Path, model: str | Path | None = None, masks: str | Path | None = None,
-            rgb: str | Path | None = None, depth: str | Path | None = None, on_fault: FaultPolicy = "stop",
-            config: SPCConfig = SPCConfig(), device: str = "auto", overwrite: bool = False) -> list[dict[str, object]]:
-    """Commands for every frame of a sequence, written to the CSV `out`; returns the rows."""
+            rgb: str | Path | None = None, depth: str | Path | None = None,
+            settings: ControlSettings = ControlSettings(), device: str = "auto",
+            overwrite: bool = False) -> list[dict[str, object]]:
+    """Commands for every frame of a sequence, written to the CSV `out` (after a first line `# settings: JSON`,
+    the settings used); returns the rows."""
     if (model is None) == (masks is None):
         raise VinetrainError("control: give either --model (run the network on --rgb) or --masks (given masks)")
     out = Path(out)
@@ -109,7 +116,7 @@ def control(out: str | Path, model: str | Path | None = None, masks: str | Path 
         predictor = load_model(model, device) if model is not None else None
         if depth is None:
             warn_no_depth("no --depth")
-        pipeline = FramePipeline(predictor, config, on_fault)
+        pipeline = FramePipeline(predictor, settings.spc(), settings.on_fault, threshold=settings.threshold)
         rows = []
         for frame in track(sequence, "controlling", total=total):
             if frame.mask is not None:
@@ -117,7 +124,7 @@ def control(out: str | Path, model: str | Path | None = None, masks: str | Path 
             else:
                 command, _ = pipeline.step(frame.rgb, frame.depth)
             rows.append(command_row(frame.name, command))
-    write_csv(out, rows, COLUMNS)
+    write_csv(out, rows, COLUMNS, comment=record_comment(settings.record(pipeline.threshold)))
     return rows
 
 

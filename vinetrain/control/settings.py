@@ -1,18 +1,22 @@
-"""The controller's settings as the commands take them (`control`, `control-eval`): the SPC parameters, each
-with its help text, built into an SPCConfig, which checks their ranges."""
+"""The controller's settings as the commands take them (`control`, `control-eval`, `simulate`, `ros-node`): the
+mask threshold and the SPC parameters, each with its help text, built into an SPCConfig, which checks their
+ranges. `record` is what the commands write into their outputs, so that a drive can be replayed exactly."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from vinetrain.control.spc import FAULT_POLICIES, MAX_CORRIDOR_SHARE, MIN_CLUSTER_COLUMNS, SPCConfig
 from vinetrain.core import paper
-from vinetrain.core.config import setting
+from vinetrain.core.config import in_range, setting, to_dict
 
 
 @dataclass(frozen=True)
 class SPCSettings:
+    threshold: float | None = setting(None, "Mask threshold on the network's probabilities (unset: the model's "
+                                      "own, from training or the ONNX file's metadata; the paper's "
+                                      f"{paper.SEG_THRESHOLD}).")
     fusion_window: int = setting(paper.FUSION_WINDOW, "S: masks in the temporal union.")
     depth_factor: float = setting(paper.DEPTH_FACTOR, "l_depth: pixels at or beyond this share of the frame's "
                                   "farthest reading are cut.")
@@ -27,7 +31,14 @@ class SPCSettings:
     w_max: float = setting(paper.W_MAX, "Top yaw rate, rad/s.")
 
     def __post_init__(self) -> None:
+        if self.threshold is not None:
+            in_range("controller settings", "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
         self.spc()  # SPCConfig checks every range
+
+    def record(self, threshold: float | None) -> dict[str, Any]:
+        """The settings as an output records them, with the threshold the masks were cut at (the model's own when
+        unset; None for given masks): as YAML or JSON, `--config` takes them back."""
+        return {**to_dict(self), "threshold": threshold}
 
     def spc(self) -> SPCConfig:
         return SPCConfig(fusion_window=self.fusion_window, depth_factor=self.depth_factor,

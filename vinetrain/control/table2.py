@@ -9,8 +9,9 @@ a model (`model=None`, the CLI's `--oracle`) the site's true masks (masks/) stan
 own Table II. Depth frames pair with the images by name and a site without depth/ is warned of, as in `control`
 (`vinetrain.control.inputs`).
 
-JSON: {"centre" | "left" | "right": {abscissa_mean, abscissa_std, v_x_mean, v_x_std, w_z_mean, w_z_std,
-fault_rate, frames, mask_width (the abscissae are pixels of a mask this wide; the markdown scales them to 224)}}.
+JSON: {"settings": {the controller's settings and the threshold used; `--config` takes the file back},
+"centre" | "left" | "right": {abscissa_mean, abscissa_std, v_x_mean, v_x_std, w_z_mean, w_z_std, fault_rate,
+frames, mask_width (the abscissae are pixels of a mask this wide; the markdown scales them to 224)}}.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ import numpy as np
 
 from vinetrain.control.inputs import paired_depth, read_single_channel_mask, warn_no_depth
 from vinetrain.control.pipeline import FramePipeline
-from vinetrain.control.spc import Command, SPCConfig
+from vinetrain.control.settings import SPCSettings
+from vinetrain.control.spc import Command
 from vinetrain.core import paper
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import atomic_write_text, check_outputs, read_depth, read_rgb, write_csv, write_json
@@ -49,10 +51,10 @@ def _stats(values: list[float]) -> tuple[float | None, float | None]:
 
 
 def control_eval(model: str | Path | None, data: str | Path, json_path: str | Path | None = None,
-                 config: SPCConfig = SPCConfig(), device: str = "auto", markdown_path: str | Path | None = None,
-                 overwrite: bool = False) -> dict[str, dict]:
-    """Table II of `model` (None: the site's true masks) on the site folder or bag `data`; written to
-    `json_path` and `markdown_path` when given."""
+                 settings: SPCSettings = SPCSettings(), device: str = "auto",
+                 markdown_path: str | Path | None = None, overwrite: bool = False) -> dict[str, dict]:
+    """Table II of `model` (None: the site's true masks) on the site folder or bag `data`, one entry per
+    orientation; written to `json_path` (with the settings used, under `settings`) and `markdown_path` when given."""
     if model is None and is_bag(data):
         raise VinetrainError(f"{data}: a bag has no true masks; give --model")
     check_outputs({"--json": json_path, "--markdown": markdown_path}, [data, model], overwrite)
@@ -60,13 +62,13 @@ def control_eval(model: str | Path | None, data: str | Path, json_path: str | Pa
         predictor = _predictor(model, device)
         with extracted(data) as site:
             _orientation_from_name(site, Path(data))
-            results = _table2(site, site.drives(), predictor, config)
+            results, threshold = _table2(site, site.drives(), predictor, settings)
     else:
         site = Site(Path(data))
         groups = site.drives()  # the site's errors before the model is loaded
-        results = _table2(site, groups, _predictor(model, device), config)
+        results, threshold = _table2(site, groups, _predictor(model, device), settings)
     if json_path is not None:
-        write_json(json_path, results)
+        write_json(json_path, {"settings": settings.record(threshold), **results})
     if markdown_path is not None:
         atomic_write_text(markdown_path, markdown(results))
     return results
@@ -77,7 +79,8 @@ def _predictor(model: str | Path | None, device: str) -> Predictor | None:
 
 
 def _table2(site: Site, groups: dict[str, list[dict[str, str]]], predictor: Predictor | None,
-            config: SPCConfig) -> dict[str, dict]:
+            settings: SPCSettings) -> tuple[dict[str, dict], float | None]:
+    """The results per orientation and the threshold the masks were cut at (None: true masks)."""
     if predictor is None and not site.masks.is_dir():
         raise VinetrainError(f"{site.root}: no masks/ folder, so no true masks to run the controller on; give --model")
     if not site.has_depth():
@@ -86,7 +89,7 @@ def _table2(site: Site, groups: dict[str, list[dict[str, str]]], predictor: Pred
     for orientation, rows in groups.items():
         images = [site.images / row["file"] for row in rows]
         depths = paired_depth(images, site.depth, "depth/") if site.has_depth() else [None] * len(images)
-        pipeline = FramePipeline(predictor, config, on_fault="hold")
+        pipeline = FramePipeline(predictor, settings.spc(), on_fault="hold", threshold=settings.threshold)
         abscissa, v_x, w_z, faults = [], [], [], 0
         for image, depth_file in track(list(zip(images, depths, strict=True)), f"control-eval {orientation}",
                                        total=len(rows)):
@@ -101,7 +104,7 @@ def _table2(site: Site, groups: dict[str, list[dict[str, str]]], predictor: Pred
         results[orientation] = {"abscissa_mean": a_mean, "abscissa_std": a_std, "v_x_mean": v_mean, "v_x_std": v_std,
                                 "w_z_mean": w_mean, "w_z_std": w_std, "fault_rate": faults / len(rows),
                                 "frames": len(rows), "mask_width": pipeline.mask_size[1]}
-    return results
+    return results, FramePipeline(predictor, threshold=settings.threshold).threshold
 
 
 def _step(pipeline: FramePipeline, site: Site, image: Path, depth: np.ndarray | None) -> Command:
@@ -116,9 +119,9 @@ def _step(pipeline: FramePipeline, site: Site, image: Path, depth: np.ndarray | 
 
 
 def markdown(results: dict[str, dict]) -> str:
-    """Ours beside the paper's Table II (mean / std; FR in percent). Abscissae are pixels of the mask the
-    controller saw; a network of another width than the paper's 224 gets its abscissae scaled to 224 beside them,
-    so the columns compare."""
+    """Ours beside the paper's Table II (mean / std; FR in percent), from `control_eval`'s results or its JSON
+    (whose `settings` are not a row). Abscissae are pixels of the mask the controller saw; a network of another
+    width than the paper's 224 gets its abscissae scaled to 224 beside them, so the columns compare."""
     lines = ["| Class | | abscissa (of 224 px) | v_x [m/s] | w_z [rad/s] | FR [%] | frames |",
              "|---|---|---|---|---|---|---|"]
 
@@ -134,6 +137,8 @@ def markdown(results: dict[str, dict]) -> str:
         return f"{pair(row['abscissa_mean'] * scale, row['abscissa_std'] * scale, 2)} ({own} of {width} px)"
 
     for name, row in results.items():
+        if name == "settings":
+            continue
         lines.append(f"| {name} | vinetrain | {abscissa(row)} | "
                      f"{pair(row['v_x_mean'], row['v_x_std'], 4)} | {pair(row['w_z_mean'], row['w_z_std'], 4)} | "
                      f"{100 * row['fault_rate']:.2f} | {row['frames']} |")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
+import json
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -132,13 +133,35 @@ def find_config(value: str | Path) -> Path:
     raise VinetrainError(f"{value}: config file not found (bundled configs: {', '.join(bundled_configs())})")
 
 
+RECORD_PREFIX = "# settings: "  # the first line of a CSV output that records its settings (as JSON)
+
+
+def record_comment(record: Mapping[str, Any]) -> str:
+    """The comment line (for `core.io.write_csv`, which adds the "# ") that records settings in a CSV output."""
+    return f"{RECORD_PREFIX[2:]}{json.dumps(dict(record))}"
+
+
 def read_config_file(path: str | Path) -> tuple[dict[str, Any], str]:
-    """The mapping a YAML config file holds (a file, or a bundled config by name) and the name it is known by."""
+    """The mapping a config file holds (a file, or a bundled config by name) and the name it is known by.
+
+    A YAML file; or an output that recorded the settings it was made with, to replay it: a CSV whose first line
+    is `# settings: {...}`, or a JSON file with a `settings` object.
+    """
     path = find_config(path)
     try:
-        loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise VinetrainError(f"{path}: cannot read config ({exc.strerror or exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise VinetrainError(f"{path}: not a text file, so not a config") from exc
+    if path.suffix.lower() == ".csv":
+        first = text.partition("\n")[0]
+        if not first.startswith(RECORD_PREFIX):
+            raise VinetrainError(f"{path}: a CSV file is a config only when its first line records settings "
+                                 f"({RECORD_PREFIX.strip()} {{...}}, as `vinetrain control` writes)")
+        text = first[len(RECORD_PREFIX):]
+    try:
+        loaded = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
@@ -148,6 +171,8 @@ def read_config_file(path: str | Path) -> tuple[dict[str, Any], str]:
         loaded = {}
     if not isinstance(loaded, dict):
         raise VinetrainError(f"{path}: a config file must be a mapping of keys to values")
+    if path.suffix.lower() == ".json" and isinstance(loaded.get("settings"), dict):
+        loaded = loaded["settings"]
     return loaded, str(path)
 
 

@@ -86,10 +86,16 @@ def read_json(path: str | Path) -> object:
         raise VinetrainError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from exc
 
 
-def write_csv(path: str | Path, rows: Sequence[Mapping[str, object]], fieldnames: Sequence[str] | None = None) -> Path:
+def write_csv(path: str | Path, rows: Sequence[Mapping[str, object]], fieldnames: Sequence[str] | None = None,
+              comment: str | None = None) -> Path:
+    """Rows as CSV, after a first line `# COMMENT` when given (what produced them; `read_csv` skips it)."""
     if fieldnames is None:
         fieldnames = list(rows[0].keys()) if rows else []
+    if comment is not None and "\n" in comment:
+        raise ValueError("a CSV comment is one line")
     buffer = io.StringIO()
+    if comment is not None:
+        buffer.write(f"# {comment}\n")
     writer = csv.DictWriter(buffer, fieldnames=list(fieldnames), lineterminator="\n")
     writer.writeheader()
     writer.writerows(rows)
@@ -97,10 +103,14 @@ def write_csv(path: str | Path, rows: Sequence[Mapping[str, object]], fieldnames
 
 
 def read_csv(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a CSV file, after the `# ...` comment lines at its top."""
     path = Path(path)
     try:
         with path.open(newline="", encoding="utf-8") as handle:
-            return list(csv.DictReader(handle))
+            lines = handle.readlines()
+            while lines and lines[0].startswith("#"):
+                lines.pop(0)
+            return list(csv.DictReader(lines))
     except OSError as exc:
         raise VinetrainError(f"{path}: cannot read ({exc.strerror or exc})") from exc
 

@@ -17,26 +17,26 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from vinetrain.core import paper
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_mask
 
 
-def per_image_scores(probabilities: torch.Tensor, target: torch.Tensor,
-                     threshold: float) -> tuple[torch.Tensor, torch.Tensor]:
+def per_image_scores(probabilities: np.ndarray, target: np.ndarray,
+                     threshold: float) -> tuple[np.ndarray, np.ndarray]:
     """(IoU, pixel accuracy) of each image: probabilities and target N x 1 x H x W, target in {0, 1}.
 
     IoU is NaN for an image whose truth has no canopy (see the module doc).
     """
-    predicted = (probabilities > threshold).flatten(1)
-    truth = (target > 0.5).flatten(1)
-    intersection = (predicted & truth).sum(1).float()
-    union = (predicted | truth).sum(1).float()
-    has_canopy = truth.any(1)
-    iou = torch.where(has_canopy, intersection / union.clamp(min=1), torch.full_like(union, float("nan")))
-    accuracy = (predicted == truth).float().mean(1)
+    probabilities, target = np.asarray(probabilities), np.asarray(target)
+    predicted = (probabilities > threshold).reshape(len(probabilities), -1)
+    truth = (target > 0.5).reshape(len(target), -1)
+    intersection = (predicted & truth).sum(1)
+    union = (predicted | truth).sum(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.where(truth.any(1), intersection / np.maximum(union, 1), np.nan)
+    accuracy = (predicted == truth).mean(1)
     return iou, accuracy
 
 
@@ -44,8 +44,7 @@ def mask_scores(predicted: np.ndarray, truth: np.ndarray) -> tuple[float, float]
     """(IoU, pixel accuracy) of one boolean mask against the truth (IoU NaN when the truth is empty)."""
     if predicted.shape != truth.shape:
         raise VinetrainError(f"masks of different sizes: {predicted.shape} and {truth.shape}")
-    as_batch = [torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32))[None, None] for m in (predicted, truth)]
-    iou, accuracy = per_image_scores(as_batch[0], as_batch[1], 0.5)
+    iou, accuracy = per_image_scores(np.asarray(predicted, np.float32)[None], np.asarray(truth, np.float32)[None], 0.5)
     return float(iou[0]), float(accuracy[0])
 
 

@@ -1,4 +1,4 @@
-"""A PyTorch Dataset over a built data set, with optional training augmentations."""
+"""A PyTorch Dataset over a built data set, with the training augmentations."""
 
 from __future__ import annotations
 
@@ -9,10 +9,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import read_mask, read_rgb
-from vinetrain.dataset.layout import Sample, read_manifest, select_split
-from vinetrain.runtime.preprocess import to_unit_float
+from vinetrain.dataset.split import SplitImages, as_network_pair
 
 
 def augment(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -83,18 +80,16 @@ def _shift_hue(image: np.ndarray, degrees: float) -> np.ndarray:
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
 
 
-class SegmentationDataset(Dataset):
-    """(image, mask) pairs of one split: image float32 3xHxW in [0, 1], mask float32 1xHxW in {0, 1}.
+class SegmentationDataset(SplitImages, Dataset):
+    """(image, mask) pairs of one split as tensors for training: image float32 3xHxW in [0, 1], mask float32
+    1xHxW in {0, 1}, with optional augmentation.
 
-    `samples` (the manifest rows) stay available so that evaluation can group results by site and orientation.
     Augmentation randomness is a pure function of (seed, epoch, index), so it is the same in every DataLoader
     worker and after a resume.
     """
 
     def __init__(self, root: str | Path, split: str, augment: bool = False, seed: int = 0) -> None:
-        self.root = Path(root)
-        self.split = split
-        self.samples: list[Sample] = select_split(read_manifest(self.root), split)
+        super().__init__(root, split)
         self.augment = augment
         self.seed = seed
         self.epoch = 0
@@ -103,23 +98,8 @@ class SegmentationDataset(Dataset):
         """Augmentations depend on (seed, epoch, index) only, so a resumed run sees the same images."""
         self.epoch = epoch
 
-    def __len__(self) -> int:
-        return len(self.samples)
-
-    def load(self, index: int) -> tuple[np.ndarray, np.ndarray]:
-        sample = self.samples[index]
-        image = to_unit_float(read_rgb(self.root / sample.image))
-        mask = read_mask(self.root / sample.mask)
-        if image.shape[:2] != mask.shape:
-            raise VinetrainError(
-                f"{self.root / sample.mask}: mask size {mask.shape} differs from its image {image.shape[:2]}"
-            )
-        return image, mask
-
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
         image, mask = self.load(index)
         if self.augment:
             image, mask = augment(image, mask, np.random.default_rng((self.seed, self.epoch, index)))
-        image_t = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1)))
-        mask_t = torch.from_numpy(np.ascontiguousarray(mask, dtype=np.float32))[None]
-        return image_t, mask_t
+        return tuple(torch.from_numpy(array) for array in as_network_pair(image, mask))

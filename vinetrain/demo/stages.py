@@ -25,7 +25,7 @@ import os
 import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from rich.console import Console
 from rich.table import Table
@@ -38,6 +38,7 @@ from vinetrain.core.progress import console as shared_console
 from vinetrain.demo.cache import Stages, refuse_foreign
 from vinetrain.demo.report import REPORT_TITLE, summary_rows, write_report
 from vinetrain.synth import SynthConfig
+from vinetrain.world.field import check_realism
 
 PAPER_FIGURES = {
     "iou": 0.62,
@@ -67,6 +68,8 @@ class DemoConfig:
     sim_seeds: int = setting(10, "Seeds of the closed loop (worlds, starts, noise): its MAE is the mean +- std "
                              "over them, since one seed's figure can be off by half.")
     sim_row_length: float = setting(20.0, "Metres driven in each closed-loop trial.")
+    realism: Literal["clean", "field"] = setting("clean", "How the synthetic vineyard looks, for every stage: "
+                                                 "clean, or field (what footage has; docs/synthetic.md).")
 
     def __post_init__(self) -> None:
         if not all(self.train_sites) or not self.test_site:
@@ -83,6 +86,7 @@ class DemoConfig:
         at_least("demo", "sim_trials", self.sim_trials, 1)
         at_least("demo", "sim_seeds", self.sim_seeds, 1)
         at_least("demo", "bench_seconds", self.bench_seconds, 0.0)
+        check_realism("demo", self.realism)
         if self.epochs is not None:
             at_least("demo", "epochs", self.epochs, 1)
 
@@ -167,7 +171,7 @@ def _synth(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.synth import synth
 
     settings = SynthConfig(sites=[*config.train_sites, config.test_site], frames=config.frames, seed=config.seed,
-                           width=config.width, height=config.height)
+                           width=config.width, height=config.height, realism=config.realism)
     def work(folder: Path) -> dict[str, Any]:
         synth(folder, settings, overwrite=True)
         return {"sites": settings.sites, "frames_per_site": 3 * settings.frames}
@@ -240,7 +244,7 @@ def _evaluate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 def _prune(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.evaluate import evaluate
-    from vinetrain.prune import PruneSettings, prune
+    from vinetrain.prune.pruner import PruneSettings, prune
 
     def work(folder: Path) -> dict[str, Any]:
         settings = PruneSettings(ratio=0.3, finetune_epochs=config.finetune_epochs,
@@ -324,7 +328,8 @@ def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
         results = {}
         for world in ("straight", "curved"):
             sim = SimConfig(world=world, trials=config.sim_trials, seeds=config.sim_seeds,
-                            row_length=config.sim_row_length, site=config.test_site, seed=config.seed)
+                            row_length=config.sim_row_length, site=config.test_site, seed=config.seed,
+                            realism=config.realism)
             for name, model in (("model", predictor), ("oracle", None)):
                 result = simulate(model, sim)
                 results[f"{world}_{name}"] = result.summary()
@@ -332,7 +337,8 @@ def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
                 plot_paths(result, folder / f"{world}_{name}.png")
         return results
 
-    fingerprint = {"trials": config.sim_trials, "seeds": config.sim_seeds, "row_length": config.sim_row_length}
+    fingerprint = {"trials": config.sim_trials, "seeds": config.sim_seeds, "row_length": config.sim_row_length,
+                   "realism": config.realism}
     stages.run("simulate", fingerprint, ("export",), work)
 
 

@@ -9,49 +9,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import onnx
 
 from vinetrain import __version__
 from vinetrain.core import paper
-from vinetrain.core.config import at_least, one_of, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import atomic_write_bytes, check_data_folder, check_outputs, require_suffix
 from vinetrain.export import graph, parity, precision
 from vinetrain.export.inference import inference_form
 from vinetrain.export.metadata import set_metadata, sha256_of
+from vinetrain.export.settings import ExportSettings
 from vinetrain.model.checkpoint import load_checkpoint, restore_model, validation_metrics
 from vinetrain.runtime.metadata import checkpoint_threshold
-
-SOURCE = "export settings"
-
-
-@dataclass(frozen=True)
-class ExportSettings:
-    fp16: bool = setting(False, "Store the weights in float16 (see --fp16-mode).")
-    fp16_mode: Literal["weights", "full", "auto"] = setting(
-        "auto", "weights: float16 storage, float32 compute (a CPU runs at FP32 speed, the file halves); full: "
-        "float16 compute for GPUs; auto: weights for --target cpu, full for cuda.")
-    int8: bool = setting(False, "Static INT8 quantization calibrated on --data frames (beyond the paper).")
-    opset: int = setting(17, f"ONNX opset ({graph.MIN_OPSET}-{graph.MAX_OPSET}).")
-    dynamic_batch: bool = setting(False, "A variable batch dimension instead of batch 1.")
-    optimize: bool = setting(True, "Save ONNX Runtime's portable (basic) graph optimisations in the file.")
-    simplify: bool = setting(False, "Simplify the graph with onnxslim.")
-    target: Literal["cpu", "cuda"] = setting("cpu", "Device the file is for (chooses the FP16 mode under auto).")
-    frames: int = setting(32, "Frames for the parity check and the INT8 calibration.")
-
-    def __post_init__(self) -> None:
-        if self.fp16 and self.int8:
-            raise VinetrainError(f"{SOURCE}: choose --fp16 or --int8, not both")
-        one_of(SOURCE, "fp16_mode", self.fp16_mode, precision.FP16_MODES)
-        one_of(SOURCE, "target", self.target, ("cpu", "cuda"))
-        graph.check_opset(self.opset)
-        at_least(SOURCE, "frames", self.frames, 1)
-
-    @property
-    def precision(self) -> str:
-        return "int8" if self.int8 else "fp16" if self.fp16 else "fp32"
 
 
 @dataclass(frozen=True)

@@ -15,18 +15,11 @@ import onnx
 import torch
 from torch import nn
 
-from vinetrain.core.errors import VinetrainError
-from vinetrain.model import WithSigmoid
+from vinetrain.export.settings import check_opset
+from vinetrain.model.registry import WithSigmoid
 from vinetrain.runtime.sessions import ort_session
 
 INPUT, OUTPUT = "images", "probabilities"
-MIN_OPSET = 13  # Resize with sizes, the form the head's bilinear upsampling needs
-MAX_OPSET = 20  # the newest the TorchScript exporter writes in this torch
-
-
-def check_opset(opset: int) -> None:
-    if not MIN_OPSET <= opset <= MAX_OPSET:
-        raise VinetrainError(f"--opset {opset}: choose between {MIN_OPSET} and {MAX_OPSET}")
 
 
 def to_onnx(model: nn.Module, input_size: tuple[int, int], opset: int, dynamic_batch: bool) -> onnx.ModelProto:

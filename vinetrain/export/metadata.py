@@ -17,7 +17,7 @@ from typing import Any
 import onnx
 
 from vinetrain.core.errors import VinetrainError
-from vinetrain.model.checkpoint import describe_file
+from vinetrain.core.model_files import describe_file
 from vinetrain.runtime.metadata import KEY, parse_metadata
 
 FORMAT = "vinetrain-onnx-1"

@@ -19,7 +19,7 @@ from torch import nn
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_rgb
 from vinetrain.dataset.layout import read_manifest
-from vinetrain.model import WithSigmoid
+from vinetrain.model.registry import WithSigmoid
 from vinetrain.runtime.preprocess import to_chw
 from vinetrain.runtime.sessions import ort_session
 

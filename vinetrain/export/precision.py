@@ -27,7 +27,6 @@ from onnx import helper, numpy_helper
 
 from vinetrain.export.graph import INPUT
 
-FP16_MODES = ("weights", "full", "auto")
 Fp16Mode = Literal["weights", "full", "auto"]
 # Tensors this small are constants (normalisation mean and std, resize scales, biases of the 1-class
 # classifiers), not weights: halving them saves nothing and would shift the input normalisation.

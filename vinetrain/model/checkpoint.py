@@ -7,15 +7,13 @@
     val_metrics (optional): validation IoU / pixel accuracy of these weights, e.g. measured after pruning
 
 Every later stage (evaluate, prune, export, bench, control) reads checkpoints through `load_checkpoint` and
-`restore_model`, so a pruned checkpoint is taken everywhere a trained one is. `describe_file` says what a file
-refused as a model holds (an ONNX file named .pt, a checkpoint named .onnx), for this loader and the ONNX one.
+`restore_model`, so a pruned checkpoint is taken everywhere a trained one is.
 """
 
 from __future__ import annotations
 
 import io
 import pickle
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -24,62 +22,17 @@ from torch import nn
 
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import atomic_write_bytes
-from vinetrain.model import MODELS, build_model
+from vinetrain.core.model_files import describe_file, is_torch_file
+from vinetrain.model import MODEL_NAMES
+from vinetrain.model.registry import build_model
 
 FORMAT = "vinetrain-checkpoint-1"
-_LEGACY_TORCH_MAGIC = b"\x80\x02"  # torch.save before the zip format: a pickle, protocol 2
-# An ONNX ModelProto as ONNX writers serialise it: field 1 (ir_version, a small varint) first, then another
-# ModelProto field: producer name or version, domain, model version, doc string, graph, opset import, metadata.
-_ONNX_IR_TAG = 0x08
-_ONNX_NEXT_TAGS = frozenset({0x12, 0x1A, 0x22, 0x28, 0x32, 0x3A, 0x42, 0x72})
 
 
 def save_checkpoint(path: str | Path, checkpoint: dict[str, Any]) -> Path:
     buffer = io.BytesIO()
     torch.save({"format": FORMAT, **checkpoint}, buffer)
     return atomic_write_bytes(path, buffer.getvalue())
-
-
-def _head(path: Path, size: int = 512) -> bytes:
-    with path.open("rb") as handle:
-        return handle.read(size)
-
-
-def _is_torch_file(path: Path) -> bool:
-    if not zipfile.is_zipfile(path):
-        return _head(path, 2) == _LEGACY_TORCH_MAGIC
-    try:
-        with zipfile.ZipFile(path) as archive:
-            return any(name.endswith("data.pkl") for name in archive.namelist())
-    except zipfile.BadZipFile:  # an end record that looks right over a damaged directory
-        return False
-
-
-def is_onnx_file(path: str | Path) -> bool:
-    """Whether the file starts as an ONNX model does (a cheap look at its first bytes, not a validation)."""
-    head = _head(Path(path), 3)
-    return len(head) == 3 and head[0] == _ONNX_IR_TAG and 0 < head[1] < 0x80 and head[2] in _ONNX_NEXT_TAGS
-
-
-def describe_file(path: str | Path) -> str:
-    """What a model file that is not of the expected kind holds, in words a user can act on."""
-    path = Path(path)
-    size = path.stat().st_size
-    if size == 0:
-        return "the file is empty (0 bytes): an interrupted copy or download?"
-    if _is_torch_file(path):
-        return "it is a PyTorch file; commands that take a model read checkpoints by their .pt suffix"
-    if is_onnx_file(path):
-        return "it looks like an ONNX model; commands that take a model read ONNX files by their .onnx suffix"
-    if zipfile.is_zipfile(path):
-        return "it is a zip archive but not a PyTorch file (no data.pkl inside)"
-    head = _head(path)
-    try:
-        text = head.decode("utf-8")
-    except UnicodeDecodeError:
-        return f"it is a binary file of {size} bytes that is neither a PyTorch nor an ONNX model"
-    first = text.strip().splitlines()[0][:60] if text.strip() else ""
-    return f"it is a text file (starts with {first!r}), not a model"
 
 
 def read_torch_file(path: str | Path, what: str, label: str | None = None) -> Any:
@@ -92,7 +45,7 @@ def read_torch_file(path: str | Path, what: str, label: str | None = None) -> An
     label = label or str(path)
     if not path.is_file():
         raise VinetrainError(f"{label}: file not found")
-    if not _is_torch_file(path):
+    if not is_torch_file(path):
         raise VinetrainError(f"{label}: not a PyTorch {what}: {describe_file(path)}")
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
@@ -111,8 +64,9 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     checkpoint = read_torch_file(path, "checkpoint")
     if not isinstance(checkpoint, dict) or checkpoint.get("format") != FORMAT:
         raise VinetrainError(f"{path}: not a vinetrain checkpoint (write one with `vinetrain train`)")
-    if checkpoint.get("arch") not in MODELS:
-        raise VinetrainError(f"{path}: unknown architecture {checkpoint.get('arch')!r}; known: {', '.join(MODELS)}")
+    if checkpoint.get("arch") not in MODEL_NAMES:
+        raise VinetrainError(f"{path}: unknown architecture {checkpoint.get('arch')!r}; "
+                             f"known: {', '.join(MODEL_NAMES)}")
     return checkpoint
 
 

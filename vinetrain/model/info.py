@@ -8,7 +8,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from vinetrain.core import paper
-from vinetrain.model import build_model
+from vinetrain.model.registry import build_model
 
 
 @dataclass(frozen=True)

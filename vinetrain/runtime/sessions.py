@@ -24,7 +24,22 @@ def available_providers() -> list[str]:
     return onnxruntime.get_available_providers()
 
 
-def ort_session(model: str | Path | bytes, *, providers: tuple[str, ...] = ("CPUExecutionProvider",),
+def onnx_providers(device: str) -> tuple[str | tuple[str, dict], ...]:
+    """The providers for `--device` (vinetrain.core.device's names): `auto` takes CUDA when this ONNX Runtime
+    has it, `cuda[:N]` insists on it; the CPU provider always closes the list, for the ops CUDA lacks."""
+    if device == "cpu":
+        return ("CPUExecutionProvider",)
+    has_cuda = ORT_PROVIDERS["cuda"] in available_providers()
+    if device == "auto":
+        return (ORT_PROVIDERS["cuda"], "CPUExecutionProvider") if has_cuda else ("CPUExecutionProvider",)
+    if not has_cuda:
+        raise VinetrainError(f"--device {device}: this ONNX Runtime has no CUDA provider (install onnxruntime-gpu, "
+                             "or use --device cpu or auto)")
+    index = int(device.partition(":")[2] or 0)
+    return ((ORT_PROVIDERS["cuda"], {"device_id": index}), "CPUExecutionProvider")
+
+
+def ort_session(model: str | Path | bytes, *, providers: tuple[str | tuple[str, dict], ...] = ("CPUExecutionProvider",),
                 threads: int | None = None, optimization: Optimization = "all",
                 optimized_path: str | Path | None = None, profile_prefix: str | Path | None = None):
     """An ONNX Runtime session of a file or a serialized model.

@@ -35,7 +35,8 @@ from vinetrain.core.progress import track
 from vinetrain.runtime.predictor import Predictor
 from vinetrain.sim import robot
 from vinetrain.synth import Wobble
-from vinetrain.world import Pose, World, make_world, render
+from vinetrain.world import Motion, Pose, World, make_world, render
+from vinetrain.world.field import REALISM
 
 SOURCE = "simulation settings"
 WORLDS = ("straight", "curved")
@@ -47,6 +48,9 @@ class SimConfig(SPCSettings):
     """The world, the robot and, from SPCSettings, the controller's parameters (the same as `control`'s)."""
 
     world: Literal["straight", "curved"] = setting("straight", "straight or curved rows.")
+    realism: Literal["clean", "field"] = setting("clean", "How the world looks: clean, or field (what footage has: "
+                                                 "leaves, sun and shadows, exposure, weeds, RealSense-like depth, "
+                                                 "motion blur; docs/synthetic.md).")
     trials: int = setting(5, "Trials, each from its own random start.")
     seed: int = setting(0, "Seed of the world, the starts, the noise and the terrain (the first, with seeds > 1).")
     seeds: int = setting(1, "Runs of `trials` each, on seeds seed, seed + 1, ...: the MAE is then their mean +- "
@@ -69,6 +73,7 @@ class SimConfig(SPCSettings):
     def __post_init__(self) -> None:
         super().__post_init__()
         one_of(SOURCE, "world", self.world, WORLDS)
+        one_of(SOURCE, "realism", self.realism, REALISM)
         one_of(SOURCE, "on_fault", self.on_fault, ("stop", "hold"))
         at_least(SOURCE, "trials", self.trials, 1)
         at_least(SOURCE, "seeds", self.seeds, 1)
@@ -112,6 +117,7 @@ class SimResult:
     runs: list[SeedRun]  # one per seed
     config: SimConfig
     model: str
+    threshold: float | None  # the masks' (None: oracle masks)
 
     @property
     def trials(self) -> list[Trial]:
@@ -129,12 +135,14 @@ class SimResult:
                 "world": self.config.world, "model": self.model,
                 "seeds": [run.seed for run in self.runs], "mae_per_seed_m": per_seed,
                 "mae_per_trial_m": [t.mae for t in trials],
-                "paper_mae_m": paper.CLOSED_LOOP_MAE_M[self.config.world]}
+                "paper_mae_m": paper.CLOSED_LOOP_MAE_M[self.config.world],
+                "settings": self.config.record(self.threshold)}
 
 
 def build_world(config: SimConfig, seed: int) -> World:
     radius = config.curve_radius if config.world == "curved" else None
-    return make_world(config.site, seed, curve_radius=radius, length=START_A_M + config.row_length + 30.0)
+    return make_world(config.site, seed, curve_radius=radius, length=START_A_M + config.row_length + 30.0,
+                      realism=config.realism)
 
 
 def clearance(world: World) -> float:
@@ -148,7 +156,8 @@ def simulate(predictor: Predictor | None, config: SimConfig = SimConfig(), video
     (a list) when given."""
     seeds = range(config.seed, config.seed + config.seeds)
     runs = [_seed_run(predictor, config, seed, video if seed == config.seed else None) for seed in seeds]
-    return SimResult(runs, config, "oracle" if predictor is None else predictor.name)
+    threshold = FramePipeline(predictor, threshold=config.threshold).threshold
+    return SimResult(runs, config, "oracle" if predictor is None else predictor.name, threshold)
 
 
 def _seed_run(predictor: Predictor | None, config: SimConfig, seed: int, video: list | None) -> SeedRun:
@@ -171,7 +180,8 @@ def _trial(world: World, predictor: Predictor | None, config: SimConfig, seed: i
     state = robot.State(start.x, start.y, start.yaw)
     pitch = Wobble.draw(rng, math.radians(config.bump_deg), (0.4, 2.0))
     roll = Wobble.draw(rng, math.radians(config.bump_deg), (0.5, 2.5))
-    pipeline = FramePipeline(predictor, config.spc(), config.on_fault, mask_size=(config.image_size,) * 2)
+    pipeline = FramePipeline(predictor, config.spc(), config.on_fault, mask_size=(config.image_size,) * 2,
+                             threshold=config.threshold)
     dt = 1.0 / config.camera_fps
     every = max(1, round(config.camera_fps / config.rate_hz))
     steps = int(config.time_limit_factor * config.row_length / config.v_max / dt)
@@ -190,7 +200,8 @@ def _trial(world: World, predictor: Predictor | None, config: SimConfig, seed: i
             break
         if step_index % every == 0:
             pose = Pose(state.x, state.y, state.yaw, pitch(travelled), roll(travelled))
-            rgb, depth, truth = render(world, pose, (config.image_size, config.image_size), rng=rng)
+            motion = Motion(speed=command[0], yaw_rate=command[1])  # what blurs the frame while it is exposed
+            rgb, depth, truth = render(world, pose, (config.image_size, config.image_size), rng=rng, motion=motion)
             result, mask = pipeline.step_mask(truth, depth) if predictor is None else pipeline.step(rgb, depth)
             trial.frames += 1
             trial.faults += int(result.fault)

@@ -10,15 +10,14 @@ from typing import Any, Literal
 from vinetrain.core import paper
 from vinetrain.core.config import at_least, from_mapping, in_range, load_config, one_of, setting
 from vinetrain.core.errors import VinetrainError
-from vinetrain.model import DEFAULT_MODEL, MODELS
-from vinetrain.model.checkpoint import load_checkpoint
+from vinetrain.model import DEFAULT_MODEL, MODEL_NAMES
 
 SOURCE = "train config"
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    model: str = setting(DEFAULT_MODEL, f"Network: {', '.join(MODELS)} (paper: the paper's Lite R-ASPP head; "
+    model: str = setting(DEFAULT_MODEL, f"Network: {', '.join(MODEL_NAMES)} (paper: the paper's Lite R-ASPP head; "
                          "paper-fine: the same with a 1/4-resolution classifier, a sharper mask).")
     pretrained: str = setting("imagenet", "Backbone weights: imagenet (torchvision's, downloaded once), none, or "
                               "a state-dict file.")
@@ -49,7 +48,7 @@ class TrainConfig:
     channels_last: bool = setting(True, "NHWC tensors: faster convs on CUDA and, for this network, ~2x on CPU.")
 
     def __post_init__(self) -> None:
-        one_of(SOURCE, "model", self.model, list(MODELS))
+        one_of(SOURCE, "model", self.model, list(MODEL_NAMES))
         for name in ("epochs", "batch_size", "patience"):
             at_least(SOURCE, name, getattr(self, name), 1)
         for name in ("freeze_backbone_epochs", "workers"):
@@ -72,6 +71,9 @@ def resolve_config(config: str | Path | None, overrides: dict[str, Any] | None,
         return load_config(TrainConfig, config, overrides), None
     if config is not None:
         raise VinetrainError("--config with --resume: a resumed run keeps its own config; override single options")
+    # Here, not at the top: the settings are read where torch is not installed (the CLI builds its options).
+    from vinetrain.model.checkpoint import load_checkpoint
+
     checkpoint = load_checkpoint(Path(resume) / "last.pt")
     given = {k: v for k, v in (overrides or {}).items() if v is not None}
     stored_model = checkpoint["config"].get("model")

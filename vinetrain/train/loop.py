@@ -26,9 +26,9 @@ from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_outputs, write_csv
 from vinetrain.core.metrics import per_image_scores
 from vinetrain.core.parallel import free_cores
-from vinetrain.model import build_model
 from vinetrain.model.checkpoint import apply_channel_spec, load_checkpoint, restore_model, save_checkpoint
 from vinetrain.model.pretrained import init_backbone
+from vinetrain.model.registry import build_model
 from vinetrain.train import distributed, report, run_folder
 from vinetrain.train.config import TrainConfig, resolve_config
 from vinetrain.train.data import training_splits
@@ -36,6 +36,16 @@ from vinetrain.train.loss import LOSSES
 
 METRIC_COLUMNS = ("epoch", "train_loss", "val_loss", "val_iou", "val_pixel_accuracy", "lr", "frozen",
                   "seconds", "images_per_s")
+
+
+def _as_numpy(*tensors: torch.Tensor) -> list[np.ndarray]:
+    return [tensor.detach().cpu().numpy() for tensor in tensors]
+
+
+def _mean_of_scored(iou: np.ndarray) -> float:
+    """Mean IoU of a batch's images with canopy (NaN when none has any, without numpy's empty-mean warning)."""
+    scored = iou[~np.isnan(iou)]
+    return float(scored.mean()) if scored.size else float("nan")
 
 
 @dataclass(frozen=True)
@@ -243,10 +253,10 @@ class Trainer:
                 self.scaler.step(self.optimizer)
                 self.scaler.update()
                 with torch.no_grad():
-                    iou, _ = per_image_scores(torch.sigmoid(logits.float()), masks, self.cfg.threshold)
+                    iou, _ = per_image_scores(*_as_numpy(torch.sigmoid(logits.float()), masks), self.cfg.threshold)
                 total += loss.item() * len(images)
                 seen += len(images)
-                bar.advance(loss=total / seen, iou=iou.nanmean().item())
+                bar.advance(loss=total / seen, iou=_mean_of_scored(iou))
         return total / max(seen, 1), seen
 
     @torch.no_grad()
@@ -262,7 +272,7 @@ class Trainer:
             with torch.autocast(self.device.type, dtype=torch.float16, enabled=self.amp):
                 logits = self.model(images)
             loss_sum += self.loss_fn(logits, masks).item() * len(images)
-            iou, accuracy = per_image_scores(torch.sigmoid(logits.float()), masks, self.cfg.threshold)
+            iou, accuracy = per_image_scores(*_as_numpy(torch.sigmoid(logits.float()), masks), self.cfg.threshold)
             ious += iou.tolist()
             accuracies += accuracy.tolist()
         n = len(ious)

@@ -26,6 +26,18 @@ class Pose:
 
 
 @dataclass(frozen=True)
+class Motion:
+    """How the camera moves while a frame is exposed: forward speed (m/s) and yaw and pitch rates (rad/s).
+
+    Only the `field` realism level uses it, for rolling shutter and motion blur.
+    """
+
+    speed: float = 0.0
+    yaw_rate: float = 0.0
+    pitch_rate: float = 0.0
+
+
+@dataclass(frozen=True)
 class Camera:
     """Field of view in degrees, height above the ground (m) and downward tilt (deg).
 

@@ -5,6 +5,9 @@ lines. The rows are vertical walls, so every hit is a vertical line in the world
 maps linearly to a height on it: a pixel is canopy when its height falls inside that plant's canopy envelope and
 not in a hole. The camera's tilt and the bumps' pitch and roll are a pure rotation about the optical centre, an
 exact homography of the level image, applied at the end with OpenCV.
+
+At the `field` realism level (world.field set) the same casting sees extra geometry (ragged outline, shoots,
+weeds) from `field`, is shaded by `lighting` and goes through the faults of a real camera in `sensor`.
 """
 
 from __future__ import annotations
@@ -16,18 +19,19 @@ import cv2
 import numpy as np
 
 from vinetrain.core.errors import VinetrainError
+from vinetrain.world import field as fld
 from vinetrain.world import geometry as geo
-from vinetrain.world.camera import Pose, rotation_to_level
+from vinetrain.world import lighting, sensor
+from vinetrain.world.camera import Motion, Pose, rotation_to_level
 from vinetrain.world.noise import sample
 from vinetrain.world.world import World
 
-CANOPY, WOOD, WIRE = 1, 2, 3
+CANOPY, WOOD, WIRE, WEED, SHOOT = 1, 2, 3, 4, 5  # WEED and SHOOT only at the field level
 FAR_DISTANCE = 80.0  # beyond this rows are below a pixel at any size we render; the ground and haze take over
 TEXEL_M = 0.025  # texture resolution on the canopy
 GROUND_TEXEL_M = 0.03
 MAX_FACE_OFFSET_M = 1.0  # caps the canopy-thickness correction for rays grazing a row
-GAMMA_LEVELS = 4096
-_GAMMA_TABLE = np.rint((np.arange(GAMMA_LEVELS) / (GAMMA_LEVELS - 1)) ** (1.0 / 2.2) * 255.0).astype(np.uint8)
+RECESS = 0.6  # field level: share of the canopy's thickness by which hole rims lie behind its face
 WIRE_GREY = (0.5, 0.5, 0.52)
 
 
@@ -36,16 +40,22 @@ class Frame:
     rgb: np.ndarray  # float32 HxWx3 linear RGB
     z_depth: np.ndarray  # float32 HxW, metres along the optical axis, 0 for sky
     mask: np.ndarray  # bool HxW, true canopy
+    fragile: np.ndarray | None = None  # bool HxW, field level: where stereo depth fails (thin or mirror-like)
 
 
 def render(
-    world: World, pose: Pose, size: tuple[int, int] = (224, 224), rng: np.random.Generator | None = None
+    world: World,
+    pose: Pose,
+    size: tuple[int, int] = (224, 224),
+    rng: np.random.Generator | None = None,
+    motion: Motion | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Render `world` from `pose` at `size` = (width, height).
 
     Returns rgb uint8 HxWx3, depth float32 HxW in metres (z-depth; 0 = no data: sky, or beyond the camera's
     range) and the true canopy mask, bool HxW. Sensor effects (noise, motion blur) need `rng`; without it
-    the image is noise-free. The result is a pure function of the arguments.
+    the image is noise-free. At the field level `motion` adds rolling shutter and motion blur. The result is a
+    pure function of the arguments.
     """
     width, height = size
     camera = world.camera
@@ -56,8 +66,10 @@ def render(
     else:
         frame = _render_rotated(world, pose, k_out, width, height, pitch, pose.roll)
     depth = np.where(frame.z_depth <= camera.max_range, frame.z_depth, 0.0).astype(np.float32)
-    rgb = _sensor(frame.rgb, world, rng)
-    return rgb, depth, frame.mask
+    if world.field is None:
+        return sensor.clean_image(frame.rgb, world, rng), depth, frame.mask
+    rgb = sensor.field_image(frame.rgb, world, pose, k_out, motion, rng)
+    return rgb, sensor.field_depth(depth, frame.fragile, world, k_out, rng), frame.mask
 
 
 def _render_rotated(
@@ -96,7 +108,8 @@ def _render_rotated(
     # Range, unlike z-depth, does not change under a rotation about the optical centre: warp it, then re-project.
     distance = warp((level.z_depth * level_norm).astype(np.float32), cv2.INTER_NEAREST)
     mask = warp(level.mask.astype(np.uint8), cv2.INTER_NEAREST).astype(bool)
-    return Frame(rgb=rgb, z_depth=distance / out_norm, mask=mask)
+    fragile = None if level.fragile is None else warp(level.fragile.astype(np.uint8), cv2.INTER_NEAREST) > 0
+    return Frame(rgb=rgb, z_depth=distance / out_norm, mask=mask, fragile=fragile)
 
 
 def _ray_norms(k: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -124,12 +137,32 @@ def _render_level(world: World, pose: Pose, k: np.ndarray, width: int, height: i
     z_depth = np.zeros(height * width, np.float32)
     mask = np.zeros(height * width, bool)
     winner_z = z[winner_layer[1]]
-    rgb[pixel] = _shade_plants(world, layers, winner_layer[0], kind, winner_z, pose)
     z_depth[pixel] = layers.t[winner_layer[0]] * layers.inv_norm[winner_layer[0]]
-    mask[pixel] = kind == CANOPY
-    _fill_ground_and_sky(world, pose, rays, pixel, rgb, z_depth, width, height)
+    fragile = None
+    if world.field is None:
+        rgb[pixel] = _shade_plants(world, layers, winner_layer[0], kind, winner_z, pose)
+        mask[pixel] = kind == CANOPY
+    else:
+        hit = winner_layer[0]
+        is_canopy = (kind == CANOPY) | (kind == SHOOT)
+        rgb[pixel] = lighting.shade_plants(
+            world, pose, layers.a[hit], layers.row[hit], layers.plant[hit], winner_z, layers.t[hit], is_canopy,
+            kind == SHOOT, kind == WEED, kind == WIRE, layers.t[hit] / k[0, 0] / layers.sin_incidence[hit],
+        )
+        mask[pixel] = is_canopy
+        # The canopy is a volume: leaves at a hole's rim are seen deeper in it than the clumps' outer face.
+        leafy = kind == CANOPY
+        leaf, plant = hit[leafy], layers.plant[hit[leafy]]
+        share = lighting.clump_share(world, layers.a[leaf], winner_z[leafy], layers.row[leaf], plant)
+        into = RECESS * world.layout.plants.thickness[plant] * (1.0 - share)
+        along_ray = np.minimum(into / layers.sin_incidence[leaf], MAX_FACE_OFFSET_M)
+        z_depth[pixel[leafy]] += (along_ray * layers.inv_norm[leaf]).astype(np.float32)
+        fragile = np.zeros(height * width, bool)
+        fragile[pixel] = (kind == WIRE) | (kind == SHOOT)
+    _fill_ground_and_sky(world, pose, rays, pixel, rgb, z_depth, width, height, fragile)
     return Frame(
-        rgb=rgb.reshape(height, width, 3), z_depth=z_depth.reshape(height, width), mask=mask.reshape(height, width)
+        rgb=rgb.reshape(height, width, 3), z_depth=z_depth.reshape(height, width), mask=mask.reshape(height, width),
+        fragile=None if fragile is None else fragile.reshape(height, width),
     )
 
 
@@ -161,6 +194,7 @@ def _row_layers(world: World, pose: Pose, rays: _Rays) -> _Layers:
         plant=plant.ravel(),
         pole_gap=np.abs(key - plants.pole_key[_nearest(plants.pole_key, key)]).ravel().astype(np.float32),
         inv_norm=np.repeat(1.0 / rays.n_u, distance.shape[1]).astype(np.float32),
+        sin_incidence=hits.sin_incidence.ravel().astype(np.float32),
         per_column=distance.shape[1],
     )
 
@@ -173,12 +207,13 @@ def _candidates(world: World, layers: _Layers, rays: _Rays, k: np.ndarray,
     layer. Far layers span few pixels, so this stays a few times H x W.
     """
     cam_h = world.camera.height
+    top = geo.MAX_PLANT_HEIGHT if world.field is None else fld.MAX_HEIGHT_M
     fy, cy = k[1, 1], k[1, 2]
     width, n_layers = len(rays.n_u), layers.per_column
     distance = layers.t.reshape(width, n_layers)
     finite = np.isfinite(distance)
     safe = np.where(finite, distance, 1.0)
-    v_top = np.ceil(cy + fy * (cam_h - geo.MAX_PLANT_HEIGHT) * rays.n_u[:, None] / safe - 0.5)
+    v_top = np.ceil(cy + fy * (cam_h - top) * rays.n_u[:, None] / safe - 0.5)
     v_bottom = np.floor(cy + fy * cam_h * rays.n_u[:, None] / safe - 0.5)
     v0 = np.clip(v_top, 0, height).astype(np.int32)
     v1 = np.clip(v_bottom, -1, height - 1).astype(np.int32)
@@ -209,8 +244,8 @@ def _nearest_hits(world: World, layers: _Layers, layer: np.ndarray, v: np.ndarra
 
 
 def _fill_ground_and_sky(world: World, pose: Pose, rays: _Rays, covered: np.ndarray, rgb: np.ndarray,
-                         z_depth: np.ndarray, width: int, height: int) -> None:
-    """Every pixel no plant covers is ground (rays going down) or sky."""
+                         z_depth: np.ndarray, width: int, height: int, fragile: np.ndarray | None) -> None:
+    """Every pixel no plant covers is ground (rays going down) or sky; field puddles are marked `fragile`."""
     layout, look, tex, cam_h = world.layout, world.appearance, world.textures, world.camera.height
     open_sky = np.ones((height, width), bool)
     open_sky.ravel()[covered] = False
@@ -220,10 +255,17 @@ def _fill_ground_and_sky(world: World, pose: Pose, rays: _Rays, covered: np.ndar
     directions = rays.directions
     ga, gl = layout.to_rows(pose.x + ground_t * directions[gu, 0], pose.y + ground_t * directions[gu, 1])
     ground_pixel = gv * width + gu
-    rgb[ground_pixel] = _shade_ground(world, ga, gl, ground_t)
+    if world.field is None:
+        rgb[ground_pixel] = _shade_ground(world, ga, gl, ground_t)
+    else:
+        rgb[ground_pixel], fragile[ground_pixel] = lighting.shade_ground(world, ga, gl, ground_t)
     z_depth[ground_pixel] = ground_t / rays.n_u[gu]
     sv, su = np.nonzero(open_sky & ~below_horizon)
-    rgb[sv * width + su] = _shade_sky(look, tex, directions[su], -rays.yc[sv] / rays.n_u[su])
+    elevation_tan = -rays.yc[sv] / rays.n_u[su]
+    sky = _shade_sky(look, tex, directions[su], elevation_tan)
+    if world.field is not None:
+        sky = lighting.shade_sky(world, sky, directions[su], elevation_tan)
+    rgb[sv * width + su] = sky
 
 
 @dataclass(frozen=True)
@@ -236,6 +278,7 @@ class _Layers:
     plant: np.ndarray  # nearest plant
     pole_gap: np.ndarray  # along-row distance to the nearest trellis pole
     inv_norm: np.ndarray  # 1 / horizontal length of the column's camera ray (turns distance into z-depth)
+    sin_incidence: np.ndarray  # sine of the angle between ray and row: grazing rays see more row per pixel
     per_column: int  # layers per column
 
 
@@ -260,11 +303,18 @@ def _classify(world: World, layers: _Layers, layer: np.ndarray, z: np.ndarray) -
     half_length = plants.half_length[plant].astype(np.float32)[layer]
     a = layers.a[layer]
     along = np.abs(a - plants.a[plant].astype(np.float32)[layer])
-    height_share = np.clip((z - bottom) / (top - bottom), 0.0, 1.0)
+    row = layers.row[layer]
+    # The leaves' envelope; the field level makes its outline ragged, while trunk and cordon stay put.
+    leaf_bottom, leaf_top = bottom, top
+    if world.field is not None:
+        # The outline depends only on where a column's ray meets a row: computed per layer, not per pixel.
+        top_shift, bottom_shift = fld.outline(world.field, layers.a, layers.row)
+        leaf_top, leaf_bottom = top + top_shift[layer], bottom + bottom_shift[layer]
+    height_share = np.clip((z - leaf_bottom) / (leaf_top - leaf_bottom), 0.0, 1.0)
     envelope = half_length * np.sqrt(np.clip(1.0 - np.abs(2.0 * height_share - 1.0) ** 5, 0.0, 1.0))
-    tu, tv = _canopy_texel(a, z, layers.row[layer])
+    tu, tv = _canopy_texel(a, z, row)
     ragged_edge = envelope * (0.8 + 0.4 * sample(tex.leaves, tu * 0.5, tv * 0.5))
-    inside = present & (z > bottom) & (z < top) & (along < ragged_edge)
+    inside = present & (z > leaf_bottom) & (z < leaf_top) & (along < ragged_edge)
     canopy = inside & (sample(tex.clumps, tu, tv) < plants.density[plant].astype(np.float32)[layer])
     trunk = present & (along < geo.TRUNK_HALF_WIDTH) & (z < bottom + 0.1)
     cordon = present & (np.abs(z - bottom) < 0.025) & (along < half_length)
@@ -274,18 +324,15 @@ def _classify(world: World, layers: _Layers, layer: np.ndarray, z: np.ndarray) -
         wire |= np.abs(z - wire_height) < geo.WIRE_HALF_THICKNESS
     kind = np.where(wire, WIRE, 0)
     kind = np.where(trunk | cordon | pole, WOOD, kind)
-    return np.where(canopy, CANOPY, kind).astype(np.int8)
-
-
-def _sun(look) -> tuple[float, float, float]:
-    """Sun direction in the row frame (along, across, up)."""
-    elevation, azimuth = math.radians(look.sun_elevation_deg), math.radians(look.sun_azimuth_deg)
-    return math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth), math.sin(elevation)
-
-
-def _haze(rgb: np.ndarray, look, distance: np.ndarray) -> np.ndarray:
-    weight = np.exp(-distance / look.haze_distance)[:, None]
-    return rgb * weight + np.asarray(look.sky_horizon, np.float32) * (1.0 - weight)
+    kind = np.where(canopy, CANOPY, kind)
+    if world.field is not None:
+        above = z - leaf_top
+        tested = np.flatnonzero(present & (along < half_length) & (above >= 0) & (above < fld.SHOOT_MAX_M))
+        shoot = tested[fld.shoots(world.field, a[tested], above[tested], row[tested]) & (kind[tested] != CANOPY)]
+        kind[shoot] = SHOOT
+        low = np.flatnonzero(z < fld.WEED_REACH * world.field.weed_height)
+        kind[low[fld.weeds(world.field, a[low], z[low], row[low])]] = WEED
+    return kind.astype(np.int8)
 
 
 def _shade_plants(
@@ -293,7 +340,7 @@ def _shade_plants(
 ) -> np.ndarray:
     look, plants, tex, layout = world.appearance, world.layout.plants, world.textures, world.layout
     a, row, plant = layers.a[layer], layers.row[layer], layers.plant[layer]
-    _, sun_across, sun_up = _sun(look)
+    _, sun_across, sun_up = lighting.sun_direction(look)
     # Light on the face turned towards the camera: the robot sees the sunny or the shaded side of a row.
     _, camera_l = layout.to_rows(pose.x, pose.y)
     facing = np.sign(camera_l - layout.row_offsets[row])
@@ -307,11 +354,11 @@ def _shade_plants(
     base = np.where((kind == CANOPY)[:, None], foliage, np.where((kind == WIRE)[:, None], WIRE_GREY, look.wood))
     grain = sample(tex.grain, tu * 2, tv * 2)
     light = np.where(kind == CANOPY, light, (look.ambient + direct) * (0.75 + 0.35 * grain))
-    return _haze(base * light[:, None], look, layers.t[layer]).astype(np.float32)
+    return lighting.haze(base * light[:, None], look, layers.t[layer]).astype(np.float32)
 
 
 def _shade_ground(world: World, a, across, distance) -> np.ndarray:
-    look, tex, layout = world.appearance, world.textures, world.layout
+    look, tex = world.appearance, world.textures
     grass_noise = sample(tex.ground, a / (4 * GROUND_TEXEL_M), across / (4 * GROUND_TEXEL_M))
     grass = np.clip((look.grass_cover - grass_noise) / 0.08 + 0.5, 0.0, 1.0)
     grain = sample(tex.grain, a / (GROUND_TEXEL_M / 8), across / (GROUND_TEXEL_M / 8))
@@ -319,22 +366,10 @@ def _shade_ground(world: World, a, across, distance) -> np.ndarray:
     green = np.asarray(look.grass, np.float32) * (0.6 + 0.6 * grain)[:, None]
     base = soil * (1.0 - grass[:, None]) + green * grass[:, None]
     # Rows cast a band of shade displaced across the rows by the sun; leaf holes make it dappled.
-    sun_along, sun_across, sun_up = _sun(look)
-    cot = 1.0 / max(sun_up, 0.05)
-    mean_bottom, mean_top = np.mean(look.canopy_bottom), np.mean(look.canopy_top)
-    centre = -sun_across * cot * (mean_bottom + mean_top) / 2
-    half = abs(sun_across) * cot * (mean_top - mean_bottom) / 2 + np.mean(look.canopy_thickness) / 2
-    in_band = np.abs(across - centre - layout.row_offsets[_nearest_row(layout, across - centre)]) < half
-    dapple = sample(tex.clumps, (a - sun_along * cot * mean_top) / TEXEL_M / 4, across / TEXEL_M / 4) < 0.75
-    shade = np.where(in_band & dapple, look.shadow_strength, 0.0)
+    _, _, sun_up = lighting.sun_direction(look)
+    shade = np.where(lighting.row_shadow(world, a, across), look.shadow_strength, 0.0)
     light = (look.ambient + look.sunlight * sun_up * (1.0 - shade)) * 1.1
-    return _haze(base * light[:, None], look, distance).astype(np.float32)
-
-
-def _nearest_row(layout, across: np.ndarray) -> np.ndarray:
-    """Index of the row centre line nearest to each l (rows are evenly spaced up to a few centimetres)."""
-    first = layout.row_offsets[0]
-    return np.clip(np.rint((across - first) / layout.spacing), 0, layout.n_rows - 1).astype(np.int32)
+    return lighting.haze(base * light[:, None], look, distance).astype(np.float32)
 
 
 def _shade_sky(look, tex, directions: np.ndarray, elevation_tan: np.ndarray) -> np.ndarray:
@@ -347,17 +382,3 @@ def _shade_sky(look, tex, directions: np.ndarray, elevation_tan: np.ndarray) -> 
     amount = np.clip((cloud - (1.0 - look.cloud_cover)) / 0.15, 0.0, 1.0) * np.clip(elevation_tan / 0.05, 0, 1)
     white = np.float32(0.95) * (0.85 + 0.15 * cloud)
     return (sky * (1.0 - amount[:, None]) + white[:, None] * amount[:, None]).astype(np.float32)
-
-
-def _sensor(rgb: np.ndarray, world: World, rng: np.random.Generator | None) -> np.ndarray:
-    look = world.appearance
-    image = rgb * np.float32(look.exposure)
-    if rng is not None:
-        blur = look.motion_blur_px * rgb.shape[1] / 640.0 * rng.uniform(0.3, 1.0)
-        if blur >= 1.0:
-            length = int(round(blur)) * 2 + 1
-            image = cv2.blur(image, (length, 1))
-        image = image + np.float32(look.noise_sigma) * rng.standard_normal(image.shape, dtype=np.float32)
-    # Display gamma through a 4096-entry table: a power function per pixel costs more than the whole shading.
-    levels = np.clip(image * np.float32(GAMMA_LEVELS - 1) + np.float32(0.5), 0, GAMMA_LEVELS - 1).astype(np.int32)
-    return _GAMMA_TABLE[levels]

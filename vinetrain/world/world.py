@@ -8,6 +8,7 @@ import numpy as np
 
 from vinetrain.world.appearance import Appearance, site_appearance, site_seed
 from vinetrain.world.camera import Camera
+from vinetrain.world.field import FieldScene, check_realism, make_field
 from vinetrain.world.geometry import Layout, make_layout
 from vinetrain.world.noise import tileable_noise
 
@@ -30,6 +31,11 @@ class World:
     appearance: Appearance
     camera: Camera
     textures: Textures
+    field: FieldScene | None = None  # the `field` realism level's extras; None renders the `clean` world
+
+    @property
+    def realism(self) -> str:
+        return "clean" if self.field is None else "field"
 
 
 def make_world(
@@ -40,11 +46,14 @@ def make_world(
     appearance: Appearance | None = None,
     n_rows: int = 12,
     length: float = 120.0,
+    realism: str = "clean",
 ) -> World:
     """The world of `site` (a preset name, or any name for a random site drawn from (name, seed)).
 
-    `n_rows` rows of `length` metres; the robot's corridors lie between them.
+    `n_rows` rows of `length` metres; the robot's corridors lie between them. `realism` "clean" is the plain
+    world; "field" adds what footage has (docs/synthetic.md): same rows, same plants, harder to see.
     """
+    check_realism("world", realism)
     appearance = appearance or site_appearance(site, seed)
     rng = np.random.default_rng(site_seed(site, seed) ^ 0x5EED)
     layout = make_layout(
@@ -68,4 +77,7 @@ def make_world(
         grain=tileable_noise(rng, TEXTURE_SIZE, (64, 256), (0.5, 0.5)),
         clouds=tileable_noise(rng, TEXTURE_SIZE, (4, 8, 16, 32), (0.45, 0.3, 0.15, 0.1)),
     )
-    return World(name=site, layout=layout, appearance=appearance, camera=camera or Camera(), textures=textures)
+    # The field extras draw from their own stream, so the clean world stays the same.
+    scene = make_field(np.random.default_rng(site_seed(site, seed) ^ 0xF1E1D), site) if realism == "field" else None
+    return World(name=site, layout=layout, appearance=appearance, camera=camera or Camera(), textures=textures,
+                 field=scene)

@@ -1,27 +1,4 @@
-"""`vinetrain prune`: a smaller network from a trained checkpoint, optionally fine-tuned, as a vinetrain checkpoint.
-
-structured    channel pruning with torch-pruning's dependency graph. The channels whose BatchNorm scale is
-              smallest go (they contribute least to the next layer: "network slimming"), the same share `ratio`
-              of every prunable layer, rounded down to multiples of `round_to` and never below one block of
-              it (a ratio that only fewer channels could reach is refused; the report says the share removed,
-              which rounding makes differ from `ratio`: 0.33 at 0.3, 0.89 at 0.9 on the paper's network). The
-              graph ties together what must shrink together: depthwise convs and their expansions, the
-              squeeze-excitation convs, the head taps (each tapped expansion feeds both the backbone and a head
-              classifier). The 1-channel classifiers are kept, so the output stays N x 1 x H x W. The result is
-              fewer MACs and a faster dense runtime. Measured on the demo (ratio 0.3, 3 fine-tuning epochs,
-              channels in multiples of 8): test IoU 0.860 with BatchNorm scales, 0.854 with group L2 and 0.845
-              with L1 magnitudes, from 0.872.
-unstructured  L1-magnitude pruning of the share `ratio` of all conv weights (torch.nn.utils.prune, global), made
-              permanent. The shape is unchanged: a dense runtime (ONNX Runtime, TensorRT, TFLite) gets no faster
-              from zeros; only a sparse kernel or a compressing file format would gain.
-
-The output checkpoint holds a channel spec and a state dict (read with weights_only=True, no pickled modules), so
-every command that takes a checkpoint takes it. Fine-tuning (`finetune_epochs` on `data`) runs the training loop
-from the pruned weights with the source run's config and learning rate (or `finetune_lr`; a tenth of the
-source's recovered less: 0.834 against 0.845 test IoU on the demo); its run folder is kept beside the output.
-A report of parameters, MACs, file size, sparsity, validation IoU and ONNX Runtime latency, before and after, is
-printed and written as OUT.report.json.
-"""
+"""Pruning itself (see the package doc): torch-pruning on a restored checkpoint, the report, the fine-tuning."""
 
 from __future__ import annotations
 
@@ -30,14 +7,13 @@ import io
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import torch
 from rich.table import Table
 from torch import nn
 
-from vinetrain.core.config import in_range, one_of, setting
 from vinetrain.core.device import resolve_device
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_data_folder, check_outputs, require_suffix, write_json
@@ -48,36 +24,10 @@ from vinetrain.export import graph
 from vinetrain.export.metadata import sha256_of
 from vinetrain.model.checkpoint import channel_spec, load_checkpoint, restore_model, save_checkpoint
 from vinetrain.model.info import count_macs, count_parameters
+from vinetrain.prune.settings import SOURCE, PruneSettings
 from vinetrain.runtime.metadata import checkpoint_threshold
-from vinetrain.runtime.predictor import TorchPredictor
 from vinetrain.runtime.timing import ort_latency
-
-SOURCE = "prune settings"
-METHODS = ("structured", "unstructured")
-
-
-@dataclass(frozen=True)
-class PruneSettings:
-    method: Literal["structured", "unstructured"] = setting("structured", "structured (channels, faster) or "
-                                                            "unstructured (zeros, same speed on dense runtimes).")
-    ratio: float = setting(0.3, "Share of channels (structured, rounded by round_to; the report gives the share "
-                           "removed) or of conv weights (unstructured) to remove.")
-    finetune_epochs: int = setting(0, "Epochs of fine-tuning on --data after pruning (0: none).")
-    finetune_lr: float | None = setting(None, "Fine-tuning learning rate (unset: the source run's).")
-    # 16: ONNX Runtime's x86 kernels work on blocks of 16 channels (NCHWc with AVX-512), so other counts are
-    # padded; measured on the demo, ratio 0.3: latency 0.65 x the unpruned network with 16, 0.76 x with 8.
-    round_to: int = setting(16, "Structured: keep channel counts multiples of this, at least one per layer (a "
-                            "ratio that needs fewer channels is refused).")
-    latency_runs: int = setting(100, "ONNX Runtime runs timed for the report's latency (0: skip).")
-
-    def __post_init__(self) -> None:
-        one_of(SOURCE, "method", self.method, METHODS)
-        in_range(SOURCE, "ratio", self.ratio, 0.0, 1.0, low_open=True, high_open=True)
-        if self.finetune_epochs < 0 or self.round_to < 1 or self.latency_runs < 0:
-            raise VinetrainError(f"{SOURCE}: finetune_epochs and latency_runs must be >= 0 and round_to >= 1 "
-                                 f"(got {self.finetune_epochs}, {self.latency_runs}, {self.round_to})")
-        if self.finetune_lr is not None:
-            in_range(SOURCE, "finetune_lr", self.finetune_lr, 0.0, 10.0, low_open=True)
+from vinetrain.runtime.torch_predictor import TorchPredictor
 
 
 @dataclass(frozen=True)
