@@ -1,4 +1,5 @@
-"""Data commands: `extract-frames`, `annotate-refine`, `build-dataset` (footage -> masks -> data set)."""
+"""Data commands: `extract-frames`, `pre-annotate`, `annotate-refine`, `build-dataset` (footage -> masks -> data
+set)."""
 
 from __future__ import annotations
 
@@ -12,10 +13,12 @@ from vinetrain.core.config import SettingsInput
 from vinetrain.core.errors import VinetrainError
 from vinetrain.dataset.build import DatasetSettings
 from vinetrain.frames.settings import ExtractSettings
+from vinetrain.preannotate import PreannotateSettings
 
 
 def register(app: typer.Typer) -> None:
     common.command(app, "extract-frames", extract_frames_command)
+    common.command(app, "pre-annotate", preannotate_command)
     common.command(app, "annotate-refine", annotate_refine_command)
     common.command(app, "build-dataset", build_dataset_command)
 
@@ -64,6 +67,32 @@ def _extract_bag(bag: Path, out: Path, chosen: ExtractSettings, overwrite: bool)
     rows = extract_bag(bag, out, rgb_topic=chosen.rgb_topic, depth_topic=chosen.depth_topic, every=chosen.every,
                        max_skew_ms=chosen.max_skew_ms, overwrite=overwrite, image_format=chosen.format)
     typer.echo(f"wrote {len(rows)} colour frames with depth from {bag} to {out}")
+
+
+@common.settings_options(PreannotateSettings, panel="Pre-annotation settings")
+def preannotate_command(
+    model: Path = typer.Argument(..., help="Checkpoint (.pt) or ONNX file that segments the canopy."),
+    images: Path = typer.Option(..., "--images", help="Folder of the frames to pre-annotate."),
+    out: Path = typer.Option(..., "--out", help="VIA 2 project to write (.json); open it in VIA 2 with the frames."),
+    device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
+    overwrite: bool = typer.Option(False, help="Replace OUT if it exists."),
+    settings: SettingsInput | None = None,
+) -> None:
+    """Let a trained model draw the canopy polygons of each frame, as a VIA 2 project to correct by hand.
+
+    Each polygon outlines one blob of the model's canopy (holes joined to its outline by a cut) and carries the
+    region attributes type=vine and source=model. With --select N, only the N frames the model is least sure
+    about, one from each of N equal runs of the name-ordered frames. Correct the polygons in VIA, save the
+    project and give it to `annotate-refine`.
+    """
+    from vinetrain.preannotate import preannotate
+
+    chosen = settings.build()
+    frames = preannotate(model, images, out, chosen, device=device, overwrite=overwrite)
+    points = sum(len(polygon) for frame in frames for polygon in frame.polygons)
+    polygons = sum(len(frame.polygons) for frame in frames)
+    typer.echo(f"wrote {polygons} polygon(s) on {len(frames)} frame(s) to {out} "
+               f"({points / len(frames):.0f} points per frame)")
 
 
 @common.settings_options(RefineSettings, rename={"n_init": "--inits"}, panel="Refinement")
