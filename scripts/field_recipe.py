@@ -18,7 +18,9 @@ from the same frames, and trains again with everything else as in the base:
 `--clean-model` adds a row for a network trained on clean sites (the demo's), scored on the same field test
 site. The table (test IoU, pixel accuracy and precision at IoU > 0.4 ... 0.7 on the unseen field site, the
 training masks' IoU against the truth, training minutes) is printed and written to OUT/recipe.md and
-OUT/recipe.json. Every run trains on this machine's free cores; on 2 cores a variant takes --epochs x ~20 s.
+OUT/recipe.json. Every run trains with the demo's config on one thread (the same speed for each, whatever else
+the machine runs) and without its time budget (each its full epochs); a variant takes --epochs x ~35 s on a
+quiet core.
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ import os
 import time
 from dataclasses import replace
 from pathlib import Path
+
+import yaml
 
 from vinetrain.annotations.annotate import annotate_refine
 from vinetrain.annotations.refine import RefineSettings
@@ -130,10 +134,14 @@ def main() -> None:
     if unknown:
         parser.error(f"unknown variants {', '.join(sorted(unknown))}; choose from {', '.join(VARIANTS)}")
 
-    config = DemoConfig(realism=args.realism, epochs=args.epochs, frames=args.frames)
+    # The demo's training config, without its time budget and with a fixed thread count: every variant trains
+    # its full epochs at the same speed, whatever else the machine runs meanwhile.
+    train_config = args.out / "train_recipe.yaml"
+    recipe = {**yaml.safe_load(find_config("train_demo").read_text()), "max_minutes": None, "threads": 1}
+    atomic_write_text(train_config, yaml.safe_dump(recipe, sort_keys=False))
+    config = DemoConfig(realism=args.realism, epochs=args.epochs, frames=args.frames, train_config=str(train_config))
     base = args.out / "base"
     results = run_stages(base, config, overwrite=False, console=console, last="evaluate")
-    train_config = find_config(config.train_config)
     _, base_mask_iou = masks_of("base", base, config, args.out)
     minutes = results["seconds_per_stage"]["train"] / 60
     rows = [row("base", results["evaluate"], base_mask_iou, minutes)] if "base" in chosen else []
