@@ -1,7 +1,9 @@
-"""Write docs/synth_samples.png (RGB, depth, true mask and rough VIA polygons of the synthetic sites) and
-docs/field_samples.png (the same drives at the `clean` and `field` realism levels side by side).
+"""Write docs/synth_samples.png (RGB, depth, true mask and rough VIA polygons of the synthetic sites),
+docs/field_samples.png (the same drives at the `clean` and `field` realism levels side by side) and
+docs/layout_samples.png (the vsp, pergola and orchard layouts, straight and curved, at both levels).
 
 python scripts/contact_sheet.py [--out docs/synth_samples.png] [--field-out docs/field_samples.png]
+                                [--layout-out docs/layout_samples.png] [--sheets synth,field,layouts]
                                 [--sites grugliasco,baone] [--seed 0]
 """
 
@@ -16,11 +18,14 @@ import numpy as np
 
 from vinetrain.core.io import read_depth, read_json, read_mask, read_rgb, write_rgb
 from vinetrain.synth import SynthConfig, synth
+from vinetrain.world.overhead import LAYOUTS
 
 TILE = (320, 240)
 # (site, orientation) rows of the field sheet: the presets, an overcast random site, one with puddles, low sun.
 FIELD_ROWS = (("grugliasco", "centre"), ("baone", "left"), ("site0", "right"), ("site3", "centre"),
               ("site2", "left"))
+LAYOUT_SITE = "grugliasco"
+CURVE_RADIUS_M = 30.0
 
 
 def label(tile: np.ndarray, text: str) -> np.ndarray:
@@ -49,21 +54,46 @@ def frame_tiles(root: Path, site: str, name: str, title: str) -> list[np.ndarray
     ]
 
 
+def polygon_tile(root: Path, site: str, name: str) -> np.ndarray:
+    """The frame with its rough VIA polygons drawn over it."""
+    via = read_json(root / site / "via.json")["_via_img_metadata"]
+    regions = next(entry["regions"] for entry in via.values() if entry["filename"] == f"{name}.jpg")
+    overlay = read_rgb(root / site / "images" / f"{name}.jpg")
+    for region in regions:
+        shape = region["shape_attributes"]
+        points = np.stack([shape["all_points_x"], shape["all_points_y"]], 1).astype(np.int32)
+        cv2.polylines(overlay, [points.reshape(-1, 1, 2)], True, (255, 230, 0), 2, cv2.LINE_AA)
+    return label(overlay, "rough VIA polygons")
+
+
 def synth_sheet(tmp: Path, sites: list[str], seed: int) -> np.ndarray:
     root = synth(tmp / "s", SynthConfig(sites=sites, frames=2, seed=seed, width=TILE[0], height=TILE[1]))
     rows = []
     for site in sites:
-        via = read_json(root / site / "via.json")["_via_img_metadata"]
-        polygons = {entry["filename"]: entry["regions"] for entry in via.values()}
         for orientation in ("centre", "left", "right"):
             name = f"{site}_{orientation}_0001"
             tiles = frame_tiles(root, site, name, f"{site} / {orientation}")
-            overlay = read_rgb(root / site / "images" / f"{name}.jpg")
-            for region in polygons[f"{name}.jpg"]:
-                shape = region["shape_attributes"]
-                points = np.stack([shape["all_points_x"], shape["all_points_y"]], 1).astype(np.int32)
-                cv2.polylines(overlay, [points.reshape(-1, 1, 2)], True, (255, 230, 0), 2, cv2.LINE_AA)
-            rows.append(np.concatenate([*tiles, label(overlay, "rough VIA polygons")], axis=1))
+            rows.append(np.concatenate([*tiles, polygon_tile(root, site, name)], axis=1))
+    return np.concatenate(rows, axis=0)
+
+
+def layout_sheet(tmp: Path, seed: int) -> np.ndarray:
+    """One row per layout and row shape: the field-level frame, then the clean one with its depth, true mask and
+    rough polygons."""
+    rows = []
+    name = f"{LAYOUT_SITE}_centre_0001"
+    for layout in LAYOUTS:
+        for radius in (None, CURVE_RADIUS_M):
+            shape = "straight" if radius is None else f"curved r = {radius:g} m"
+            roots = {realism: synth(tmp / f"{layout}-{radius}-{realism}",
+                                    SynthConfig(sites=[LAYOUT_SITE], frames=2, seed=seed, width=TILE[0],
+                                                height=TILE[1], curve_radius=radius, realism=realism,
+                                                layout=layout))
+                     for realism in ("clean", "field")}
+            field_rgb = label(read_rgb(roots["field"] / LAYOUT_SITE / "images" / f"{name}.jpg"),
+                              f"field: {layout}, {shape}")
+            tiles = frame_tiles(roots["clean"], LAYOUT_SITE, name, f"clean: {layout}, {shape}")
+            rows.append(np.concatenate([field_rgb, *tiles, polygon_tile(roots["clean"], LAYOUT_SITE, name)], axis=1))
     return np.concatenate(rows, axis=0)
 
 
@@ -87,13 +117,21 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("docs/synth_samples.png"))
     parser.add_argument("--field-out", type=Path, default=Path("docs/field_samples.png"))
+    parser.add_argument("--layout-out", type=Path, default=Path("docs/layout_samples.png"))
+    parser.add_argument("--sheets", default="synth,field,layouts", help="Which sheets to write.")
     parser.add_argument("--sites", default="grugliasco,baone")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        write_rgb(args.out, synth_sheet(Path(tmp), args.sites.split(","), args.seed))
-        write_rgb(args.field_out, field_sheet(Path(tmp), args.seed))
-    print(f"wrote {args.out} and {args.field_out}")
+    sheets = {
+        "synth": (args.out, lambda tmp: synth_sheet(tmp, args.sites.split(","), args.seed)),
+        "field": (args.field_out, lambda tmp: field_sheet(tmp, args.seed)),
+        "layouts": (args.layout_out, lambda tmp: layout_sheet(tmp, args.seed)),
+    }
+    for key in args.sheets.split(","):
+        out, make = sheets[key]
+        with tempfile.TemporaryDirectory() as tmp:
+            write_rgb(out, make(Path(tmp)))
+        print(f"wrote {out}")
 
 
 if __name__ == "__main__":

@@ -100,6 +100,8 @@ def test_outputs_are_checked_before_the_drive(tmp_path):
     (["--oracle", "--trials", "0"], "trials = 0 is out of range"),
     (["--oracle", "--seeds", "0"], "seeds = 0 is out of range"),
     (["--oracle", "--curve-radius", "5"], "too tight"),
+    (["--oracle", "--layout", "espalier"], "'espalier'"),
+    (["--oracle", "--controller", "segmax"], "'segmax'"),
 ])
 def test_bad_options(args, message):
     result = runner.invoke(app, ["simulate", *args])
@@ -132,3 +134,20 @@ def test_the_field_world_is_driven_and_the_json_records_the_settings(tmp_path):
     assert runner.invoke(app, ["simulate", "--oracle", "--config", str(out), "--json", str(again)]).exit_code == 0
     assert json.loads(again.read_text()) == summary
     assert [build_world(SimConfig(realism=level), 0).realism for level in ("clean", "field")] == ["clean", "field"]
+
+
+@pytest.mark.slow
+def test_segmin_drives_a_pergola_row_where_spc_finds_no_corridor(tmp_path):
+    """Under the pergola's canopy every column holds leaves: SPC faults on nearly every frame (and, holding its first
+    command, the robot at rest, never starts), SegMin steers to the thinnest near canopy and completes the row."""
+    out = tmp_path / "pergola.json"
+    result = runner.invoke(app, ["simulate", "--oracle", "--layout", "pergola", "--controller", "segmin",
+                                 "--trials", "1", "--row-length", "8", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(out.read_text())
+    assert (summary["layout"], summary["controller"]) == ("pergola", "segmin")
+    assert summary["completed"] == 1 and summary["fault_rate"] == 0.0 and summary["mae_m"] <= 0.10
+    assert summary["settings"]["controller"] == "segmin" and summary["settings"]["layout"] == "pergola"
+    spc = simulate(None, SimConfig(layout="pergola", trials=1, row_length=8.0, time_limit_factor=1.0)).summary()
+    assert spc["completed"] == 0 and spc["fault_rate"] > 0.9
+    assert build_world(SimConfig(layout="orchard"), 0).layout.style.name == "orchard"

@@ -173,3 +173,18 @@ def test_video_is_the_drive_at_30_fps(tmp_path):
     still = read_rgb(out / "baone" / "images" / "baone_left_0000.jpg")
     # Frame 0 of the video is image 0 of the drive (both lossy-compressed, so compare loosely).
     assert np.abs(cv2.cvtColor(first, cv2.COLOR_BGR2RGB).astype(int) - still.astype(int)).mean() < 12
+
+
+def test_the_pergola_layout_covers_the_upper_band(tmp_path):
+    """`synth --layout pergola`: the canopy closes over the corridor, so the true masks cover most of the upper
+    band of every frame (in vsp rows the sky between the rows shows there), and the rough polygons follow."""
+    out = tmp_path / "p"
+    result = runner.invoke(app, ["synth", str(out), "--sites", "p", "--layout", "pergola", "--frames", "2",
+                                 "--size", "160x120"])
+    assert result.exit_code == 0, result.output
+    assert read_json(out / "synth.json")["layout"] == "pergola"
+    masks = [read_mask(path) for path in sorted((out / "p" / "masks").glob("*.png"))]
+    assert len(masks) == 6
+    for mask in masks:
+        assert mask[: mask.shape[0] // 4].mean() > 0.8
+    assert all(image.regions for image in read_via(out / "p" / "via.json").images)

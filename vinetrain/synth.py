@@ -28,6 +28,7 @@ from vinetrain.world import Motion, Pose, World, make_world, render
 from vinetrain.world.annotator import rough_polygons
 from vinetrain.world.appearance import site_seed
 from vinetrain.world.field import check_realism
+from vinetrain.world.overhead import check_layout
 
 MANIFEST_COLUMNS = ("file", "site", "orientation", "sequence_index", "x", "y", "yaw", "lateral_offset", "heading_error")
 WALKING_SPEED = 1.1  # m/s
@@ -56,6 +57,10 @@ class SynthConfig:
         "clean", "How hard the world is to see: 'clean' (even light, clean sky and ground, exact depth) or 'field' "
         "(leaves, hard sun and shadows, auto-exposure, weeds, tracks, trees past the rows, RealSense-like depth, "
         "motion blur, JPEG; docs/synthetic.md).")
+    layout: Literal["vsp", "pergola", "orchard"] = setting(
+        "vsp", "Row layout: 'vsp' (hedge rows, sky over the corridor), 'pergola' (a trellis at about 2 m whose "
+        "canopy covers the corridor) or 'orchard' (trees 3-4.5 m tall whose crowns meet over it; "
+        "docs/synthetic.md).")
 
     def __post_init__(self) -> None:
         source = "synth settings"
@@ -76,6 +81,7 @@ class SynthConfig:
         in_range(source, "bump_amplitude_deg", self.bump_amplitude_deg, 0.0, 10.0)
         in_range(source, "jpeg_quality", self.jpeg_quality, 1, 100)
         check_realism(source, self.realism)
+        check_layout(source, self.layout)
         if self.curve_radius is not None and not (math.isfinite(self.curve_radius) and self.curve_radius != 0):
             raise VinetrainError(f"{source}: curve_radius = {self.curve_radius!r} is not a radius in metres (leave "
                                  "it unset for straight rows)")
@@ -172,6 +178,7 @@ def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path
                 curve_radius=config.curve_radius,
                 length=drive_length(config.frames) + 2 * RUN_UP_M + 40.0,
                 realism=config.realism,
+                layout=config.layout,
             )
             for site in config.sites
         }

@@ -47,9 +47,9 @@ def simulate_command(
     result = simulate(load_model(model, device) if model is not None else None, config, frames)
     summary = result.summary()
     spread = f" +- {summary['mae_std_m']:.4f} (std over {config.seeds} seeds)" if config.seeds > 1 else ""
-    typer.echo(f"{config.world} rows, {summary['model']}: MAE {summary['mae_m']:.4f}{spread} m (paper "
-               f"{summary['paper_mae_m']} m), {summary['completed']}/{summary['trials']} rows completed, fault rate "
-               f"{summary['fault_rate']:.1%}")
+    typer.echo(f"{config.world} {config.layout} rows, {config.controller}, {summary['model']}: MAE "
+               f"{summary['mae_m']:.4f}{spread} m (paper {summary['paper_mae_m']} m), "
+               f"{summary['completed']}/{summary['trials']} rows completed, fault rate {summary['fault_rate']:.1%}")
     if json_path is not None:
         typer.echo(f"wrote {write_json(json_path, summary)}")
     if plot is not None:

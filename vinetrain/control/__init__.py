@@ -1,14 +1,18 @@
-"""Row-following control: the SPC (segmentation to proportional control) controller of Aghi et al. (2021).
+"""Row-following control: the SPC (segmentation to proportional control) controller of Aghi et al. (2021), and
+SegMin and SegMinD (Navone et al. 2023, 2024) for rows whose canopy closes overhead (`vinetrain.control.segmin`).
 
 Pure numpy, no model and no file I/O: `SPCController.step(mask, depth)` turns one thresholded segmentation mask
 (and optionally the aligned depth) into a `Command` (v_x, w_z); the pipeline's steps are also public functions.
 See `vinetrain.control.spc` for the conventions (abscissa, zero depth, blind frames, EMA start, faults).
 """
 
+from vinetrain.control.segmin import SegMinController, SegMinDController
 from vinetrain.control.spc import (
+    CONTROLLERS,
     FAULT_POLICIES,
     Command,
     FaultPolicy,
+    FusedController,
     SPCConfig,
     SPCController,
     choose_cluster,
@@ -24,11 +28,15 @@ from vinetrain.control.spc import (
 )
 
 __all__ = [
+    "CONTROLLERS",
     "FAULT_POLICIES",
     "Command",
     "FaultPolicy",
+    "FusedController",
     "SPCConfig",
     "SPCController",
+    "SegMinController",
+    "SegMinDController",
     "choose_cluster",
     "cluster_centre",
     "column_sums",

@@ -2,7 +2,7 @@
 
     rgb (any size) --resize to the network's input (area)--> network --> probabilities > threshold --> mask
     depth (same size as rgb) --resize (nearest)--> depth at the mask's size
-    SPCController.step(mask, depth) --> Command
+    controller.step(mask, depth) --> Command      (SPC, SegMin or SegMinD: SPCConfig.controller)
 
 The controller sees the paper's 224 x 224 masks whatever the camera's resolution, so its parameters (cluster
 length, neighbourhood) mean the same pixels as in the paper. `vinetrain control`, `control-eval`, `simulate` and
@@ -14,10 +14,20 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from vinetrain.control.spc import Command, FaultPolicy, SPCConfig, SPCController
+from vinetrain.control.segmin import SegMinController, SegMinDController
+from vinetrain.control.spc import Command, FaultPolicy, FusedController, SPCConfig, SPCController
 from vinetrain.core.errors import VinetrainError
 from vinetrain.runtime.predictor import Predictor
 from vinetrain.runtime.preprocess import to_network_input
+
+CONTROLLER_CLASSES: dict[str, type[FusedController]] = {
+    "spc": SPCController, "segmin": SegMinController, "segmind": SegMinDController,
+}
+
+
+def make_controller(config: SPCConfig = SPCConfig(), on_fault: FaultPolicy = "stop") -> FusedController:
+    """The controller that `config.controller` names, with its state at rest."""
+    return CONTROLLER_CLASSES[config.controller](config, on_fault)
 
 
 def resize_nearest(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -30,14 +40,14 @@ def resize_nearest(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 
 class FramePipeline:
-    """Network (or given masks) + SPC, one frame at a time, with the controller's state across frames."""
+    """Network (or given masks) + the controller, one frame at a time, with the controller's state across frames."""
 
     def __init__(self, predictor: Predictor | None, config: SPCConfig = SPCConfig(), on_fault: FaultPolicy = "stop",
                  mask_size: tuple[int, int] | None = None, threshold: float | None = None) -> None:
         """`threshold` on the network's probabilities: None takes the model's own."""
         self.predictor = predictor
         self.threshold = None if predictor is None else predictor.threshold if threshold is None else threshold
-        self.controller = SPCController(config, on_fault)
+        self.controller = make_controller(config, on_fault)
         if predictor is not None:
             self.mask_size = tuple(predictor.input_size)
         else:

@@ -1,6 +1,7 @@
 """The controller's settings as the commands take them (`control`, `control-eval`, `simulate`, `ros-node`): the
-mask threshold and the SPC parameters, each with its help text, built into an SPCConfig, which checks their
-ranges. `record` is what the commands write into their outputs, so that a drive can be replayed exactly."""
+steering law, the mask threshold and the SPC parameters (shared by SegMin and SegMinD), each with its help text,
+built into an SPCConfig, which checks their ranges. `record` is what the commands write into their outputs,
+so that a drive can be replayed exactly."""
 
 from __future__ import annotations
 
@@ -14,6 +15,10 @@ from vinetrain.core.config import in_range, setting, to_dict
 
 @dataclass(frozen=True)
 class SPCSettings:
+    controller: Literal["spc", "segmin", "segmind"] = setting(
+        "spc", "Steering law: spc (the free corridor, Aghi et al.), segmin or segmind (the thinnest near canopy, "
+        "plain or weighted by nearness, Navone et al.: for pergolas and orchards, where the canopy closes "
+        "overhead; docs/controller.md).")
     threshold: float | None = setting(None, "Mask threshold on the network's probabilities (unset: the model's "
                                       "own, from training or the ONNX file's metadata; the paper's "
                                       f"{paper.SEG_THRESHOLD}).")
@@ -41,7 +46,7 @@ class SPCSettings:
         return {**to_dict(self), "threshold": threshold}
 
     def spc(self) -> SPCConfig:
-        return SPCConfig(fusion_window=self.fusion_window, depth_factor=self.depth_factor,
+        return SPCConfig(controller=self.controller, fusion_window=self.fusion_window, depth_factor=self.depth_factor,
                          noise_factor=self.noise_factor, min_cluster_share=self.min_cluster_share,
                          max_corridor_share=self.max_corridor_share, ema_alpha=self.ema_alpha, v_max=self.v_max,
                          w_max=self.w_max)

@@ -35,6 +35,10 @@ Conventions, decided here because the paper leaves them open:
   repeated and the EMA is not updated (so a blind network under "hold" drives on at its last command: "stop" is
   the default of `control` and the ROS node). Either way the previous abscissa is kept, so that the next good
   frame can find its corridor again, and the mask still enters the fusion window (fusion comes before SPC).
+
+`FusedController` holds what does not depend on the steering law (the fusion window, the depth cut, the control
+law, the EMA, the faults); `SPCController` adds the free-cluster search, and `vinetrain.control.segmin` the
+SegMin and SegMinD laws for rows whose canopy closes overhead.
 """
 
 from __future__ import annotations
@@ -60,6 +64,8 @@ MAX_CORRIDOR_SHARE = 0.8
 
 FaultPolicy = Literal["stop", "hold"]
 FAULT_POLICIES: tuple[str, ...] = ("stop", "hold")
+# The steering laws that share the fusion, the depth cut and the EMA: SPC here, SegMin and SegMinD in segmin.
+CONTROLLERS: tuple[str, ...] = ("spc", "segmin", "segmind")
 
 
 def _interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
@@ -85,14 +91,17 @@ def _check_real(name: str, value: object, lo: float, hi: float, lo_open: bool, h
 class SPCConfig:
     """Parameters of the SPC controller; the defaults are the paper's (vinetrain.core.paper) and the authors' code.
 
-    Shares are fractions of the image width w, so one config serves any frame size.
+    Shares are fractions of the image width w, so one config serves any frame size. `controller` picks the steering
+    law (one of CONTROLLERS); SegMin and SegMinD use the fusion, depth, corridor-width and EMA parameters too.
     """
 
+    controller: str = "spc"
     fusion_window: int = FUSION_WINDOW  # S: masks in the temporal union
     depth_factor: float = DEPTH_FACTOR  # l_depth: pixels at >= l_depth * max(depth) are cut
     noise_factor: float = NOISE_FACTOR  # rows with fewer vine pixels than this share of the fullest row are noise
     min_cluster_share: float = MIN_CLUSTER_COLUMNS / INPUT_SIZE  # shortest free run kept, as a share of w
     side_share: float = SIDE_SHARE  # first frame: clusters with a column < side w or > (1 - side) w are dropped
+    # (SegMin and SegMinD: the bands they never search)
     neighbourhood_share: float = NEIGHBOURHOOD_SHARE  # later frames: a cluster this close to x_prev continues it
     max_corridor_share: float = MAX_CORRIDOR_SHARE  # a chosen corridor wider than this share of w is a fault
     ema_alpha: float = EMA_ALPHA  # a in out_t = out_{t-1} (1 - a) + cmd_t a
@@ -100,6 +109,8 @@ class SPCConfig:
     w_max: float = W_MAX  # rad/s
 
     def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise VinetrainError(f"spc: controller {self.controller!r} is not one of {', '.join(CONTROLLERS)}")
         s = self.fusion_window
         if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 1:
             raise VinetrainError(f"spc: fusion_window {s!r} is outside [1, inf) (an integer number of masks)")
@@ -159,6 +170,17 @@ def fuse(masks: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
+def depth_limit(depth: np.ndarray, depth_factor: float = DEPTH_FACTOR) -> float | None:
+    """The cut distance depth_factor * max(depth) over valid readings (> 0 and finite); None without any."""
+    depth = np.asarray(depth)
+    if not (np.issubdtype(depth.dtype, np.floating) or np.issubdtype(depth.dtype, np.integer)):
+        raise VinetrainError(f"spc: depth must be a real-valued array, got dtype {depth.dtype}")
+    valid = np.isfinite(depth) & (depth > 0)
+    if not valid.any():
+        return None
+    return depth_factor * depth.max(where=valid, initial=0)
+
+
 def depth_cut(depth: np.ndarray, depth_factor: float = DEPTH_FACTOR) -> np.ndarray:
     """Boolean h x w: True where the pixel is kept (0 < depth < depth_factor * max(depth)), False where it is cut.
 
@@ -166,13 +188,11 @@ def depth_cut(depth: np.ndarray, depth_factor: float = DEPTH_FACTOR) -> np.ndarr
     maximum is over valid readings only; with none at all nothing is cut.
     """
     depth = np.asarray(depth)
-    if not (np.issubdtype(depth.dtype, np.floating) or np.issubdtype(depth.dtype, np.integer)):
-        raise VinetrainError(f"spc: depth must be a real-valued array, got dtype {depth.dtype}")
-    valid = np.isfinite(depth) & (depth > 0)
-    if not valid.any():
+    limit = depth_limit(depth, depth_factor)
+    if limit is None:
         return np.ones(depth.shape, dtype=bool)
-    top = depth.max(where=valid, initial=0)
-    return valid & (depth < depth_factor * top)
+    with np.errstate(invalid="ignore"):  # NaN readings compare False: cut
+        return (depth > 0) & (depth < limit)
 
 
 def control_mask(fused: np.ndarray, depth_mask: np.ndarray) -> np.ndarray:
@@ -287,16 +307,17 @@ def control_law(abscissa: float, width: int, v_max: float = V_MAX, w_max: float 
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# The stateful controller
+# The stateful controllers
 
 
-class SPCController:
-    """SPC with its state: the last S masks, the previous abscissa and the EMA output.
+class FusedController:
+    """What every steering law shares: the last S masks, the depth cut, the previous abscissa and the EMA.
 
     ``step(mask, depth)`` takes one thresholded network mask (bool h x w, True = vine) and, optionally, the aligned
     depth (h x w, 0 = no data) and returns a Command. Same-shaped inputs never raise: any mask gives either a fault
     or 0 <= v_x <= v_max and |w_z| <= w_max. A mask of another shape than those in the window, or a depth of another
-    shape than the mask, raises VinetrainError (call reset() between sequences of different sizes).
+    shape than the mask, raises VinetrainError (call reset() between sequences of different sizes). A subclass
+    supplies ``corridor``: the abscissa to steer to in a control mask that holds canopy, or None for a fault.
     """
 
     def __init__(self, config: SPCConfig = SPCConfig(), on_fault: FaultPolicy = "stop") -> None:
@@ -307,6 +328,9 @@ class SPCController:
         self.config = config
         self.on_fault: FaultPolicy = on_fault
         self.reset()
+
+    def corridor(self, x_ctrl: np.ndarray, depth: np.ndarray | None) -> float | None:
+        raise NotImplementedError
 
     def reset(self) -> None:
         """Forget everything: empty window, no previous abscissa, EMA at rest, counters at 0."""
@@ -361,22 +385,18 @@ class SPCController:
         return fuse(self._window[: self._filled])
 
     def step(self, mask: np.ndarray, depth: np.ndarray | None = None) -> Command:
-        """One frame: fuse, cut by depth (if given), denoise, find and choose the corridor, control law, EMA."""
+        """One frame: fuse, cut by depth (if given), find the corridor, control law, EMA."""
         mask, depth = self._check(mask, depth)  # before any state change, so a refused frame changes nothing
         cfg = self.config
         width = mask.shape[1]
         x = self._push(mask)
         if depth is not None:
             x = control_mask(x, depth_cut(depth, cfg.depth_factor))
-        x = denoise_rows(x, cfg.noise_factor)
-        clusters = free_clusters(column_sums(x), cfg.min_length(width))
-        # No canopy at all: seeing nothing is no evidence of a corridor (see the module doc); denoising keeps the
-        # fullest row, so this is the same as asking before it.
-        chosen = choose_cluster(clusters, width, self.previous_abscissa, cfg) if x.any() else None
+        # No canopy at all: seeing nothing is no evidence of a corridor (see the module doc).
+        abscissa = self.corridor(x, depth) if x.any() else None
         self.frames += 1
-        if chosen is None or too_wide(clusters[chosen], width, cfg.max_corridor_share):
+        if abscissa is None:
             return self._fault()
-        abscissa = cluster_centre(clusters[chosen])
         self.previous_abscissa = abscissa
         v_raw, w_raw = control_law(abscissa, width, cfg.v_max, cfg.w_max)
         a = cfg.ema_alpha
@@ -393,3 +413,16 @@ class SPCController:
             self.ema = (0.0, 0.0)  # the robot stops; the next good frame ramps up from rest
         v, w = self.ema
         return Command(abscissa=None, v_x_raw=None, w_z_raw=None, v_x=v, w_z=w, fault=True)
+
+
+class SPCController(FusedController):
+    """SPC: the centre of the free run of columns that continues the corridor (module doc)."""
+
+    def corridor(self, x_ctrl: np.ndarray, depth: np.ndarray | None) -> float | None:
+        cfg, width = self.config, x_ctrl.shape[1]
+        x = denoise_rows(x_ctrl, cfg.noise_factor)
+        clusters = free_clusters(column_sums(x), cfg.min_length(width))
+        chosen = choose_cluster(clusters, width, self.previous_abscissa, cfg)
+        if chosen is None or too_wide(clusters[chosen], width, cfg.max_corridor_share):
+            return None
+        return cluster_centre(clusters[chosen])

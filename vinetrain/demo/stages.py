@@ -68,8 +68,12 @@ class DemoConfig:
     sim_seeds: int = setting(10, "Seeds of the closed loop (worlds, starts, noise): its MAE is the mean +- std "
                              "over them, since one seed's figure can be off by half.")
     sim_row_length: float = setting(20.0, "Metres driven in each closed-loop trial.")
-    realism: Literal["clean", "field"] = setting("clean", "How the synthetic vineyard looks, for every stage: "
-                                                 "clean, or field (what footage has; docs/synthetic.md).")
+    realism: Literal["clean", "field"] = setting("field", "How the synthetic vineyard looks, for every stage: "
+                                                 "field (what footage has: leaves, sun and shadows, exposure, "
+                                                 "weeds, RealSense-like depth; docs/synthetic.md) or clean (the "
+                                                 "evenly lit world of the figures before 2026-12-16).")
+    controller: Literal["spc", "segmin", "segmind"] = setting("spc", "Steering law of the control and closed-loop "
+                                                              "stages (docs/controller.md).")
 
     def __post_init__(self) -> None:
         if not all(self.train_sites) or not self.test_site:
@@ -306,16 +310,17 @@ def _bench(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 
 def _control(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.control.settings import SPCSettings
     from vinetrain.control.table2 import control_eval, markdown
     from vinetrain.core.io import atomic_write_text
 
     def work(folder: Path) -> dict[str, Any]:
         results = control_eval(out / "export" / "fp32.onnx", out / "synth" / config.test_site,
-                               folder / "table2.json", device="cpu")
+                               folder / "table2.json", SPCSettings(controller=config.controller), device="cpu")
         atomic_write_text(folder / "table2.md", markdown(results))
         return results
 
-    stages.run("control", {}, ("export",), work)
+    stages.run("control", {"controller": config.controller}, ("export",), work)
 
 
 def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
@@ -329,7 +334,7 @@ def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
         for world in ("straight", "curved"):
             sim = SimConfig(world=world, trials=config.sim_trials, seeds=config.sim_seeds,
                             row_length=config.sim_row_length, site=config.test_site, seed=config.seed,
-                            realism=config.realism)
+                            realism=config.realism, controller=config.controller)
             for name, model in (("model", predictor), ("oracle", None)):
                 result = simulate(model, sim)
                 results[f"{world}_{name}"] = result.summary()
@@ -338,7 +343,7 @@ def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
         return results
 
     fingerprint = {"trials": config.sim_trials, "seeds": config.sim_seeds, "row_length": config.sim_row_length,
-                   "realism": config.realism}
+                   "realism": config.realism, "controller": config.controller}
     stages.run("simulate", fingerprint, ("export",), work)
 
 

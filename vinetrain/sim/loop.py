@@ -37,6 +37,7 @@ from vinetrain.sim import robot
 from vinetrain.synth import Wobble
 from vinetrain.world import Motion, Pose, World, make_world, render
 from vinetrain.world.field import REALISM
+from vinetrain.world.overhead import LAYOUTS
 
 SOURCE = "simulation settings"
 WORLDS = ("straight", "curved")
@@ -48,6 +49,10 @@ class SimConfig(SPCSettings):
     """The world, the robot and, from SPCSettings, the controller's parameters (the same as `control`'s)."""
 
     world: Literal["straight", "curved"] = setting("straight", "straight or curved rows.")
+    layout: Literal["vsp", "pergola", "orchard"] = setting("vsp", "Row layout: vsp (open rows, sky over the "
+                                                           "corridor), pergola or orchard (the canopy closes "
+                                                           "overhead: SPC finds no corridor, use --controller "
+                                                           "segmin or segmind).")
     realism: Literal["clean", "field"] = setting("clean", "How the world looks: clean, or field (what footage has: "
                                                  "leaves, sun and shadows, exposure, weeds, RealSense-like depth, "
                                                  "motion blur; docs/synthetic.md).")
@@ -73,6 +78,7 @@ class SimConfig(SPCSettings):
     def __post_init__(self) -> None:
         super().__post_init__()
         one_of(SOURCE, "world", self.world, WORLDS)
+        one_of(SOURCE, "layout", self.layout, LAYOUTS)
         one_of(SOURCE, "realism", self.realism, REALISM)
         one_of(SOURCE, "on_fault", self.on_fault, ("stop", "hold"))
         at_least(SOURCE, "trials", self.trials, 1)
@@ -132,7 +138,8 @@ class SimResult:
                 "mae_std_m": float(np.std(per_seed, ddof=1)) if len(per_seed) > 1 else None,
                 "fault_rate": sum(t.faults for t in trials) / frames if frames else 0.0,
                 "completed": sum(t.completed for t in trials), "trials": len(trials),
-                "world": self.config.world, "model": self.model,
+                "world": self.config.world, "layout": self.config.layout,
+                "controller": self.config.controller, "model": self.model,
                 "seeds": [run.seed for run in self.runs], "mae_per_seed_m": per_seed,
                 "mae_per_trial_m": [t.mae for t in trials],
                 "paper_mae_m": paper.CLOSED_LOOP_MAE_M[self.config.world],
@@ -142,7 +149,7 @@ class SimResult:
 def build_world(config: SimConfig, seed: int) -> World:
     radius = config.curve_radius if config.world == "curved" else None
     return make_world(config.site, seed, curve_radius=radius, length=START_A_M + config.row_length + 30.0,
-                      realism=config.realism)
+                      realism=config.realism, layout=config.layout)
 
 
 def clearance(world: World) -> float:
@@ -164,7 +171,8 @@ def _seed_run(predictor: Predictor | None, config: SimConfig, seed: int, video: 
     world = build_world(config, seed)
     midlines = world.layout.corridor_midlines()
     midline = float(midlines[len(midlines) // 2])
-    title = f"simulating {config.world} rows" + (f", seed {seed}" if config.seeds > 1 else "")
+    title = f"simulating {config.world} {config.layout} rows, {config.controller}"
+    title += f", seed {seed}" if config.seeds > 1 else ""
     trials = [_trial(world, predictor, config, seed, index, midline, video)
               for index in track(range(config.trials), title, total=config.trials)]
     return SeedRun(seed, world, midline, trials)

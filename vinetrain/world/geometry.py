@@ -8,10 +8,14 @@ neighbours."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vinetrain.core.errors import VinetrainError
+
+if TYPE_CHECKING:
+    from vinetrain.world.overhead import Overhead
 
 # Sub-metre plant features, in metres.
 TRUNK_HALF_WIDTH = 0.035
@@ -44,6 +48,17 @@ ROW_KEY_STRIDE = 1.0e5
 
 
 @dataclass(frozen=True)
+class RowStyle:
+    """What stands in a row besides its canopy; the defaults are the vsp trellis's (vertical shoot positioning)."""
+
+    name: str = "vsp"
+    trunk_half_width: float = TRUNK_HALF_WIDTH
+    pole_height: float = POLE_HEIGHT  # 0: no posts
+    wire_heights: tuple[float, ...] = WIRE_HEIGHTS
+    height_gain: float = 0.0  # how far the tallest plant may stand above a vsp row's (MAX_PLANT_HEIGHT)
+
+
+@dataclass(frozen=True)
 class Layout:
     """Rows side by side, `n_rows` of them, `spacing` apart, optionally curved with radius `curve_radius`.
 
@@ -56,6 +71,8 @@ class Layout:
     curve_radius: float | None
     row_offsets: np.ndarray  # across of each row centre line
     plants: Plants
+    style: RowStyle = RowStyle()
+    overhead: Overhead | None = None  # the canopy spanning the corridors (pergola, orchard); None: open sky
 
     @property
     def curved(self) -> bool:
@@ -173,6 +190,8 @@ def make_layout(
     n_rows: int = 12,
     length: float = 120.0,
     curve_radius: float | None = None,
+    style: RowStyle = RowStyle(),
+    overhead: Overhead | None = None,
 ) -> Layout:
     if n_rows < 2 or n_rows % 2:
         raise VinetrainError("n_rows must be even and at least 2 (the central corridor lies between two rows)")
@@ -216,5 +235,6 @@ def make_layout(
         pole_key=np.concatenate(pole_keys),
     )
     return Layout(
-        spacing=spacing, n_rows=n_rows, length=length, curve_radius=curve_radius, row_offsets=offsets, plants=plants
+        spacing=spacing, n_rows=n_rows, length=length, curve_radius=curve_radius, row_offsets=offsets, plants=plants,
+        style=style, overhead=overhead,
     )

@@ -21,7 +21,7 @@ import numpy as np
 from vinetrain.core.errors import VinetrainError
 from vinetrain.world import field as fld
 from vinetrain.world import geometry as geo
-from vinetrain.world import lighting, sensor
+from vinetrain.world import lighting, overhead, sensor
 from vinetrain.world.camera import Motion, Pose, rotation_to_level
 from vinetrain.world.noise import sample
 from vinetrain.world.world import World
@@ -159,6 +159,10 @@ def _render_level(world: World, pose: Pose, k: np.ndarray, width: int, height: i
         z_depth[pixel[leafy]] += (along_ray * layers.inv_norm[leaf]).astype(np.float32)
         fragile = np.zeros(height * width, bool)
         fragile[pixel] = (kind == WIRE) | (kind == SHOOT)
+    if world.layout.overhead is not None:
+        # Before the sky, so that the sky is not shaded where the canopy overhead hides it.
+        painted = overhead.paint(world, pose, rays.directions, rays.n_u, rays.yc, rgb, z_depth, mask, fragile)
+        pixel = np.concatenate([pixel, painted])
     _fill_ground_and_sky(world, pose, rays, pixel, rgb, z_depth, width, height, fragile)
     return Frame(
         rgb=rgb.reshape(height, width, 3), z_depth=z_depth.reshape(height, width), mask=mask.reshape(height, width),
@@ -207,7 +211,7 @@ def _candidates(world: World, layers: _Layers, rays: _Rays, k: np.ndarray,
     layer. Far layers span few pixels, so this stays a few times H x W.
     """
     cam_h = world.camera.height
-    top = geo.MAX_PLANT_HEIGHT if world.field is None else fld.MAX_HEIGHT_M
+    top = (geo.MAX_PLANT_HEIGHT if world.field is None else fld.MAX_HEIGHT_M) + world.layout.style.height_gain
     fy, cy = k[1, 1], k[1, 2]
     width, n_layers = len(rays.n_u), layers.per_column
     distance = layers.t.reshape(width, n_layers)
@@ -295,7 +299,7 @@ def _canopy_texel(a: np.ndarray, z: np.ndarray, row: np.ndarray) -> tuple[np.nda
 
 def _classify(world: World, layers: _Layers, layer: np.ndarray, z: np.ndarray) -> np.ndarray:
     """What each candidate (layer, height) hits: 0 nothing, or CANOPY, WOOD, WIRE."""
-    plants, tex = world.layout.plants, world.textures
+    plants, tex, style = world.layout.plants, world.textures, world.layout.style
     plant = layers.plant
     present = plants.present[plant][layer]
     bottom = plants.bottom[plant].astype(np.float32)[layer]
@@ -316,11 +320,11 @@ def _classify(world: World, layers: _Layers, layer: np.ndarray, z: np.ndarray) -
     ragged_edge = envelope * (0.8 + 0.4 * sample(tex.leaves, tu * 0.5, tv * 0.5))
     inside = present & (z > leaf_bottom) & (z < leaf_top) & (along < ragged_edge)
     canopy = inside & (sample(tex.clumps, tu, tv) < plants.density[plant].astype(np.float32)[layer])
-    trunk = present & (along < geo.TRUNK_HALF_WIDTH) & (z < bottom + 0.1)
+    trunk = present & (along < style.trunk_half_width) & (z < bottom + 0.1)
     cordon = present & (np.abs(z - bottom) < 0.025) & (along < half_length)
-    pole = (layers.pole_gap[layer] < geo.POLE_HALF_WIDTH) & (z < geo.POLE_HEIGHT)
+    pole = (layers.pole_gap[layer] < geo.POLE_HALF_WIDTH) & (z < style.pole_height)
     wire = np.zeros_like(canopy)
-    for wire_height in geo.WIRE_HEIGHTS:
+    for wire_height in style.wire_heights:
         wire |= np.abs(z - wire_height) < geo.WIRE_HALF_THICKNESS
     kind = np.where(wire, WIRE, 0)
     kind = np.where(trunk | cordon | pole, WOOD, kind)

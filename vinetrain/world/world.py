@@ -11,6 +11,7 @@ from vinetrain.world.camera import Camera
 from vinetrain.world.field import FieldScene, check_realism, make_field
 from vinetrain.world.geometry import Layout, make_layout
 from vinetrain.world.noise import tileable_noise
+from vinetrain.world.overhead import DEFAULT_ROWS, layout_geometry
 
 TEXTURE_SIZE = 256
 
@@ -44,17 +45,22 @@ def make_world(
     curve_radius: float | None = None,
     camera: Camera | None = None,
     appearance: Appearance | None = None,
-    n_rows: int = 12,
+    n_rows: int | None = None,
     length: float = 120.0,
     realism: str = "clean",
+    layout: str = "vsp",
 ) -> World:
     """The world of `site` (a preset name, or any name for a random site drawn from (name, seed)).
 
-    `n_rows` rows of `length` metres; the robot's corridors lie between them. `realism` "clean" is the plain
-    world; "field" adds what footage has (docs/synthetic.md): same rows, same plants, harder to see.
+    `n_rows` rows (unset: the layout's default, 12 for vsp) of `length` metres; the robot's corridors lie between
+    them. `realism` "clean" is the plain world; "field" adds what footage has (docs/synthetic.md): same rows,
+    same plants, harder to see. `layout` is vsp (open rows), pergola or orchard (the canopy closes overhead;
+    vinetrain.world.overhead): the site keeps its colours and light, the layout brings its row geometry.
     """
     check_realism("world", realism)
     appearance = appearance or site_appearance(site, seed)
+    # The layout's geometry draws from its own stream, so the vsp world stays the same.
+    appearance, style, over = layout_geometry(layout, appearance, np.random.default_rng(site_seed(site, seed) ^ 0xA1B0))
     rng = np.random.default_rng(site_seed(site, seed) ^ 0x5EED)
     layout = make_layout(
         rng,
@@ -66,9 +72,11 @@ def make_world(
         canopy_density=appearance.canopy_density,
         tint_variation=appearance.foliage_variation,
         missing_share=appearance.missing_plants,
-        n_rows=n_rows,
+        n_rows=DEFAULT_ROWS[layout] if n_rows is None else n_rows,
         length=length,
         curve_radius=curve_radius,
+        style=style,
+        overhead=over,
     )
     textures = Textures(
         clumps=tileable_noise(rng, TEXTURE_SIZE, (8, 16, 32), (0.5, 0.3, 0.2)),
