@@ -38,12 +38,13 @@ def site_source(root: Path, layout: str, args: argparse.Namespace) -> tuple[Path
     if not (world / TEST_SITE / "manifest.csv").is_file():
         synth(world, SynthConfig(sites=[TRAIN_SITE, TEST_SITE], frames=args.frames, realism=args.realism,
                                  layout=layout), overwrite=True)
-    source = root / "sources" / layout / TRAIN_SITE
+    refined = root / "refined" / layout
+    if not refined.is_dir():
+        annotate_refine(world / TRAIN_SITE / "via.json", world / TRAIN_SITE / "images", refined, workers=2)
+    source = root / "sources" / f"{TRAIN_SITE}-{layout}"  # a site name per layout: the data set of all three
     if not (source / "manifest.csv").is_symlink():
-        annotate_refine(world / TRAIN_SITE / "via.json", world / TRAIN_SITE / "images", root / "refined" / layout,
-                        workers=2, overwrite=True)
         source.mkdir(parents=True, exist_ok=True)
-        for name, target in (("images", world / TRAIN_SITE / "images"), ("masks", root / "refined" / layout),
+        for name, target in (("images", world / TRAIN_SITE / "images"), ("masks", refined),
                              ("manifest.csv", world / TRAIN_SITE / "manifest.csv")):
             (source / name).symlink_to(os.path.relpath(target, source))
     return source, world / TEST_SITE
