@@ -176,7 +176,7 @@ def test_select_writes_exactly_the_least_sure_spread_frames(tmp_path, monkeypatc
 
 
 @pytest.mark.parametrize(("setup", "args", "message"), [
-    ("none", [], "images folder not found"),
+    ("none", [], "images: not found"),
     ("empty", [], "no image files"),
     ("frames", ["--select", "5"], "--select 5: "),
     ("frames", ["--select", "0"], "select = 0 is out of range"),

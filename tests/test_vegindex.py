@@ -142,7 +142,7 @@ def test_bad_input(predictor, tmp_path):
     model = str(tmp_path / "m.onnx")
     cases = [
         (["--images", str(tmp_path / "empty"), "--out", str(tmp_path / "o")], "no image files"),
-        (["--images", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")], "images folder not found"),
+        (["--images", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")], f"{tmp_path / 'nowhere'}: not found"),
         (["--images", str(images), "--out", str(tmp_path / "o"), "--index", "ndvi"], "is not one of"),
         (["--images", str(images), "--out", str(images / "maps")], "inside the input folder"),
         (["--images", str(twins), "--out", str(tmp_path / "o")], "would both be written"),

@@ -30,9 +30,10 @@ import cv2
 import numpy as np
 
 from vinetrain.annotations.write import AnnotatedImage, via2_project
+from vinetrain.control.inputs import listed
 from vinetrain.core.config import at_least, setting
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import check_outputs, list_images, read_rgb, require_suffix, write_json
+from vinetrain.core.io import check_outputs, read_rgb, require_suffix, write_json
 from vinetrain.core.progress import track
 from vinetrain.runtime.predictor import Predictor, load_model
 from vinetrain.runtime.preprocess import to_network_input
@@ -177,22 +178,13 @@ def model_drawn(project: dict) -> dict:
     return project
 
 
-def _images(folder: Path) -> list[Path]:
-    if not folder.is_dir():
-        raise VinetrainError(f"{folder}: images folder not found")
-    files = list_images(folder)
-    if not files:
-        raise VinetrainError(f"{folder}: no image files in this images folder")
-    return files
-
-
 def preannotate(model: str | Path, images: str | Path, out: str | Path,
                 settings: PreannotateSettings = PreannotateSettings(), device: str = "auto",
                 overwrite: bool = False) -> list[AnnotatedImage]:
     """Write the VIA 2 project `out` with the model's canopy polygons on every frame of `images`, or on the
     `settings.select` frames chosen as the module's docstring says; returns the frames written, in name order."""
     images, out = Path(images), Path(out)
-    files = _images(images)
+    files = listed(images, "--images", "images")
     if settings.select is not None and settings.select > len(files):
         raise VinetrainError(f"--select {settings.select}: {images} has only {len(files)} image(s)")
     require_suffix("--out", out, ".json")

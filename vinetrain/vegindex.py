@@ -26,10 +26,11 @@ import cv2
 import numpy as np
 
 from vinetrain.annotations.refine import excess_green
+from vinetrain.control.inputs import listed
 from vinetrain.control.pipeline import resize_nearest
 from vinetrain.core.config import one_of, setting
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import check_outputs, list_images, read_rgb, staged_dir, write_csv, write_rgb
+from vinetrain.core.io import check_outputs, read_rgb, staged_dir, write_csv, write_rgb
 from vinetrain.core.progress import track
 from vinetrain.runtime.predictor import Predictor, load_model
 from vinetrain.runtime.preprocess import to_network_input
@@ -179,11 +180,7 @@ def render(path: Path, rgb: np.ndarray, raw: np.ndarray, mask: np.ndarray, name:
 
 
 def _images(folder: Path) -> list[Path]:
-    if not folder.is_dir():
-        raise VinetrainError(f"{folder}: images folder not found")
-    files = list_images(folder)
-    if not files:
-        raise VinetrainError(f"{folder}: no image files in this images folder")
+    files = listed(folder, "--images", "images")
     stems: dict[str, Path] = {}
     for path in files:
         # OUT/<stem>.png: a.jpg and a.png would write the same file.

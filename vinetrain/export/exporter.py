@@ -21,7 +21,7 @@ from vinetrain.export import graph, parity, precision
 from vinetrain.export.inference import inference_form
 from vinetrain.export.metadata import set_metadata, sha256_of
 from vinetrain.export.settings import ExportSettings
-from vinetrain.model.checkpoint import load_checkpoint, restore_model, validation_metrics
+from vinetrain.model.checkpoint import load_network, validation_metrics
 from vinetrain.runtime.metadata import checkpoint_threshold
 
 
@@ -42,9 +42,7 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
     """Export checkpoint `checkpoint` to the ONNX file `out`; `data` (a DS) gives parity and calibration frames."""
     checkpoint, out = Path(checkpoint), Path(out)
     _check_paths(checkpoint, out, data, settings, overwrite)
-    state = load_checkpoint(checkpoint)
-    model = restore_model(state, checkpoint).eval()
-    input_size = tuple(state["input_size"])
+    state, model, input_size = load_network(checkpoint)
     threshold = checkpoint_threshold(state)
     frames = parity.sample_frames(data, input_size, settings.frames)
 

@@ -130,3 +130,9 @@ def restore_model(checkpoint: dict[str, Any], path: str | Path, model: nn.Module
             f"(a checkpoint of another network?): {first}"
         ) from exc
     return model
+
+
+def load_network(path: str | Path) -> tuple[dict[str, Any], nn.Module, tuple[int, int]]:
+    """(checkpoint, its network in eval mode, its input size (height, width)): what prune and export start from."""
+    checkpoint = load_checkpoint(path)
+    return checkpoint, restore_model(checkpoint, path).eval(), tuple(checkpoint["input_size"])

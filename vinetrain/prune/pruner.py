@@ -22,7 +22,7 @@ from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.evaluate import score_images
 from vinetrain.export import graph
 from vinetrain.export.metadata import sha256_of
-from vinetrain.model.checkpoint import channel_spec, load_checkpoint, restore_model, save_checkpoint
+from vinetrain.model.checkpoint import channel_spec, load_checkpoint, load_network, restore_model, save_checkpoint
 from vinetrain.model.info import count_macs, count_parameters
 from vinetrain.prune.settings import SOURCE, PruneSettings
 from vinetrain.runtime.metadata import checkpoint_threshold
@@ -42,9 +42,7 @@ def prune(checkpoint: str | Path, out: str | Path, settings: PruneSettings = Pru
     """Prune checkpoint `checkpoint` into `out` (a .pt checkpoint); `data` (a DS) for fine-tuning and val IoU."""
     checkpoint, out = Path(checkpoint), Path(out)
     _check_paths(checkpoint, out, data, settings, overwrite)
-    state = load_checkpoint(checkpoint)
-    original = restore_model(state, checkpoint).eval()
-    input_size = tuple(state["input_size"])
+    state, original, input_size = load_network(checkpoint)
     threshold = checkpoint_threshold(state)
 
     # Pruned first, on a copy, so that a ratio it cannot reach is refused before the network is measured.
