@@ -1,26 +1,27 @@
 """The controller alone, then the whole per-frame loop of the robot: median times in ms and frames/s.
 
     .venv/bin/python scripts/bench_control.py                      # 2000 frames each; the untrained paper network
-    .venv/bin/python scripts/bench_control.py --frames 500 --threads 2 --model runs/x/model.onnx
+    .venv/bin/python scripts/bench_control.py --frames 500 --model runs/x/model.onnx
 
 Part 1, `SPCController.step` per 224x224 frame, with and without depth: median and p90 in ms. The goal is 0.2 ms
 per frame (numpy on one core); the ratio printed is time / goal, so below 1 meets it. The frame is a realistic row:
 two vine bands narrowing towards the vanishing point, a free corridor between them, sky above, a few stray pixels,
 and a depth map growing with the row and 0 ("no data") in the sky.
 
-Part 2, the loop of `vinetrain control` on 640x480 RGB-D frames of `vinetrain synth`: read the JPEG and the depth
-PNG, preprocess (area resize to the network's input, depth resized nearest), the network in ONNX Runtime on the
-CPU with its threshold, then SPC. Goal: 150 frames/s on 2 cores; the paper, on the robot's Core i3: network
-22 FPS, controller 5 Hz. Without --model the untrained paper network is exported to a temporary ONNX file: its
-weights do not change its time, but its masks mean nothing (empty at the paper's 0.9 threshold), so the
-controller's share there is that of such masks (part 1 times it on real rows). The same dozen files are read
-again and again, so reading is from the page cache, as a camera's frames come from memory.
+Part 2, the loop of `vinetrain control` itself (`vinetrain.control.sequence.control`, as `vinetrain control
+--json` reports it) on RGB-D recordings of `vinetrain synth` at 224x224 (the network's input: the goal's case)
+and 640x480 (the RealSense colour stream): frames/s from the first frame to the last command, and each stage's
+time and share (read, prepare, wait, network, controller, record: vinetrain/control/loop_times.py), with frames
+decoded in the loop and decoded by a thread ahead of the network. Goal: 150 frames/s on 2 cores at 224x224; the
+paper, on the robot's Core i3: network 22 FPS, controller 5 Hz. Without --model the untrained paper network is
+exported to a temporary ONNX file: its weights do not change its time, but its masks mean nothing, so the
+controller's share there is that of such masks (part 1 times it on real rows). Frames come from the page cache,
+as a camera's come from memory.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -28,17 +29,14 @@ from pathlib import Path
 import numpy as np
 
 from vinetrain.control import SPCController
-from vinetrain.control.pipeline import FramePipeline, resize_nearest
-from vinetrain.control.spc import Command
-from vinetrain.core.io import read_depth, read_rgb
 from vinetrain.core.paper import INPUT_SIZE
-from vinetrain.runtime.preprocess import to_network_input
+from vinetrain.core.parallel import usable_cores
+from vinetrain.core.read_ahead import DEFAULT_READ_AHEAD
 
 GOAL_MS = 0.2
 LOOP_GOAL_FPS = 150.0  # on 2 cores
 PAPER_NETWORK_FPS, PAPER_CONTROLLER_HZ = 22.0, 5.0  # on the robot's Intel Core i3-4330TE
 FRAME_SIZE = (640, 480)  # the RealSense colour stream's width x height
-PARTS = ("read", "preprocess", "network", "spc")
 
 
 def row_frame(size: int = INPUT_SIZE, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -86,15 +84,14 @@ def bench_spc(frames: int, size: int) -> None:
         )
 
 
-def synthetic_frames(folder: Path, frames_per_drive: int = 4) -> list[tuple[Path, Path]]:
-    """(RGB JPEG, depth PNG) pairs of `vinetrain synth` at 640x480, one site, three camera orientations."""
+def recording(folder: Path, size: tuple[int, int], frames_per_drive: int) -> Path:
+    """A site of `vinetrain synth` (field realism) at `size` (width, height): its images/ and depth/."""
     from vinetrain.synth import SynthConfig, synth
 
-    width, height = FRAME_SIZE
-    synth(folder, SynthConfig(sites=["baone"], frames=frames_per_drive, width=width, height=height))
-    site = folder / "baone"
-    images = sorted((site / "images").glob("*.jpg"))
-    return [(image, site / "depth" / f"{image.stem}.png") for image in images]
+    width, height = size
+    synth(folder, SynthConfig(sites=["baone"], frames=frames_per_drive, width=width, height=height,
+                              realism="field"))
+    return folder / "baone"
 
 
 def untrained_onnx(folder: Path) -> Path:
@@ -109,85 +106,25 @@ def untrained_onnx(folder: Path) -> Path:
     return path
 
 
-def load_predictor(path: Path, threads: int | None):  # noqa: ANN201 (a vinetrain.runtime.Predictor)
-    from vinetrain.runtime.predictor import OnnxPredictor
+def bench_loop(model: Path | None, frames_per_drive: int) -> None:
+    from vinetrain.control.loop_times import describe
+    from vinetrain.control.sequence import control
 
-    return OnnxPredictor(path, "cpu", threads=threads)  # threads None: ONNX Runtime's default, one per core
-
-
-def loop_frame(predictor, controller: SPCController, rgb_path: Path, depth_path: Path) -> tuple[list[float], Command]:  # noqa: ANN001
-    """One frame through the pipeline of `vinetrain control`, split into its parts: (ms per part, command).
-
-    The calls of FramePipeline.step, made one by one so that each can be timed.
-    """
-    size = tuple(predictor.input_size)
-    t0 = time.perf_counter()
-    rgb, depth = read_rgb(rgb_path), read_depth(depth_path)
-    t1 = time.perf_counter()
-    batch, small_depth = to_network_input(rgb, size), resize_nearest(depth, size)
-    t2 = time.perf_counter()
-    mask = predictor.predict(batch)[0, 0] > predictor.threshold
-    t3 = time.perf_counter()
-    command = controller.step(mask, small_depth)
-    t4 = time.perf_counter()
-    return [1e3 * (b - a) for a, b in ((t0, t1), (t1, t2), (t2, t3), (t3, t4))], command
-
-
-def check_split(predictor, pairs: list[tuple[Path, Path]]) -> None:  # noqa: ANN001
-    """The split loop computes what FramePipeline.step computes, so its times are those of `vinetrain control`."""
-    pipeline, controller = FramePipeline(predictor), SPCController()
-    for rgb_path, depth_path in pairs[:3]:
-        expected, _ = pipeline.step(read_rgb(rgb_path), read_depth(depth_path))
-        _, got = loop_frame(predictor, controller, rgb_path, depth_path)
-        if got != expected:
-            raise SystemExit(f"the split loop gives {got}, FramePipeline.step {expected}: its times would not be "
-                             "those of the pipeline")
-
-
-def time_loop(predictor, pairs: list[tuple[Path, Path]], frames: int, warmup: int = 10) -> tuple[np.ndarray, int]:  # noqa: ANN001
-    """ms per part (frames x 4) over `frames` frames cycling through `pairs`, after `warmup` untimed ones; faults."""
-    controller = SPCController()
-    for i in range(warmup):  # ONNX Runtime's first runs allocate its buffers
-        loop_frame(predictor, controller, *pairs[i % len(pairs)])
-    controller.reset()
-    times, faults = np.empty((frames, len(PARTS))), 0
-    for i in range(frames):
-        times[i], command = loop_frame(predictor, controller, *pairs[i % len(pairs)])
-        faults += command.fault
-    return times, faults
-
-
-def cores() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-
-def report_loop(name: str, threads: int | None, times: np.ndarray, faults: int) -> None:
-    total = times.sum(axis=1)
-    fps = 1e3 / np.median(total)
-    width, height = FRAME_SIZE
-    print(f"\nPer-frame loop on {width}x{height} RGB-D, {name}, ONNX Runtime CPU threads "
-          f"{threads if threads is not None else 'default'}, {cores()} cores, {len(times)} frames (median)")
-    for part, column in zip(PARTS, times.T, strict=True):
-        median = np.median(column)
-        print(f"  {part:10s} {median:8.3f} ms  p90 {np.percentile(column, 90):8.3f} ms  {1e3 / median:9.1f} /s")
-    print(f"  {'loop':10s} {np.median(total):8.3f} ms  p90 {np.percentile(total, 90):8.3f} ms  {fps:9.1f} frames/s  "
-          f"goal {LOOP_GOAL_FPS:.0f}: {'met' if fps >= LOOP_GOAL_FPS else 'NOT met'} ({fps / LOOP_GOAL_FPS:.2f}x)")
-    network_fps = 1e3 / np.median(times[:, PARTS.index("network")])
-    spc_hz = 1e3 / np.median(times[:, PARTS.index("spc")])
-    print(f"  paper, Core i3: network {PAPER_NETWORK_FPS:.0f} FPS, controller {PAPER_CONTROLLER_HZ:.0f} Hz; here "
-          f"network {network_fps:.0f} FPS ({network_fps / PAPER_NETWORK_FPS:.1f}x), controller {spc_hz:.0f} Hz, "
-          f"faults {faults}/{len(times)}")
-
-
-def bench_loop(model: Path | None, threads: int | None, frames: int) -> None:
     with tempfile.TemporaryDirectory(prefix="vinetrain-bench-control-") as tmp:
         folder = Path(tmp)
-        pairs = synthetic_frames(folder / "synth")
         path = model if model is not None else untrained_onnx(folder)
-        predictor = load_predictor(path, threads)
-        check_split(predictor, pairs)
-        times, faults = time_loop(predictor, pairs, frames)
-        report_loop(path.name if model is not None else "untrained paper network", threads, times, faults)
+        print(f"\nThe loop of `vinetrain control`, {path.name if model else 'untrained paper network'}, ONNX "
+              f"Runtime CPU (one thread per core), {usable_cores()} cores, {3 * frames_per_drive} frames")
+        for width, height in ((INPUT_SIZE, INPUT_SIZE), FRAME_SIZE):
+            site = recording(folder / f"synth-{width}", (width, height), frames_per_drive)
+            for ahead in (0, DEFAULT_READ_AHEAD):
+                run = control(folder / "commands.csv", model=path, rgb=site / "images", depth=site / "depth",
+                              device="cpu", overwrite=True, read_ahead=ahead)
+                fps = run.timing["frames_per_second"]
+                verdict = (f"goal {LOOP_GOAL_FPS:.0f}: {'met' if fps >= LOOP_GOAL_FPS else 'NOT met'} "
+                           f"({fps / LOOP_GOAL_FPS:.2f}x)")
+                print(f"  {width}x{height}  {describe(run.timing)}\n      {verdict}")
+        print(f"  paper, Core i3: network {PAPER_NETWORK_FPS:.0f} FPS, controller {PAPER_CONTROLLER_HZ:.0f} Hz")
 
 
 def main() -> int:
@@ -196,15 +133,15 @@ def main() -> int:
     parser.add_argument("--size", type=int, default=INPUT_SIZE, help="controller frame width and height (part 1)")
     parser.add_argument("--model", type=Path, default=None, help="ONNX file of the network (default: the untrained "
                         "paper network, exported to a temporary file)")
-    parser.add_argument("--threads", type=int, default=None, help="ONNX Runtime intra-op threads (default: one per "
-                        "core)")
+    parser.add_argument("--drive-frames", type=int, default=100, help="frames per camera orientation of each "
+                        "recording (part 2: three drives)")
     args = parser.parse_args()
-    if args.frames < 1 or (args.threads is not None and args.threads < 1):
-        parser.error("--frames and --threads must be at least 1")
+    if args.frames < 1 or args.drive_frames < 1:
+        parser.error("--frames and --drive-frames must be at least 1")
     if args.model is not None and not args.model.is_file():
         parser.error(f"--model {args.model}: file not found")
     bench_spc(args.frames, args.size)
-    bench_loop(args.model, args.threads, args.frames)
+    bench_loop(args.model, args.drive_frames)
     return 0
 
 

@@ -43,7 +43,8 @@ class Scene:
 
     def expected(self, out: Path, settings: ControlSettings) -> list[dict[str, object]]:
         """`vinetrain control`'s commands on the frames."""
-        return control(out, model=self.model, rgb=self.images, depth=self.depth, settings=settings, device="cpu")
+        return control(out, model=self.model, rgb=self.images, depth=self.depth, settings=settings,
+                       device="cpu").rows
 
     def masks(self, settings: ControlSettings) -> np.ndarray:
         """The thresholded masks of the frames, frame by frame, as the node publishes them (mono8, 0 or 255)."""

@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import read_csv, read_depth, read_rgb
+from vinetrain.frames import bags
 from vinetrain.frames.bag_reader import MISSING_ROSBAGS
 from vinetrain.frames.bags import MANIFEST_COLUMNS, extract_bag, is_bag
 from vinetrain.frames.pairing import Job, match, paired
@@ -284,13 +285,15 @@ def test_control_and_control_eval_take_a_bag_directly(tmp_path, monkeypatch):
 
     from vinetrain.control import sequence, table2
 
-    monkeypatch.setattr(sequence, "load_model", lambda model, device: GreenPredictor())
-    monkeypatch.setattr(table2, "load_model", lambda model, device: GreenPredictor())
+    monkeypatch.setattr(sequence, "load_model", lambda model, device, runtime: GreenPredictor())
+    monkeypatch.setattr(table2, "load_model", lambda model, device, runtime: GreenPredictor())
     bag = realsense_bag(tmp_path, name="row_7_left.bag")
-    direct = sequence.control(tmp_path / "direct.csv", model="green", rgb=bag)
+    with monkeypatch.context() as no_files:  # control decodes the messages: no JPEG round trip, no temporary site
+        no_files.setattr(bags, "write_rgb", lambda *_: pytest.fail("control wrote the bag's frames to files"))
+        direct = sequence.control(tmp_path / "direct.csv", model="green", rgb=bag).rows
     extract_bag(bag, tmp_path / "site")
     extracted = sequence.control(tmp_path / "extracted.csv", model="green", rgb=tmp_path / "site" / "images",
-                                 depth=tmp_path / "site" / "depth")
+                                 depth=tmp_path / "site" / "depth").rows
     assert [r["frame"] for r in direct] == [r["frame"] for r in extracted] and len(direct) == 5
     assert [(r["v_x"], r["w_z"], r["fault"]) for r in direct] == [(r["v_x"], r["w_z"], r["fault"])
                                                                    for r in extracted]

@@ -44,8 +44,8 @@ def test_a_blind_model_stops_the_robot_on_every_frame(site, blind, tmp_path):
 
 
 def test_white_frames_stop_a_model_that_sees_canopy_elsewhere(site, monkeypatch, tmp_path):
-    monkeypatch.setattr(sequence, "load_model", lambda model, device: GreenPredictor())
-    seen = sequence.control(tmp_path / "seen.csv", model="green", rgb=site / "images", depth=site / "depth")
+    monkeypatch.setattr(sequence, "load_model", lambda model, device, runtime="onnxruntime": GreenPredictor())
+    seen = sequence.control(tmp_path / "seen.csv", model="green", rgb=site / "images", depth=site / "depth").rows
     # The stand-in finds the corridor of the centre drive (the folder's first frames; the jump to the left drive
     # loses it, as a new drive should start from rest).
     assert [r["fault"] for r in seen[:3]] == [0, 0, 0]
@@ -54,7 +54,7 @@ def test_white_frames_stop_a_model_that_sees_canopy_elsewhere(site, monkeypatch,
     for index in range(4):  # over-exposed: the camera sees white
         cv2.imwrite(str(white / f"w{index}.png"), np.full((120, 160, 3), 255, np.uint8))
     with pytest.warns(UserWarning, match="no --depth"):
-        rows = sequence.control(tmp_path / "white.csv", model="green", rgb=white)
+        rows = sequence.control(tmp_path / "white.csv", model="green", rgb=white).rows
     assert [(r["fault"], r["v_x"], r["w_z"]) for r in rows] == [(1, "0.000000", "0.000000")] * 4
 
 

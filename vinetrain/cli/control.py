@@ -9,6 +9,7 @@ import typer
 from vinetrain.cli import common
 from vinetrain.control.settings import ControlSettings, SPCSettings
 from vinetrain.core.config import SettingsInput
+from vinetrain.core.read_ahead import DEFAULT_READ_AHEAD
 
 
 def register(app: typer.Typer) -> None:
@@ -28,15 +29,23 @@ def control_command(
                                "frame and named as it (frame_0001.jpg: frame_0001.png); without it the depth cut is "
                                "skipped."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
-    overwrite: bool = typer.Option(False, help="Replace --out if it exists."),
+    json_path: Path = typer.Option(None, "--json", help="Write frames/s and each stage's time and share of the "
+                                   "frame time (read, prepare, wait, network, controller, record) as JSON."),
+    read_ahead: int = typer.Option(DEFAULT_READ_AHEAD, "--read-ahead", min=0, help="Frames decoded and prepared "
+                                   "by a thread ahead of the network, so decoding overlaps inference (0: in the "
+                                   "loop, one after the other)."),
+    overwrite: bool = typer.Option(False, help="Replace --out and --json if they exist."),
     settings: SettingsInput | None = None,
 ) -> None:
     """Run the per-frame pipeline (network, threshold, temporal fusion, depth cut, SPC, EMA) over a sequence."""
+    from vinetrain.control.loop_times import describe
     from vinetrain.control.sequence import control
 
-    rows = control(out, model, masks, rgb, depth, settings=settings.build(), device=device, overwrite=overwrite)
-    faults = sum(int(r["fault"]) for r in rows)
-    typer.echo(f"wrote {len(rows)} commands to {out} ({faults} fault frames)")
+    run = control(out, model, masks, rgb, depth, settings=settings.build(), device=device, overwrite=overwrite,
+                  json_path=json_path, read_ahead=read_ahead)
+    faults = sum(int(r["fault"]) for r in run.rows)
+    typer.echo(f"wrote {len(run.rows)} commands to {out} ({faults} fault frames)")
+    typer.echo(describe(run.timing))
 
 
 @common.settings_options(SPCSettings, panel="Controller settings")

@@ -7,9 +7,15 @@
 The controller sees the paper's 224 x 224 masks whatever the camera's resolution, so its parameters (cluster
 length, neighbourhood) mean the same pixels as in the paper. `vinetrain control`, `control-eval`, `simulate` and
 the ROS node all run frames through `FramePipeline`.
+
+A frame's work is split where a reader thread can take the first part: `prepare` (resizing, scaling: numpy and
+OpenCV, which release the GIL) needs no state, `step_prepared` (network, controller) runs in frame order.
+`step` is the two in one.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -39,6 +45,15 @@ def resize_nearest(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return resized.astype(image.dtype) if image.dtype == bool else resized
 
 
+@dataclass(frozen=True)
+class PreparedFrame:
+    """A frame at the network's input size: `batch` 1 x 3 x H x W float32 in [0, 1] (None for a given mask),
+    `mask` H x W bool (a given mask, or None), `depth` H x W metres or None."""
+    batch: np.ndarray | None
+    mask: np.ndarray | None
+    depth: np.ndarray | None
+
+
 class FramePipeline:
     """Network (or given masks) + the controller, one frame at a time, with the controller's state across frames."""
 
@@ -55,22 +70,48 @@ class FramePipeline:
 
             self.mask_size = mask_size or (paper.INPUT_SIZE, paper.INPUT_SIZE)
 
-    def segment(self, rgb: np.ndarray) -> np.ndarray:
-        """The thresholded network output (True = vine) at the network's input size."""
+    def prepare(self, rgb: np.ndarray | None, depth: np.ndarray | None = None,
+                mask: np.ndarray | None = None) -> PreparedFrame:
+        """The stateless part of a frame's work: `rgb` for the network (or a given `mask`) and `depth` resized to
+        the mask size. Safe to run in another thread than `step_prepared`."""
+        if (rgb is None) == (mask is None):
+            raise VinetrainError("a frame is an RGB image for the network or a given mask, not both or neither")
+        if mask is not None:
+            return PreparedFrame(None, resize_nearest(np.asarray(mask, dtype=bool), self.mask_size),
+                                 self._small_depth(depth))
         if self.predictor is None:
             raise VinetrainError("no network to segment with: this pipeline takes masks")
-        probabilities = self.predictor.predict(to_network_input(rgb, self.mask_size))
-        return probabilities[0, 0] > self.threshold
+        _check_depth(rgb.shape[:2], depth)
+        return PreparedFrame(to_network_input(rgb, self.mask_size), None, self._small_depth(depth))
+
+    def segment_prepared(self, frame: PreparedFrame) -> np.ndarray:
+        """The frame's mask: the network's probabilities above the threshold, or the given mask."""
+        if frame.batch is None:
+            return frame.mask
+        return self.predictor.predict(frame.batch)[0, 0] > self.threshold
+
+    def control(self, mask: np.ndarray, depth: np.ndarray | None) -> Command:
+        """The controller's step on a mask and depth at the mask size; the state carries to the next frame."""
+        return self.controller.step(mask, depth)
+
+    def step_prepared(self, frame: PreparedFrame) -> tuple[Command, np.ndarray]:
+        mask = self.segment_prepared(frame)
+        return self.control(mask, frame.depth), mask
+
+    def segment(self, rgb: np.ndarray) -> np.ndarray:
+        """The thresholded network output (True = vine) at the network's input size."""
+        return self.segment_prepared(self.prepare(rgb))
 
     def step(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> tuple[Command, np.ndarray]:
-        _check_depth(rgb.shape[:2], depth)
-        return self.step_mask(self.segment(rgb), depth)
+        return self.step_prepared(self.prepare(rgb, depth))
 
     def step_mask(self, mask: np.ndarray, depth: np.ndarray | None = None) -> tuple[Command, np.ndarray]:
-        """SPC on a given mask (the network's thresholded output, or a mask from disk), resized to the mask size."""
-        mask = resize_nearest(np.asarray(mask, dtype=bool), self.mask_size)
-        small_depth = resize_nearest(depth, self.mask_size) if depth is not None else None
-        return self.controller.step(mask, small_depth), mask
+        """The controller on a given mask (the network's thresholded output, or a mask from disk), resized to the
+        mask size."""
+        return self.step_prepared(self.prepare(None, depth, mask))
+
+    def _small_depth(self, depth: np.ndarray | None) -> np.ndarray | None:
+        return resize_nearest(depth, self.mask_size) if depth is not None else None
 
     def reset(self) -> None:
         self.controller.reset()

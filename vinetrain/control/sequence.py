@@ -13,6 +13,7 @@ the colour frames (or masks) by name and must be of the same size (`vinetrain.co
 from __future__ import annotations
 
 import contextlib
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,14 +21,17 @@ from pathlib import Path
 import numpy as np
 
 from vinetrain.control.inputs import listed, paired_depth, read_single_channel_mask, warn_no_depth
-from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.loop_times import LoopTimes
+from vinetrain.control.pipeline import FramePipeline, PreparedFrame
 from vinetrain.control.settings import ControlSettings
 from vinetrain.control.spc import Command
 from vinetrain.core.config import record_comment
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import IMAGE_SUFFIXES, check_outputs, read_depth, read_rgb, write_csv
+from vinetrain.core.io import IMAGE_SUFFIXES, check_outputs, read_depth, read_rgb, require_suffix, write_csv, write_json
 from vinetrain.core.progress import track
-from vinetrain.frames.bags import extracted, is_bag
+from vinetrain.core.read_ahead import DEFAULT_READ_AHEAD
+from vinetrain.core.read_ahead import read_ahead as read_ahead_of
+from vinetrain.frames.bags import bag_frames, is_bag
 from vinetrain.frames.video import frame_stem, read_video
 from vinetrain.runtime.predictor import load_model
 
@@ -98,44 +102,87 @@ def _depth(depth_files: list[Path] | None, index: int, shape: tuple[int, int]) -
     return depth
 
 
+@dataclass(frozen=True)
+class ControlRun:
+    rows: list[dict[str, object]]  # one per frame, the CSV's columns
+    timing: dict  # LoopTimes.summary: frames/s and each stage's share of the frame time
+
+
 def control(out: str | Path, model: str | Path | None = None, masks: str | Path | None = None,
             rgb: str | Path | None = None, depth: str | Path | None = None,
             settings: ControlSettings = ControlSettings(), device: str = "auto",
-            overwrite: bool = False) -> list[dict[str, object]]:
+            overwrite: bool = False, json_path: str | Path | None = None,
+            read_ahead: int = DEFAULT_READ_AHEAD) -> ControlRun:
     """Commands for every frame of a sequence, written to the CSV `out` (after a first line `# settings: JSON`,
-    the settings used); returns the rows."""
+    the settings used), and where the time went to `json_path` (LoopTimes.summary).
+
+    Frames are decoded and prepared by a thread `read_ahead` frames ahead of the network (0: in the loop)."""
     if (model is None) == (masks is None):
         raise VinetrainError("control: give either --model (run the network on --rgb) or --masks (given masks)")
+    if read_ahead < 0:
+        raise VinetrainError(f"--read-ahead must be 0 (off) or more frames, got {read_ahead}")
     out = Path(out)
     if out.suffix.lower() != ".csv":
         raise VinetrainError(f"--out {out}: the commands file must be a .csv")
-    check_outputs({"--out": out}, [model, masks, rgb, depth], overwrite)
-    with from_bag(rgb, depth) as (rgb, depth):
-        sequence, total = frames(Path(rgb) if rgb else None, Path(depth) if depth else None,
-                                 Path(masks) if masks else None)  # the frames' errors before the model loads
-        predictor = load_model(model, device) if model is not None else None
-        if depth is None:
+    if json_path is not None:
+        require_suffix("--json", Path(json_path), ".json")
+    check_outputs({"--out": out, "--json": json_path}, [model, masks, rgb, depth], overwrite)
+    with recording(rgb, depth, masks) as (sequence, total, has_depth):
+        predictor = load_model(model, device, settings.runtime) if model is not None else None
+        if not has_depth:
             warn_no_depth("no --depth")
         pipeline = FramePipeline(predictor, settings.spc(), settings.on_fault, threshold=settings.threshold)
-        rows = []
-        for frame in track(sequence, "controlling", total=total):
-            if frame.mask is not None:
-                command, _ = pipeline.step_mask(frame.mask, frame.depth)
-            else:
-                command, _ = pipeline.step(frame.rgb, frame.depth)
-            rows.append(command_row(frame.name, command))
+        rows, times = _run(pipeline, sequence, total, read_ahead)
     write_csv(out, rows, COLUMNS, comment=record_comment(settings.record(pipeline.threshold)))
-    return rows
+    timing = times.summary(read_ahead)
+    if json_path is not None:
+        write_json(json_path, {**timing, "faults": sum(int(row["fault"]) for row in rows)})
+    return ControlRun(rows, timing)
+
+
+def _run(pipeline: FramePipeline, sequence: Iterator[Frame], total: int | None,
+         read_ahead: int) -> tuple[list[dict[str, object]], LoopTimes]:
+    times = LoopTimes()
+
+    def prepared() -> Iterator[tuple[str, PreparedFrame]]:
+        while True:
+            with times.stage("read"):
+                frame = next(sequence, None)
+            if frame is None:
+                return
+            with times.stage("prepare"):
+                ready = pipeline.prepare(frame.rgb, frame.depth, frame.mask)
+            yield frame.name, ready
+
+    frames = read_ahead_of(prepared(), read_ahead) if read_ahead else prepared()
+    rows = []
+    start = waited_from = time.perf_counter()
+    for name, frame in track(frames, "controlling", total=total):
+        times.add("wait", time.perf_counter() - waited_from)
+        with times.stage("network"):
+            mask = pipeline.segment_prepared(frame)
+        with times.stage("controller"):
+            command = pipeline.control(mask, frame.depth)
+        with times.stage("record"):
+            rows.append(command_row(name, command))
+        times.frames += 1
+        waited_from = time.perf_counter()
+    times.wall_seconds = time.perf_counter() - start
+    return rows, times
 
 
 @contextlib.contextmanager
-def from_bag(rgb: str | Path | None, depth: str | Path | None) -> Iterator[tuple[Path | None, Path | None]]:
-    """A recording given as --rgb (a ROS 1/2 or RealSense bag): its colour and aligned depth frames, extracted
-    into a temporary folder for the run (every frame; the default topics of `vinetrain extract-frames`)."""
-    if rgb is None or not is_bag(rgb):
-        yield (Path(rgb) if rgb is not None else None), (Path(depth) if depth is not None else None)
+def recording(rgb: str | Path | None, depth: str | Path | None,
+              masks: str | Path | None) -> Iterator[tuple[Iterator[Frame], int | None, bool]]:
+    """The frames of the sequence (lazily), how many (None for a video) and whether they have depth. A bag given
+    as --rgb (ROS 1/2, RealSense) is decoded straight from its messages: colour and aligned depth, no files."""
+    if rgb is not None and is_bag(rgb):
+        if depth is not None:
+            raise VinetrainError(f"--rgb {rgb} is a bag, which holds its own depth: leave out --depth")
+        with bag_frames(rgb) as (stream, total):
+            yield (Frame(name, image, None, metres) for name, image, metres in stream), total, True
         return
-    if depth is not None:
-        raise VinetrainError(f"--rgb {rgb} is a bag, which holds its own depth: leave out --depth")
-    with extracted(rgb) as site:
-        yield site.images, site.depth if site.has_depth() else None
+    # The frames' errors come here, before the model loads.
+    sequence, total = frames(Path(rgb) if rgb else None, Path(depth) if depth else None,
+                             Path(masks) if masks else None)
+    yield sequence, total, depth is not None

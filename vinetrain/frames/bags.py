@@ -22,6 +22,8 @@ import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
+
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import refuse_overlap, staged_dir, write_csv, write_depth, write_rgb
 from vinetrain.core.progress import track
@@ -70,10 +72,14 @@ def extract_bag(
         colour, depth = choose_topics(reader, rgb_topic, depth_topic)
         jobs, skipped, total = _plan(reader, colour, depth, every, max_skew_ms)
         rows = _write(out, reader, colour, depth, jobs, image_format, overwrite)
+    _warn_skipped(bag, skipped, total, max_skew_ms)
+    return rows
+
+
+def _warn_skipped(bag: Path, skipped: int, total: int, max_skew_ms: float) -> None:
     if skipped:
         warnings.warn(f"{bag}: {skipped} of {total} colour frame(s) skipped: no depth frame within {max_skew_ms:g} "
-                      "ms of their stamp (--max-skew-ms)", VinetrainWarning, stacklevel=2)
-    return rows
+                      "ms of their stamp (--max-skew-ms)", VinetrainWarning, stacklevel=3)
 
 
 def _check_options(bag: Path, every: int, max_skew_ms: float, image_format: str) -> None:
@@ -108,20 +114,28 @@ def _plan(reader: BagReader, colour: Topic, depth: Topic, every: int,
     return jobs, considered - len(jobs), considered
 
 
-def _write(out: Path, reader: BagReader, colour: Topic, depth: Topic, jobs: list[Job], image_format: str,
-           overwrite: bool) -> list[dict]:
+def _decoded(reader: BagReader, colour: Topic, depth: Topic,
+             jobs: list[Job]) -> Iterator[tuple[Job, str, np.ndarray, np.ndarray]]:
+    """(job, frame name, RGB, depth in metres) of each planned frame, in the bag's order."""
     bag, stem, scale = reader.bag, bag_stem(reader.bag), reader.depth_scale(depth.name)
-    sequence = {job.colour: i for i, job in enumerate(jobs)}
     stream = ((topic == colour.name, msg) for topic, _, msg in reader.messages([colour.name, depth.name]))
     pairs = paired(stream, jobs, lambda i, msg: decode_colour(msg, f"{bag}: {colour.name} message {i}"),
                    lambda i, msg: decode_depth(msg, scale, f"{bag}: {depth.name} message {i}"))
+    for job, rgb, metres in pairs:
+        if rgb.shape[:2] != metres.shape:
+            refuse_unaligned(bag, colour, depth, metres.shape, rgb.shape[:2])
+        yield job, f"{stem}_{job.frame:06d}", rgb, metres
+
+
+def _write(out: Path, reader: BagReader, colour: Topic, depth: Topic, jobs: list[Job], image_format: str,
+           overwrite: bool) -> list[dict]:
+    bag, stem = reader.bag, bag_stem(reader.bag)
+    sequence = {job.colour: i for i, job in enumerate(jobs)}
     rows = []
     with staged_dir(out, overwrite) as staging:
         site = Site(staging)
-        for job, rgb, metres in track(pairs, f"frames of {bag.name}", len(jobs)):
-            if rgb.shape[:2] != metres.shape:
-                refuse_unaligned(bag, colour, depth, metres.shape, rgb.shape[:2])
-            name = f"{stem}_{job.frame:06d}"
+        for job, name, rgb, metres in track(_decoded(reader, colour, depth, jobs), f"frames of {bag.name}",
+                                            len(jobs)):
             image = write_rgb(site.images / f"{name}.{image_format}", rgb)
             write_depth(site.depth_for(image.name), metres)
             rows.append({
@@ -132,12 +146,39 @@ def _write(out: Path, reader: BagReader, colour: Topic, depth: Topic, jobs: list
                 "stamp_ns": job.stamp_ns,
                 "depth_skew_ms": round(job.skew_ns / 1e6, 3),
             })
-        if len(rows) != len(jobs):  # a message read in the first pass and not in the second: the file changed
-            raise VinetrainError(f"{bag}: {len(jobs) - len(rows)} frame(s) vanished while reading; was the bag "
-                                 "being written?")
+        _check_complete(bag, jobs, len(rows))
         rows.sort(key=lambda row: row["sequence_index"])
         write_csv(site.manifest, rows, MANIFEST_COLUMNS)
     return rows
+
+
+def _check_complete(bag: Path, jobs: list[Job], read: int) -> None:
+    if read != len(jobs):  # a message read in the first pass and not in the second: the file changed
+        raise VinetrainError(f"{bag}: {len(jobs) - read} frame(s) vanished while reading; was the bag being "
+                             "written?")
+
+
+@contextlib.contextmanager
+def bag_frames(bag: str | Path, max_skew_ms: float = 50) -> Iterator[tuple[Iterator[tuple[str, np.ndarray,
+                                                                                              np.ndarray]], int]]:
+    """The bag's frames decoded straight from its messages (every colour frame with its nearest depth frame, the
+    default topics of `vinetrain extract-frames`): ((name, RGB, depth in metres) in stamp order, how many).
+    Nothing is written, so the frames are exactly the bag's, with no JPEG round trip, for `control`."""
+    bag = Path(bag)
+    _check_options(bag, 1, max_skew_ms, FORMATS[0])
+    with open_bag(bag) as reader:
+        colour, depth = choose_topics(reader, None, None)
+        jobs, skipped, total = _plan(reader, colour, depth, 1, max_skew_ms)
+        _warn_skipped(bag, skipped, total, max_skew_ms)
+
+        def frames() -> Iterator[tuple[str, np.ndarray, np.ndarray]]:
+            read = 0
+            for _, name, rgb, metres in _decoded(reader, colour, depth, jobs):
+                read += 1
+                yield name, rgb, metres
+            _check_complete(bag, jobs, read)
+
+        yield frames(), len(jobs)
 
 
 @contextlib.contextmanager

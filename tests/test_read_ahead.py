@@ -1,0 +1,96 @@
+"""The read-ahead thread of `vinetrain control`: order, errors where they happened, bounded, stoppable; and the
+loop's stage times with it."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import pytest
+
+from vinetrain.control import sequence
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_csv
+from vinetrain.core.read_ahead import read_ahead
+
+
+def test_items_come_in_order_and_all_of_them():
+    assert list(read_ahead(iter(range(1000)), depth=3)) == list(range(1000))
+    assert list(read_ahead([], depth=1)) == []
+
+
+def test_an_error_of_the_iterator_is_raised_at_its_item():
+    def items():
+        yield from (0, 1, 2)
+        raise ValueError("frame 3 is damaged")
+
+    got = []
+    with pytest.raises(ValueError, match="frame 3 is damaged"):
+        for item in read_ahead(items(), depth=2):
+            got.append(item)
+    assert got == [0, 1, 2]
+
+
+def test_the_thread_keeps_at_most_depth_items_ahead_and_stops_with_the_loop():
+    made = []
+
+    def items():
+        for index in range(100):
+            made.append(index)
+            yield index
+
+    ahead = []
+    for item in read_ahead(items(), depth=4):
+        time.sleep(0.01)  # a slow network: the reader fills the queue and waits
+        # Made: the items taken, the queue's 4, and one in the reader's hand waiting for room.
+        ahead.append(len(made) - (item + 1))
+        if item == 20:
+            break
+    assert max(ahead) <= 4 + 1 and max(ahead) >= 3
+    time.sleep(0.2)
+    assert len(made) <= 21 + 4 + 1  # nothing more was made once the loop had gone
+    assert not any(t.name == "vinetrain-read-ahead" for t in threading.enumerate())
+
+
+def test_depth_below_one_is_refused():
+    with pytest.raises(VinetrainError, match="at least 1"):
+        list(read_ahead([1], depth=0))
+
+
+def test_control_gives_the_same_commands_with_and_without_read_ahead_and_reports_its_stages(
+        monkeypatch, tmp_path):
+    from test_control import GreenPredictor
+
+    from vinetrain.synth import SynthConfig, synth
+
+    synth(tmp_path / "s", SynthConfig(sites=["baone"], frames=8, width=224, height=224, seed=5))
+    site = tmp_path / "s" / "baone"
+    monkeypatch.setattr(sequence, "load_model", lambda model, device, runtime: GreenPredictor())
+    runs = {ahead: sequence.control(tmp_path / f"c{ahead}.csv", model="green", rgb=site / "images",
+                                    depth=site / "depth", json_path=tmp_path / f"c{ahead}.json", read_ahead=ahead)
+            for ahead in (0, 3)}
+    assert (tmp_path / "c0.csv").read_bytes() == (tmp_path / "c3.csv").read_bytes()
+    assert len(read_csv(tmp_path / "c3.csv")) == 24
+    for ahead, run in runs.items():
+        timing = json.loads((tmp_path / f"c{ahead}.json").read_text())
+        assert timing["frames"] == 24 and timing["read_ahead"] == ahead and timing["faults"] == sum(
+            int(row["fault"]) for row in run.rows)
+        assert timing["frames_per_second"] == pytest.approx(24 / timing["seconds"], rel=0.01)
+        stages = timing["stages"]
+        assert list(stages) == ["read", "prepare", "wait", "network", "controller", "record"]
+        # The loop's stages are disjoint stretches of the wall time, so their shares add up to at most 1.
+        loop = sum(stages[s]["share"] for s in ("wait", "network", "controller", "record"))
+        assert 0.5 < loop <= 1.0 + 1e-3
+        assert all(value["ms"] > 0 for value in stages.values())
+        assert {value["thread"] for value in stages.values()} == ({"loop"} if ahead == 0 else {"loop", "reader"})
+    # Without read-ahead the loop waits while the frame is read and prepared: wait holds both.
+    quiet = runs[0].timing["stages"]
+    assert quiet["wait"]["ms"] >= quiet["read"]["ms"] + quiet["prepare"]["ms"]
+
+
+def test_read_ahead_below_zero_and_a_json_that_is_not_json_are_refused(tmp_path):
+    with pytest.raises(VinetrainError, match="--read-ahead"):
+        sequence.control(tmp_path / "c.csv", masks=tmp_path, read_ahead=-1)
+    with pytest.raises(VinetrainError, match="--json"):
+        sequence.control(tmp_path / "c.csv", masks=tmp_path, json_path=tmp_path / "t.txt")
