@@ -8,6 +8,10 @@ an estimate shown as a measurement.
 
 Peak resident memory is the process's high-water mark while the row ran (Linux resets it per row through
 /proc/self/clear_refs), so it includes the Python interpreter and the libraries loaded for the row.
+
+Each row also says how close it came to the CPU's limit (achieved GFLOP/s and the share of the peak of the
+instructions it computes with: vinetrain.bench.peak) and, with `data`, what it computed (test IoU, and parity
+against PyTorch with `torch_checkpoint`: vinetrain.bench.quality).
 """
 
 from __future__ import annotations
@@ -20,15 +24,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vinetrain.bench import energy, runners
+from vinetrain.bench import energy, peak, runners
 from vinetrain.bench.device_info import device_name
+from vinetrain.bench.quality import Checks
 from vinetrain.core.config import at_least, setting
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import signals_raise
+from vinetrain.core.io import check_data_folder, signals_raise
 from vinetrain.core.model_files import describe_file, is_onnx_file
 from vinetrain.core.progress import console
 from vinetrain.export.settings import ExportSettings
-from vinetrain.runtime.metadata import session_metadata
+from vinetrain.runtime.metadata import onnx_threshold, session_metadata
 from vinetrain.runtime.sessions import ort_session
 from vinetrain.runtime.timing import time_until
 
@@ -36,8 +41,12 @@ SOURCE = "bench settings"
 
 @dataclass(frozen=True)
 class BenchSettings:
-    providers: str = setting("auto", f"auto (the CPU and every accelerator found) or a comma-separated list of "
-                             f"{', '.join(runners.PROVIDERS)}.")
+    runtime: str = setting("onnxruntime", "Runtimes, comma-separated: onnxruntime (GO N, and GO Y on each of "
+                           "--providers) and openvino (GO Y on the CPU: an FP32 and a bf16 row per float file, bf16 "
+                           "where the CPU has bf16 instructions, an INT8 row per INT8 file; pip install "
+                           "'vinetrain[openvino]').")
+    providers: str = setting("auto", f"ONNX Runtime's execution providers: auto (the CPU and every accelerator "
+                             f"found) or a comma-separated list of {', '.join(runners.PROVIDERS)}.")
     threads: int | None = setting(None, "CPU threads of each runtime (unset: each runtime's default); at most the "
                                   "cores this process may use, unless allow_oversubscribe.")
     allow_oversubscribe: bool = setting(False, "Allow more threads than cores (they then take turns on the cores: "
@@ -52,6 +61,7 @@ class BenchSettings:
     device_name: str | None = setting(None, "Name for this device in the table (default: the board, CPU or GPU).")
 
     def __post_init__(self) -> None:
+        runners.parse_runtimes(self.runtime)
         runners.parse_providers(self.providers)
         for name in ("batch", "runs"):
             at_least(SOURCE, name, getattr(self, name), 1)
@@ -90,6 +100,16 @@ class Row:
     threads: int | None = None  # asked for; None: the runtime's default
     runs: int = 0
     note: str = ""  # why a row did not run, or what to know about it
+    compute: str = "fp32"  # the precision of its arithmetic, whose peak the row is measured against
+    gflops: float | None = None  # achieved: 2 x MACs x batch / latency
+    peak_gflops: float | None = None
+    peak_share: float | None = None
+    peak_basis: str = ""  # how the peak was reckoned, or why there is none
+    test_iou: float | None = None  # with --data
+    parity_max_abs_diff: float | None = None  # with --torch and --data: against PyTorch, as `export` checks
+    parity_mask_iou: float | None = None
+    parity_passed: bool | None = None
+    parity_note: str = ""
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -98,32 +118,55 @@ class Row:
 @dataclass(frozen=True)
 class _Model:
     label: str  # the name shown in the table
-    onnx: Path
+    path: Path  # the ONNX file (the checkpoint, for the PyTorch row)
     precision: str
     size_mb: float
     input_size: tuple[int, int]
+    threshold: float
+    macs: int | None  # per frame, as `vinetrain export` records it
+    source_sha256: str | None  # of the checkpoint it was exported from
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What every row of one bench shares."""
+
+    settings: BenchSettings
+    meters: _Meters
+    root: Path
+    checks: Checks | None
 
 
 def bench(models: Sequence[str | Path], settings: BenchSettings = BenchSettings(), torch_checkpoint: str | Path | None
-          = None, device: str = "auto", root: Path = Path("/")) -> list[Row]:
+          = None, device: str = "auto", root: Path = Path("/"), data: str | Path | None = None) -> list[Row]:
     """Benchmark ONNX files (or checkpoints, exported to a temporary FP32 file first) and optionally a checkpoint in
-    PyTorch eager; returns the rows (see the module doc). `root` lets tests point at a fake /proc and /sys."""
+    PyTorch eager; returns the rows (see the module doc). `data`: a data set whose test split scores every row,
+    and whose frames check each row's parity against `torch_checkpoint`. `root` lets tests point at a fake /proc
+    and /sys."""
     if not models and torch_checkpoint is None:
         raise VinetrainError("bench: give at least one model (an ONNX file or a checkpoint), or --torch CKPT")
     if torch_checkpoint is not None:
         _check_checkpoint(Path(torch_checkpoint))
+    check_data_folder(data)
+    runtimes = runners.parse_runtimes(settings.runtime)
     providers = runners.parse_providers(settings.providers)
     # SIGTERM raises inside, so the temporary folder goes as on an error or Ctrl-C.
     with signals_raise(), tempfile.TemporaryDirectory(prefix="vinetrain-bench-") as folder:
         prepared = [_prepare(Path(m), Path(folder)) for m in models]
-        meters = _Meters(settings, root)
+        checks = Checks(Path(data), Path(torch_checkpoint) if torch_checkpoint else None) if data else None
+        context = _Context(settings, _Meters(settings, root), root, checks)
         rows = []
         if torch_checkpoint is not None:
-            rows.append(_torch_row(Path(torch_checkpoint), settings, device, meters, root))
+            rows.append(_torch_row(Path(torch_checkpoint), device, context))
         for model in prepared:
-            for provider, optimize in [("cpu", False)] + [(p, True) for p in providers]:
-                rows.append(_onnx_row(model, provider, optimize, settings, meters, root))
-    # The ONNX Runtime GO N rows are the baseline of every bench: measured alone, none of what was asked ran.
+            if "onnxruntime" in runtimes:
+                for provider, optimize in [("cpu", False)] + [(p, True) for p in providers]:
+                    rows.append(_onnx_row(model, provider, optimize, context))
+            if "openvino" in runtimes:
+                for compute in ("int8",) if model.precision == "int8" else ("fp32", "bf16"):
+                    rows.append(_openvino_row(model, compute, context))
+    # The ONNX Runtime GO N rows are the baseline of every bench of that runtime: measured alone, none of what was
+    # asked ran.
     asked = [row for row in rows if row.graph_optimization == "Y" or row.provider == "pytorch"]
     if all(row.latency_ms_mean is None for row in asked):
         raise VinetrainError("bench: no row of the providers asked for could be measured: "
@@ -155,7 +198,8 @@ def _prepare(path: Path, folder: Path) -> _Model:
     session = ort_session(path)
     metadata = session_metadata(session, str(path))
     input_size = tuple(metadata.get("input_size") or _declared_size(session, path))
-    return _Model(name, path, metadata.get("precision", "fp32"), path.stat().st_size / 1e6, input_size)
+    return _Model(name, path, metadata.get("precision", "fp32"), path.stat().st_size / 1e6, input_size,
+                  onnx_threshold(metadata), metadata.get("macs"), metadata.get("source", {}).get("sha256"))
 
 
 def _declared_size(session, path: Path) -> tuple[int, int]:  # noqa: ANN001 (an onnxruntime.InferenceSession)
@@ -185,29 +229,72 @@ class _Meters:
         return self.opened[kind]
 
 
-def _onnx_row(model: _Model, provider: str, optimize: bool, settings: BenchSettings, meters: _Meters,
-              root: Path) -> Row:
-    base = dict(device=_device(settings, "cuda" if provider in ("cuda", "tensorrt") else "cpu", root),
-                provider=f"onnxruntime-{provider}" if provider != "openvino" else "openvino-cpu",
-                graph_optimization="Y" if optimize else "N", precision=model.precision, model=model.label,
-                size_mb=model.size_mb, batch=settings.batch, threads=settings.threads)
+def _onnx_row(model: _Model, provider: str, optimize: bool, context: _Context) -> Row:
+    settings = context.settings
+    base = dict(device=_device(settings, "cuda" if provider in ("cuda", "tensorrt") else "cpu", context.root),
+                provider=f"onnxruntime-{provider}", graph_optimization="Y" if optimize else "N",
+                precision=model.precision, model=model.label, size_mb=model.size_mb, batch=settings.batch,
+                threads=settings.threads, compute="int8" if model.precision == "int8" else "fp32")
     try:
-        if provider == "openvino":
-            runner = runners.openvino_runner(model.onnx, settings.threads, settings.batch, model.input_size)
-        else:
-            runner = runners.onnxruntime_runner(model.onnx, provider, optimize, settings.threads, settings.batch,
-                                                model.input_size)
+        runner = runners.onnxruntime_runner(model.path, provider, optimize, settings.threads, settings.batch,
+                                            model.input_size)
     except runners.Unavailable as exc:
         return _failed(base, str(exc))
-    return _measure(runner, base, settings, meters)
+    return _checked(_measure(runner, base, context), runner, model, context)
 
 
-def _torch_row(checkpoint: Path, settings: BenchSettings, device: str, meters: _Meters, root: Path) -> Row:
-    runner, _ = runners.torch_runner(checkpoint, settings.threads, settings.batch, device)
-    base = dict(device=_device(settings, runner.device_kind, root), provider="pytorch", graph_optimization="N",
-                precision="fp32", model=checkpoint.name, size_mb=_state_dict_mb(checkpoint), batch=settings.batch,
-                threads=settings.threads)
-    return _measure(runner, base, settings, meters)
+def _openvino_row(model: _Model, compute: str, context: _Context) -> Row:
+    """`compute`: bf16 or fp32 for the float ops of a float file; int8 for an INT8 file (its float ops in fp32)."""
+    settings = context.settings
+    # A bf16 row has no bf16 file: its WP column says what it computes in.
+    base = dict(device=_device(settings, "cpu", context.root), provider="openvino-cpu", graph_optimization="Y",
+                precision="bf16" if compute == "bf16" else model.precision, model=model.label,
+                size_mb=model.size_mb, batch=settings.batch, threads=settings.threads, compute=compute)
+    try:
+        runner = runners.openvino_runner(model.path, "bf16" if compute == "bf16" else "fp32", settings.threads,
+                                         settings.batch, model.input_size)
+    except runners.Unavailable as exc:
+        return _failed(base, str(exc))
+    return _checked(_measure(runner, base, context), runner, model, context)
+
+
+def _torch_row(checkpoint: Path, device: str, context: _Context) -> Row:
+    from vinetrain.model.checkpoint import load_network
+    from vinetrain.model.info import count_macs
+    from vinetrain.runtime.metadata import checkpoint_threshold
+
+    settings = context.settings
+    runner, input_size = runners.torch_runner(checkpoint, settings.threads, settings.batch, device)
+    base = dict(device=_device(settings, runner.device_kind, context.root), provider="pytorch",
+                graph_optimization="N", precision="fp32", model=checkpoint.name, size_mb=_state_dict_mb(checkpoint),
+                batch=settings.batch, threads=settings.threads)
+    state, network, _ = load_network(checkpoint)
+    model = _Model(checkpoint.name, checkpoint, "fp32", base["size_mb"], input_size, checkpoint_threshold(state),
+                   count_macs(network, *input_size), None)
+    return _checked(_measure(runner, base, context), runner, model, context)
+
+
+def _checked(row: Row, runner: runners.Runner, model: _Model, context: _Context) -> Row:
+    """`row` with its achieved GFLOP/s against the peak, and its quality when --data was given."""
+    if row.latency_ms_mean is None:
+        return row
+    extra: dict[str, Any] = {}
+    if model.macs is None:
+        extra["peak_basis"] = "no MACs recorded in the file (export it with this `vinetrain export`)"
+    else:
+        extra["gflops"] = peak.achieved_gflops(model.macs, row.batch, row.latency_ms_mean)
+        if runner.device_kind != "cpu":
+            extra["peak_basis"] = "no peak model for GPUs"
+        else:
+            found, why = peak.cpu_peak(row.compute, context.settings.threads or available_cores(), context.root)
+            extra["peak_basis"] = found.basis if found else why
+            if found:
+                extra.update(peak_gflops=found.gflops, peak_share=extra["gflops"] / found.gflops)
+    if context.checks is not None:
+        quality = context.checks.row(runner.predict, model.input_size, row.compute if row.compute == "bf16" else
+                                     model.precision, model.threshold, model.source_sha256)
+        extra.update(dataclasses.asdict(quality))
+    return dataclasses.replace(row, **extra)
 
 
 def _state_dict_mb(checkpoint: Path) -> float:
@@ -240,7 +327,8 @@ def _failed(base: dict[str, Any], note: str) -> Row:
                note=note)
 
 
-def _measure(runner: runners.Runner, base: dict[str, Any], settings: BenchSettings, meters: _Meters) -> Row:
+def _measure(runner: runners.Runner, base: dict[str, Any], context: _Context) -> Row:
+    settings, meters = context.settings, context.meters
     console.print(f"{base['model']}: {runner.provider}, GO {runner.graph_optimization} ...")
     try:  # at least one call: a graph that loads but cannot run fails here, not inside the timed window
         for _ in range(max(settings.warmup, 1)):

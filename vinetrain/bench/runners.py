@@ -3,14 +3,17 @@
     PyTorch eager                       GO = N (the checkpoint's network, no graph compilation)
     ONNX Runtime, no optimisation       GO = N
     ONNX Runtime, every optimisation    GO = Y, on the CPU, CUDA or TensorRT execution provider
-    OpenVINO                            GO = Y (its own graph compiler), optional extra: pip install openvino
+    OpenVINO                            GO = Y (its own graph compiler), float ops in fp32 or bf16, on the CPU;
+                                        optional extra: pip install 'vinetrain[openvino]'
 
 A provider that is not installed or fails to load the model raises `Unavailable` with the reason, which the
-bench reports in that row instead of stopping.
+bench reports in that row instead of stopping. Each runner also predicts real frames with the same session, for
+the row's parity and test IoU (vinetrain.bench.quality).
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,9 +23,11 @@ import numpy as np
 from vinetrain.core.errors import VinetrainError
 from vinetrain.runtime.metadata import session_metadata
 from vinetrain.runtime.model_checks import check_model
+from vinetrain.runtime.predictor import frame_by_frame, load_model
 from vinetrain.runtime.sessions import ORT_PROVIDERS, available_providers, ort_session
 
-PROVIDERS = ("cpu", "cuda", "tensorrt", "openvino")
+PROVIDERS = ("cpu", "cuda", "tensorrt")  # ONNX Runtime's execution providers
+RUNTIMES = ("onnxruntime", "openvino")
 
 
 class Unavailable(Exception):
@@ -35,28 +40,37 @@ class Runner:
     graph_optimization: str  # "Y" or "N"
     call: Callable[[], object]
     device_kind: str  # "cpu" or "cuda": which device's name and energy meter the row gets
+    predict: Callable[[np.ndarray], np.ndarray]  # N x 3 x H x W frames -> probabilities, in the same session
     note: str = ""
+
+
+def _names(option: str, noun: str, text: str, choices: tuple[str, ...]) -> list[str]:
+    names = list(dict.fromkeys(name.strip() for name in text.split(",") if name.strip()))  # cpu,cpu: one row
+    unknown = [name for name in names if name not in choices]
+    if unknown == ["openvino"] and option == "--providers":
+        raise VinetrainError("--providers openvino: OpenVINO is a runtime, not an ONNX Runtime provider; use "
+                             "--runtime openvino")
+    if unknown or not names:
+        raise VinetrainError(f"{option} {text!r}: unknown {noun}(s) {', '.join(unknown) or '(none given)'}; choose "
+                             f"{'auto or ' if option == '--providers' else ''}from {', '.join(choices)}")
+    return names
 
 
 def parse_providers(text: str) -> list[str]:
     """'auto' or a comma-separated list of PROVIDERS; auto: the CPU and every accelerator this machine has."""
     if text == "auto":
-        return ["cpu", *(name for name in ("cuda", "tensorrt") if ORT_PROVIDERS[name] in available_providers()),
-                *(["openvino"] if _has_openvino() else [])]
-    names = list(dict.fromkeys(name.strip() for name in text.split(",") if name.strip()))  # cpu,cpu: one row
-    unknown = [name for name in names if name not in PROVIDERS]
-    if unknown or not names:
-        raise VinetrainError(f"--providers {text!r}: unknown provider(s) {', '.join(unknown) or '(none given)'}; "
-                             f"choose auto or from {', '.join(PROVIDERS)}")
-    return names
+        return ["cpu", *(name for name in ("cuda", "tensorrt") if ORT_PROVIDERS[name] in available_providers())]
+    return _names("--providers", "provider", text, PROVIDERS)
 
 
-def _has_openvino() -> bool:
-    try:
-        import openvino  # noqa: F401
-    except ImportError:
-        return False
-    return True
+def parse_runtimes(text: str) -> list[str]:
+    """A comma-separated list of RUNTIMES."""
+    return _names("--runtime", "runtime", text, RUNTIMES)
+
+
+def _check_batch(path: Path, single_batch: bool, batch: int) -> None:
+    if single_batch and batch != 1:
+        raise Unavailable(f"{path.name} was exported at batch 1; export it with --dynamic-batch for --batch {batch}")
 
 
 def random_input(batch: int, input_size: tuple[int, int]) -> np.ndarray:
@@ -79,39 +93,36 @@ def onnxruntime_runner(path: Path, provider: str, optimize: bool, threads: int |
     except VinetrainError as exc:
         raise Unavailable(str(exc)) from exc
     model_input = session.get_inputs()[0]
-    if model_input.shape[0] == 1 and batch != 1:
-        raise Unavailable(f"{path.name} was exported at batch 1; export it with --dynamic-batch for --batch {batch}")
+    single_batch = model_input.shape[0] == 1
+    _check_batch(path, single_batch, batch)
     feed = {model_input.name: random_input(batch, input_size)}
+
+    def predict(frames: np.ndarray) -> np.ndarray:
+        return frame_by_frame(lambda part: session.run(None, {model_input.name: part})[0], frames, single_batch)
+
     return Runner(f"onnxruntime-{provider}", "Y" if optimize else "N", lambda: session.run(None, feed),
-                  "cpu" if provider == "cpu" else "cuda")
+                  "cpu" if provider == "cpu" else "cuda", predict)
 
 
-def openvino_runner(path: Path, threads: int | None, batch: int, input_size: tuple[int, int]) -> Runner:
+def openvino_runner(path: Path, precision: str, threads: int | None, batch: int,
+                    input_size: tuple[int, int]) -> Runner:
+    """OpenVINO on the CPU, its float ops in `precision` (fp32 or bf16)."""
+    from vinetrain.runtime.openvino_predictor import OpenVinoPredictor
+
     try:
-        import openvino
-    except ImportError as exc:
-        raise Unavailable("OpenVINO is not installed (pip install openvino, or the vinetrain[openvino] extra)") \
-            from exc
-    core = openvino.Core()
-    config = {"PERFORMANCE_HINT": "LATENCY"}
-    if threads is not None:
-        config["INFERENCE_NUM_THREADS"] = threads
-    try:
-        compiled = core.compile_model(str(path), "CPU", config)
-    except Exception as exc:  # OpenVINO's own error types
-        raise Unavailable(f"OpenVINO cannot compile {path.name}: {str(exc).strip().splitlines()[0][:160]}") from exc
-    request = compiled.create_infer_request()
+        predictor = OpenVinoPredictor(path, precision, threads)
+    except VinetrainError as exc:  # not installed, no bf16 here, or a graph it cannot compile
+        raise Unavailable(str(exc)) from exc
+    _check_batch(path, predictor.single_batch, batch)
     frames = random_input(batch, input_size)
-    hint = compiled.get_property("INFERENCE_PRECISION_HINT")
-    compute = hint.get_type_name() if hasattr(hint, "get_type_name") else str(hint)
-    return Runner("openvino-cpu", "Y", lambda: request.infer({0: frames}, share_inputs=True), "cpu",
-                  note=f"OpenVINO computes in {compute} on this CPU")
+    # oneDNN's instruction-set cap decides whether OpenVINO may use AMX (docs/benchmarks.md): say it where it is set.
+    cap = os.environ.get("ONEDNN_MAX_CPU_ISA")
+    return Runner("openvino-cpu", "Y", lambda: predictor.run(frames), "cpu", predictor.predict,
+                  note=f"OpenVINO, float ops in {precision}{f'; ONEDNN_MAX_CPU_ISA={cap}' if cap else ''}")
 
 
 def torch_runner(checkpoint: Path, threads: int | None, batch: int, device: str) -> tuple[Runner, tuple[int, int]]:
     import torch
-
-    from vinetrain.runtime.predictor import load_model
 
     predictor = load_model(checkpoint, device)
     if threads is not None:
@@ -125,4 +136,4 @@ def torch_runner(checkpoint: Path, threads: int | None, batch: int, device: str)
             torch.cuda.synchronize()  # the time of the computation, not of queueing it
         return result
 
-    return Runner("pytorch", "N", call, predictor.device.type), predictor.input_size
+    return Runner("pytorch", "N", call, predictor.device.type, predictor.predict), predictor.input_size

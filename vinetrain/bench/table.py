@@ -22,6 +22,8 @@ TEXT_KEYS = ("device", "provider", "graph_optimization", "precision", "model", "
 # Null when the row did not run or had no energy meter; size_mb is known for every row.
 NUMBER_OR_NULL_KEYS = ("latency_ms_mean", "latency_ms_std", "latency_ms_p50", "latency_ms_p90", "throughput_fps",
                        "energy_mj", "peak_rss_mb")
+# Keys that files written before them lack: a number or null where present.
+LATER_NUMBER_KEYS = ("gflops", "peak_gflops", "peak_share", "test_iou", "parity_max_abs_diff", "parity_mask_iou")
 
 
 def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
@@ -50,6 +52,8 @@ def _check_types(path: str | Path, index: int, row: dict[str, Any]) -> None:
     wrong = [f"{key} = {row[key]!r} (expected text)" for key in TEXT_KEYS if not isinstance(row[key], str)]
     wrong += [f"{key} = {row[key]!r} (expected a number or null)" for key in NUMBER_OR_NULL_KEYS
               if row[key] is not None and not _is_number(row[key])]
+    wrong += [f"{key} = {row[key]!r} (expected a number or null)" for key in LATER_NUMBER_KEYS
+              if row.get(key) is not None and not _is_number(row[key])]
     if not _is_number(row["size_mb"]):
         wrong.append(f"size_mb = {row['size_mb']!r} (expected a number)")
     # Older files may lack batch and threads; threads is null for the runtime's default.
@@ -82,40 +86,61 @@ def _latency(row: dict[str, Any]) -> str:
 
 
 COLUMNS = ("Device", "Provider", "GO", "WP", "Batch", "Threads", "Latency [ms]", "p50 / p90 [ms]", "FPS",
-           "E_net [mJ]", "Energy source", "Size [MB]", "Peak RSS [MB]", "Model")
+           "GFLOP/s", "of peak", "E_net [mJ]", "Energy source", "Size [MB]", "Peak RSS [MB]", "Parity IoU",
+           "Test IoU", "Model")
+
+
+def _footnote(text: str, notes: list[str]) -> int:
+    """The number of footnote `text`, added when new."""
+    if text not in notes:
+        notes.append(text)
+    return notes.index(text) + 1
+
+
+def _peak(row: dict[str, Any], reasons: list[str]) -> str:
+    if row.get("peak_share") is None:
+        return "n/a"
+    number = _footnote(f"peak {row['peak_gflops']:.0f} G{'OP' if row.get('compute') == 'int8' else 'FLOP'}/s: "
+                       f"{row['peak_basis']}", reasons)
+    return f"{row['peak_share']:.1%} [{number}]"
+
+
+def _parity(row: dict[str, Any]) -> str:
+    if row.get("parity_mask_iou") is None:
+        return "n/a"
+    return f"{row['parity_mask_iou']:.4f}{'' if row['parity_passed'] else ' FAILED'}"
 
 
 def _cells(row: dict[str, Any], reasons: list[str]) -> list[str]:
     p50_p90 = "n/a" if row["latency_ms_p50"] is None else f"{row['latency_ms_p50']:.2f} / {row['latency_ms_p90']:.2f}"
     source = row["energy_source"]
     if row["energy_mj"] is None:  # the reason goes below the table, numbered, so that the rows stay short
-        reason = source.removeprefix("n/a: ")
-        if reason not in reasons:
-            reasons.append(reason)
-        source = f"n/a [{reasons.index(reason) + 1}]"
+        source = f"n/a [{_footnote(source.removeprefix('n/a: '), reasons)}]"
     # Files written before the thread count was recorded lack it: unknown, not the runtime's default.
     batch, threads = (str(row.get(key, "n/a") or "default") for key in ("batch", "threads"))
     return [row["device"], row["provider"], row["graph_optimization"], row["precision"].upper(), batch, threads,
-            _latency(row), p50_p90, _number(row["throughput_fps"], 1), _number(row["energy_mj"], 1), source,
-            f"{row['size_mb']:.2f}", _number(row["peak_rss_mb"], 0), row["model"]]
+            _latency(row), p50_p90, _number(row["throughput_fps"], 1), _number(row.get("gflops"), 1),
+            _peak(row, reasons), _number(row["energy_mj"], 1), source, f"{row['size_mb']:.2f}",
+            _number(row["peak_rss_mb"], 0), _parity(row), _number(row.get("test_iou"), 3), row["model"]]
 
 
 def _paper_cells(ref: dict[str, Any]) -> list[str]:
     return [f"{ref['device']} (paper)", "paper's runtime", ref["go"], ref["wp"], "", "",
-            f"{ref['latency_ms']:g} +- {ref['latency_std_ms']:g}", "", "", f"{ref['energy_mj']:g}", "paper",
-            f"{ref['size_mb']:g}", "", "Aghi et al. 2021"]
+            f"{ref['latency_ms']:g} +- {ref['latency_std_ms']:g}", "", "", "", "", f"{ref['energy_mj']:g}", "paper",
+            f"{ref['size_mb']:g}", "", "", "", "Aghi et al. 2021"]
 
 
 def layout(rows: Sequence[dict[str, Any]], compare_paper: bool = False) -> tuple[list[list[str]], list[str]]:
     """The table's cells, row by row (Table I's columns with ours beside them), and the footnotes: the reasons
-    for missing energy, numbered, and the notes on rows."""
+    for missing energy and the peaks' bases, numbered, and the notes on rows (why a row has no parity too)."""
     reasons: list[str] = []
     body = [_cells(row, reasons) for row in rows]
     if compare_paper:
         body += [_paper_cells(ref) for ref in paper.TABLE1]
     footnotes = [f"[{i}] {reason}" for i, reason in enumerate(reasons, 1)]
-    footnotes += [f"- {r['provider']}, GO {r['graph_optimization']}, {r['model']}: {r['note']}" for r in rows
-                  if r.get("note")]
+    footnotes += [f"- {r['provider']}, GO {r['graph_optimization']}, {r['precision'].upper()}, {r['model']}: "
+                  f"{'; '.join(filter(None, (r.get('note'), r.get('parity_note'))))}" for r in rows
+                  if r.get("note") or r.get("parity_note")]
     return body, footnotes
 
 

@@ -58,6 +58,9 @@ def bench_command(
                                         "a temporary FP32 file first)."),
     torch_checkpoint: Path = typer.Option(None, "--torch", help="Also time this checkpoint in PyTorch eager (GO N)."),
     device: str = typer.Option("auto", help="Device of the PyTorch row: auto, cpu, cuda or cuda:N."),
+    data: Path = typer.Option(None, "--data", help="Data set (from `vinetrain build-dataset`): each row's test IoU "
+                              "on its test split and, with --torch, each row's parity against PyTorch on its frames "
+                              "(the limits of `vinetrain export`)."),
     json_path: Path = typer.Option(None, "--json", help="Write the rows as JSON (for `vinetrain bench-table`)."),
     markdown: Path = typer.Option(None, "--markdown", help="Write the rows as a Markdown table laid out like the "
                                   "paper's Table I."),
@@ -66,16 +69,17 @@ def bench_command(
     overwrite: bool = typer.Option(False, help="Replace --json, --markdown and --plot files that exist."),
     settings: SettingsInput | None = None,
 ) -> None:
-    """Latency (mean +- std, p50, p90), throughput, energy per inference (measured, never estimated), size and
-    peak memory of each model on this device: one row per provider and graph optimisation (GO N: PyTorch eager
-    and ONNX Runtime without optimisation; GO Y: ONNX Runtime with every optimisation, and each other provider).
+    """Latency (mean +- std, p50, p90), throughput, energy per inference (measured, never estimated), size,
+    peak memory, and achieved GFLOP/s against the CPU's peak, of each model on this device: one row per runtime,
+    provider, graph optimisation and compute precision (GO N: PyTorch eager and ONNX Runtime without optimisation;
+    GO Y: ONNX Runtime with every optimisation on each provider, and OpenVINO in fp32, bf16 or int8).
     """
     from vinetrain.bench.run import bench
 
     chosen = settings.build()
     meter_log = Path(chosen.energy.removeprefix("csv:")) if chosen.energy.startswith("csv:") else None
-    _check(json_path, markdown, plot, [*(models or []), torch_checkpoint, meter_log], overwrite)
-    rows = [row.as_dict() for row in bench(models or [], chosen, torch_checkpoint, device)]
+    _check(json_path, markdown, plot, [*(models or []), torch_checkpoint, meter_log, data], overwrite)
+    rows = [row.as_dict() for row in bench(models or [], chosen, torch_checkpoint, device, data=data)]
     _show(rows, compare_paper)
     _outputs(rows, json_path, markdown, plot, compare_paper)
 

@@ -1,7 +1,7 @@
 """The controller's settings as the commands take them (`control`, `control-eval`, `simulate`, `ros-node`): the
-steering law, the mask threshold and the SPC parameters (shared by SegMin and SegMinD), each with its help text,
-built into an SPCConfig, which checks their ranges. `record` is what the commands write into their outputs,
-so that a drive can be replayed exactly."""
+runtime of the network, the steering law, the mask threshold and the SPC parameters (shared by SegMin and SegMinD),
+each with its help text, built into an SPCConfig, which checks their ranges. `record` is what the commands write
+into their outputs, so that a drive can be replayed exactly."""
 
 from __future__ import annotations
 
@@ -10,11 +10,16 @@ from typing import Any, Literal
 
 from vinetrain.control.spc import FAULT_POLICIES, MAX_CORRIDOR_SHARE, MIN_CLUSTER_COLUMNS, SPCConfig
 from vinetrain.core import paper
-from vinetrain.core.config import in_range, setting, to_dict
+from vinetrain.core.config import in_range, one_of, setting, to_dict
+from vinetrain.runtime.predictor import RUNTIMES
 
 
 @dataclass(frozen=True)
 class SPCSettings:
+    runtime: Literal["onnxruntime", "openvino", "openvino-bf16"] = setting(
+        "onnxruntime", "Where an ONNX --model runs: onnxruntime, openvino (OpenVINO on the CPU, float ops in fp32; "
+        "an INT8 file of `export --int8 --quantizer nncf` runs faster than FP32 there) or openvino-bf16 (float ops "
+        "in bf16, on CPUs with AMX or AVX512-BF16); OpenVINO: pip install 'vinetrain[openvino]'.")
     controller: Literal["spc", "segmin", "segmind"] = setting(
         "spc", "Steering law: spc (the free corridor, Aghi et al.), segmin or segmind (the thinnest near canopy, "
         "plain or weighted by nearness, Navone et al.: for pergolas and orchards, where the canopy closes "
@@ -36,6 +41,7 @@ class SPCSettings:
     w_max: float = setting(paper.W_MAX, "Top yaw rate, rad/s.")
 
     def __post_init__(self) -> None:
+        one_of("controller settings", "runtime", self.runtime, RUNTIMES)
         if self.threshold is not None:
             in_range("controller settings", "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
         self.spc()  # SPCConfig checks every range

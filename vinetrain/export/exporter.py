@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from vinetrain.export.inference import inference_form
 from vinetrain.export.metadata import set_metadata, sha256_of
 from vinetrain.export.settings import ExportSettings
 from vinetrain.model.checkpoint import load_network, validation_metrics
+from vinetrain.model.info import count_macs
 from vinetrain.runtime.metadata import checkpoint_threshold
 
 
@@ -56,6 +58,8 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
         exported = precision.fp16_weights(exported)
     elif fp16_mode == "full":
         exported = precision.fp16_full(exported)
+    elif settings.int8 and settings.quantizer == "nncf":
+        exported = precision.quantize_int8_nncf(exported, frames)
     elif settings.int8:
         exported = precision.quantize_int8(exported, frames)
 
@@ -70,6 +74,8 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
         "threshold": threshold,
         "precision": settings.precision,
         "fp16_mode": fp16_mode,
+        "quantizer": settings.quantizer if settings.int8 else None,
+        "macs": count_macs(model, *input_size),  # per frame, for the achieved GFLOP/s of `vinetrain bench`
         "opset": settings.opset,
         "dynamic_batch": settings.dynamic_batch,
         "optimized": settings.optimize,
@@ -98,4 +104,6 @@ def _check_paths(checkpoint: Path, out: Path, data: str | Path | None, settings:
     if settings.int8 and data is None:
         raise VinetrainError("--int8 needs --data: INT8 quantization is calibrated on real frames (a data set "
                              "from `vinetrain build-dataset` at the model's size)")
+    if settings.int8 and settings.quantizer == "nncf" and importlib.util.find_spec("nncf") is None:
+        raise VinetrainError("--quantizer nncf needs NNCF, which is not installed: pip install 'vinetrain[openvino]'")
     check_data_folder(data)

@@ -1,7 +1,8 @@
 """What an exported file says about itself, stored as JSON under one key of the ONNX metadata_props.
 
     format, vinetrain (version), model (architecture), input_size [H, W], input, normalization, output,
-    threshold, precision (fp32 | fp16 | int8), fp16_mode (weights | full | null), opset, dynamic_batch,
+    threshold, precision (fp32 | fp16 | int8), fp16_mode (weights | full | null), quantizer (onnxruntime | nncf |
+    null), macs (multiply-accumulates per frame), opset, dynamic_batch,
     optimized, simplified, source {path, sha256, val_metrics}, parity {max_abs_diff, mask_iou, frames, ...}
 
 `vinetrain.runtime.metadata` parses it, for the input size, the threshold and the precision.

@@ -8,7 +8,8 @@ float16 sigmoid saturates at 1 - 2^-11 and moves the 0.9 threshold) stay in floa
 slower than FP32, since ONNX Runtime has few float16 CPU kernels and wraps the others in casts; `auto` picks
 `weights` for the CPU and `full` for CUDA.
 
-INT8: static quantization calibrated on real frames (ONNX Runtime's quantization tools); see `quantize_int8`.
+INT8: static quantization calibrated on real frames, by ONNX Runtime's quantization tools (`quantize_int8`) or by
+NNCF (`quantize_int8_nncf`, the INT8 that is faster than FP32 in OpenVINO).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import contextlib
 import logging
 import tempfile
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -98,7 +99,8 @@ class _Frames:
         return None if frame is None else {INPUT: frame[None].astype(np.float32)}
 
 
-def quantize_int8(model: onnx.ModelProto, calibration: np.ndarray) -> onnx.ModelProto:
+def quantize_int8(model: onnx.ModelProto, calibration: np.ndarray, per_channel: bool = True,
+                  op_types: Sequence[str] | None = None) -> onnx.ModelProto:
     """Static INT8 quantization, calibrated on `calibration` frames (N x 3 x H x W in [0, 1]).
 
     QDQ format (QuantizeLinear / DequantizeLinear pairs around each quantized op), per-channel int8 weights,
@@ -106,7 +108,8 @@ def quantize_int8(model: onnx.ModelProto, calibration: np.ndarray) -> onnx.Model
     into int8 kernels. On an x86 CPU, ONNX Runtime runs this network's INT8 graph no faster than its FP32 one
     (docs/export.md): the hard-swish activations of MobileNetV3 have no int8 kernel, so every one of them
     costs a dequantize and a quantize, which eats what the int8 convolutions gain. QOperator format, U8U8
-    weights and quantizing only the convolutions were measured too, and were slower still.
+    weights and quantizing only the convolutions were measured too, and were slower still (`per_channel` and
+    `op_types`, the op types quantized (None: all ONNX Runtime can), are there for scripts/bench_int8.py).
     """
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
 
@@ -114,8 +117,26 @@ def quantize_int8(model: onnx.ModelProto, calibration: np.ndarray) -> onnx.Model
         source, target = Path(folder) / "fp32.onnx", Path(folder) / "int8.onnx"
         onnx.save(model, str(source))
         quantize_static(str(source), str(target), _Frames(calibration), quant_format=QuantFormat.QDQ,
-                        per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                        calibrate_method=CalibrationMethod.MinMax)
+                        per_channel=per_channel, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+                        calibrate_method=CalibrationMethod.MinMax,
+                        op_types_to_quantize=list(op_types) if op_types is not None else None)
         quantized = onnx.load(str(target))
+    onnx.checker.check_model(quantized)
+    return quantized
+
+
+def quantize_int8_nncf(model: onnx.ModelProto, calibration: np.ndarray) -> onnx.ModelProto:
+    """Static INT8 quantization by NNCF's post-training quantization, calibrated on `calibration` frames.
+
+    Still a QDQ ONNX file, which ONNX Runtime runs too, but with the quantizers where NNCF's hardware model of
+    OpenVINO's CPU plugin puts them (its performance preset: symmetric int8 activations and per-channel weights)
+    and NNCF's bias correction. In OpenVINO, with the HSigmoid rewrite of vinetrain.runtime.openvino_model, it
+    is the INT8 that beats FP32 (docs/benchmarks.md).
+    """
+    import nncf
+
+    frames = nncf.Dataset(list(calibration), lambda frame: {INPUT: frame[None].astype(np.float32)})
+    with _quiet():
+        quantized = nncf.quantize(model, frames, subset_size=len(calibration))
     onnx.checker.check_model(quantized)
     return quantized

@@ -12,6 +12,7 @@ from vinetrain.core.errors import VinetrainError
 MIN_OPSET = 13  # Resize with sizes, the form the head's bilinear upsampling needs
 MAX_OPSET = 20  # the newest the TorchScript exporter writes in this torch
 FP16_MODES = ("weights", "full", "auto")
+QUANTIZERS = ("onnxruntime", "nncf")
 
 
 def check_opset(opset: int) -> None:
@@ -29,6 +30,10 @@ class ExportSettings:
         "auto", "weights: float16 storage, float32 compute (a CPU runs at FP32 speed, the file halves); full: "
         "float16 compute for GPUs; auto: weights for --target cpu, full for cuda.")
     int8: bool = setting(False, "Static INT8 quantization calibrated on --data frames (beyond the paper).")
+    quantizer: Literal["onnxruntime", "nncf"] = setting(
+        "onnxruntime", "Who quantizes --int8: onnxruntime (QDQ, no faster than FP32 on a CPU) or nncf (NNCF's "
+        "post-training quantization: faster than FP32 in OpenVINO, --runtime openvino; pip install "
+        "'vinetrain[openvino]').")
     opset: int = setting(17, f"ONNX opset ({MIN_OPSET}-{MAX_OPSET}).")
     dynamic_batch: bool = setting(False, "A variable batch dimension instead of batch 1.")
     optimize: bool = setting(True, "Save ONNX Runtime's portable (basic) graph optimisations in the file.")
@@ -39,6 +44,9 @@ class ExportSettings:
     def __post_init__(self) -> None:
         if self.fp16 and self.int8:
             raise VinetrainError(f"{SOURCE}: choose --fp16 or --int8, not both")
+        one_of(SOURCE, "quantizer", self.quantizer, QUANTIZERS)
+        if self.quantizer != "onnxruntime" and not self.int8:
+            raise VinetrainError(f"{SOURCE}: quantizer = {self.quantizer!r} quantizes INT8 exports; add --int8")
         one_of(SOURCE, "fp16_mode", self.fp16_mode, FP16_MODES)
         one_of(SOURCE, "target", self.target, ("cpu", "cuda"))
         check_opset(self.opset)

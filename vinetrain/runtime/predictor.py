@@ -9,6 +9,7 @@ run without torch (the runtime install, `pip install vinetrain`); checkpoints ne
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -20,6 +21,22 @@ from vinetrain.core.model_files import describe_file, is_onnx_file
 from vinetrain.runtime.metadata import onnx_threshold, session_metadata
 from vinetrain.runtime.model_checks import check_model
 from vinetrain.runtime.sessions import onnx_providers, ort_session
+
+# --runtime: where an ONNX file runs (checkpoints run in PyTorch), and for OpenVINO the precision of its float ops
+RUNTIMES = ("onnxruntime", "openvino", "openvino-bf16")
+OPENVINO_PRECISIONS = {"openvino": "fp32", "openvino-bf16": "bf16"}
+
+
+def check_runtime(runtime: str, device: str, path: Path | None = None) -> None:
+    if runtime not in RUNTIMES:
+        raise VinetrainError(f"--runtime {runtime!r}: choose one of {', '.join(RUNTIMES)}")
+    if runtime == "onnxruntime":
+        return
+    if device.startswith("cuda"):
+        raise VinetrainError(f"--runtime {runtime} runs on the CPU; --device {device} is ONNX Runtime's or "
+                             "PyTorch's (use --device cpu or auto)")
+    if path is not None and path.suffix.lower() != ".onnx":
+        raise VinetrainError(f"--runtime {runtime} runs ONNX files; export {path.name} with `vinetrain export` first")
 
 
 class Predictor(Protocol):
@@ -38,14 +55,19 @@ def as_batch(images: Any) -> np.ndarray:
     return np.ascontiguousarray(array, dtype=np.float32)
 
 
+def frame_by_frame(run: Callable[[np.ndarray], np.ndarray], batch: np.ndarray, single_batch: bool) -> np.ndarray:
+    """`run` on the whole batch, or on one frame at a time for a model exported at batch 1 (no --dynamic-batch)."""
+    if single_batch and len(batch) != 1:
+        return np.concatenate([run(frame[None]) for frame in batch])
+    return run(batch)
+
+
 class OnnxPredictor:
     """An ONNX file in ONNX Runtime, checked against what the pipeline feeds and reads before it runs
     (vinetrain.runtime.model_checks). Files of `vinetrain export` carry their input size and threshold in their
     metadata; other files are taken at the size their input declares and the paper's threshold."""
 
     def __init__(self, path: Path, device: str = "cpu", threads: int | None = None) -> None:
-        if not is_onnx_file(path):  # before ONNX Runtime, whose protobuf error does not say what the file is
-            raise VinetrainError(f"{path}: not an ONNX model: {describe_file(path)}")
         self.session = ort_session(path, providers=onnx_providers(device), threads=threads)
         self.metadata = session_metadata(self.session, str(path))
         fit = check_model(self.session.get_inputs(), self.session.get_outputs(), self.metadata, str(path))
@@ -58,21 +80,27 @@ class OnnxPredictor:
 
     def predict(self, images: Any) -> np.ndarray:
         # The exported graph ends in the sigmoid (vinetrain.model.WithSigmoid), so outputs are probabilities.
-        batch = as_batch(images)
-        if self.single_batch and len(batch) != 1:  # exported at batch 1 (no --dynamic-batch)
-            return np.concatenate([self.session.run(None, {self.input_name: frame[None]})[0] for frame in batch])
-        return self.session.run(None, {self.input_name: batch})[0]
+        return frame_by_frame(lambda batch: self.session.run(None, {self.input_name: batch})[0], as_batch(images),
+                              self.single_batch)
 
 
-def load_model(path: str | Path, device: str = "auto") -> Predictor:
+def load_model(path: str | Path, device: str = "auto", runtime: str = "onnxruntime") -> Predictor:
     """A Predictor for a vinetrain checkpoint (.pt) or an ONNX file (.onnx), refused with VinetrainError
-    before any frame when it is not what its suffix says or does not fit the pipeline."""
+    before any frame when it is not what its suffix says or does not fit the pipeline. `runtime` (RUNTIMES) runs
+    ONNX files in ONNX Runtime or in OpenVINO on the CPU (float ops in fp32 or bf16)."""
     path = Path(path)
     check_device_name(device)
+    check_runtime(runtime, device, path)
     if path.suffix.lower() == ".onnx":
         if not path.is_file():
             raise VinetrainError(f"{path}: ONNX file not found")
-        return OnnxPredictor(path, device)
+        if not is_onnx_file(path):  # before the runtime, whose protobuf error does not say what the file is
+            raise VinetrainError(f"{path}: not an ONNX model: {describe_file(path)}")
+        if runtime == "onnxruntime":
+            return OnnxPredictor(path, device)
+        from vinetrain.runtime.openvino_predictor import OpenVinoPredictor
+
+        return OpenVinoPredictor(path, OPENVINO_PRECISIONS[runtime])
     from vinetrain.runtime.torch_predictor import load_checkpoint_predictor
 
     return load_checkpoint_predictor(path, device)

@@ -1,0 +1,190 @@
+"""OpenVINO as a runtime (`--runtime openvino`, the `openvino` extra): the predictor against PyTorch with the
+export's parity limits, the HSigmoid rewrite, NNCF's INT8 export, `bench --runtime openvino` giving FP32, bf16 and
+INT8 rows with parity and test IoU, and the controller commands running their model there.
+
+`make test` installs `.[train,dev]` only, so the first test that needs OpenVINO installs the extra's packages
+into this environment (as tests/test_runtime_install.py installs from the package index), and the tests skip
+with the reason where pip cannot. Bad options need no OpenVINO and are checked first.
+"""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+
+import numpy as np
+import onnx
+import pytest
+import tomllib
+from conftest import ROOT
+from test_bad_input import check_clean_failure
+from typer.testing import CliRunner
+
+from vinetrain.bench.run import BenchSettings, bench
+from vinetrain.cli import app
+from vinetrain.control.settings import SPCSettings
+from vinetrain.control.table2 import control_eval
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_json
+from vinetrain.evaluate import evaluate
+from vinetrain.export.exporter import ExportSettings, export
+from vinetrain.export.metadata import read_metadata
+from vinetrain.export.parity import LIMITS, sample_frames, torch_probabilities
+from vinetrain.model.checkpoint import load_network
+from vinetrain.model.info import count_macs
+from vinetrain.runtime.predictor import load_model
+from vinetrain.synth import SynthConfig, synth
+
+runner = CliRunner()
+
+
+@pytest.mark.parametrize(("args", "fragment"), [
+    (["bench", "{onnx}", "--providers", "openvino"], "OpenVINO is a runtime, not an ONNX Runtime provider; use "
+                                                     "--runtime openvino"),
+    (["bench", "{onnx}", "--runtime", "tflite"], "unknown runtime(s) tflite"),
+    (["export", "{ckpt}", "-o", "{out}", "--quantizer", "nncf"], "quantizes INT8 exports; add --int8"),
+    (["simulate", "--model", "{ckpt}", "--runtime", "openvino"], "--runtime openvino runs ONNX files"),
+    (["control-eval", "--model", "{onnx}", "--data", "{ds}", "--runtime", "tflite"], "runtime = 'tflite' is not one"),
+    (["ros-node", "--model", "{onnx}", "--runtime", "openvino", "--device", "cuda"], "--runtime openvino runs on "
+                                                                                     "the CPU"),
+])
+def test_bad_runtime_options_fail_cleanly(args, fragment, exported, trained, tmp_path):
+    out = tmp_path / "out.onnx"
+    line = check_clean_failure([a.format(onnx=exported["fp32"], ckpt=trained.checkpoint, ds=trained.ds, out=out)
+                                for a in args], out)
+    assert fragment in line, line
+
+
+@pytest.fixture(scope="session")
+def openvino_extra():
+    """openvino and nncf, installed here from the package index when missing (the versions of the extra)."""
+    wanted = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["openvino"]
+    try:
+        import nncf  # noqa: F401
+        import openvino  # noqa: F401
+    except ImportError:
+        done = subprocess.run([sys.executable, "-m", "pip", "install", "-q", *wanted], capture_output=True,
+                              text=True, timeout=900)
+        if done.returncode != 0:
+            pytest.skip(f"OpenVINO tests need {' '.join(wanted)}, which pip could not install: "
+                        f"{done.stderr.strip().splitlines()[-1:]}")
+        importlib.invalidate_caches()
+    return wanted
+
+
+@pytest.fixture(scope="module")
+def exported(trained, tmp_path_factory):
+    root = tmp_path_factory.mktemp("ov")
+    return {"fp32": export(trained.checkpoint, root / "fp32.onnx", trained.ds).path, "root": root}
+
+
+@pytest.fixture(scope="module")
+def nncf_int8(openvino_extra, trained, exported):
+    return export(trained.checkpoint, exported["root"] / "int8_nncf.onnx", trained.ds,
+                  ExportSettings(int8=True, quantizer="nncf"))
+
+
+def bf16_here() -> bool:
+    import openvino
+
+    return "BF16" in openvino.Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES")
+
+
+@pytest.mark.slow
+def test_openvino_computes_what_pytorch_does_within_the_export_limits(openvino_extra, trained, exported):
+    _, network, size = load_network(trained.checkpoint)
+    frames = sample_frames(trained.ds, size, 8)
+    reference = torch_probabilities(network, frames)
+    fp32 = load_model(exported["fp32"], "cpu", "openvino")
+    assert (fp32.input_size, fp32.threshold, fp32.compute) == (size, 0.5, "fp32")
+    assert np.abs(fp32.predict(frames) - reference).max() <= LIMITS["fp32"][0]
+    assert fp32.predict(frames[:1]).shape == (1, 1, *size)
+    if bf16_here():
+        bf16 = load_model(exported["fp32"], "cpu", "openvino-bf16").predict(frames)
+        assert np.abs(bf16 - reference).max() < 0.1  # 8 bits of mantissa: close, not equal
+        assert np.abs(bf16 - reference).max() > 1e-4  # and computed in bf16 indeed
+    else:
+        with pytest.raises(VinetrainError, match="no bf16 instructions"):
+            load_model(exported["fp32"], "cpu", "openvino-bf16")
+
+
+@pytest.mark.slow
+def test_every_hard_sigmoid_of_the_network_becomes_an_exact_hsigmoid(openvino_extra, trained, exported):
+    import openvino
+
+    from vinetrain.runtime.openvino_model import compile_openvino, hard_sigmoids_as_hsigmoid
+
+    graph = onnx.load(str(exported["fp32"]))
+    hard_sigmoids = sum(node.op_type == "HardSigmoid" for node in graph.graph.node)
+    assert hard_sigmoids > 0  # MobileNetV3's hard-swish and squeeze-excitation gates
+    model = openvino.Core().read_model(str(exported["fp32"]))
+    assert hard_sigmoids_as_hsigmoid(model) == hard_sigmoids
+    assert not any(op.get_type_name() == "HardSigmoid" for op in model.get_ops())
+    frames = sample_frames(trained.ds, (64, 64), 4)
+    outputs = [np.concatenate([compile_openvino(exported["fp32"], rewrite=rewrite).create_infer_request()
+                               .infer({0: frame[None]})[0] for frame in frames]) for rewrite in (True, False)]
+    np.testing.assert_allclose(outputs[0], outputs[1], atol=1e-5)
+
+
+@pytest.mark.slow
+def test_nncf_int8_export_records_its_quantizer_and_passes_parity(trained, nncf_int8):
+    metadata = read_metadata(nncf_int8.path)
+    assert (metadata["precision"], metadata["quantizer"]) == ("int8", "nncf")
+    _, network, size = load_network(trained.checkpoint)
+    assert metadata["macs"] == count_macs(network, *size) > 0
+    assert nncf_int8.parity.passed and nncf_int8.parity.mask_iou >= LIMITS["int8"][1]
+    graph = onnx.load(str(nncf_int8.path))
+    assert sum(node.op_type == "QuantizeLinear" for node in graph.graph.node) > 10
+
+
+@pytest.mark.slow
+def test_bench_runtime_openvino_rows_fp32_bf16_int8_with_parity_and_test_iou(trained, exported, nncf_int8):
+    settings = BenchSettings(runtime="openvino", runs=3, warmup=1, min_seconds=0.0, energy="none", threads=1)
+    rows = bench([exported["fp32"], nncf_int8.path], settings, trained.checkpoint, "cpu", data=trained.ds)
+    by_kind = {(row.provider, row.precision): row for row in rows}
+    assert list(by_kind) == [("pytorch", "fp32"), ("openvino-cpu", "fp32"), ("openvino-cpu", "bf16"),
+                             ("openvino-cpu", "int8")]  # --runtime openvino: no ONNX Runtime rows
+    onnxruntime_iou = evaluate(exported["fp32"], trained.ds, json_path=exported["root"] / "eval" / "m.json",
+                               device="cpu").metrics["iou"]
+    fp32, bf16, int8 = (by_kind["openvino-cpu", kind] for kind in ("fp32", "bf16", "int8"))
+    assert fp32.test_iou == pytest.approx(onnxruntime_iou, abs=1e-3)
+    assert fp32.parity_passed and fp32.parity_max_abs_diff <= 1e-4 and int8.parity_passed
+    assert by_kind["pytorch", "fp32"].test_iou == pytest.approx(onnxruntime_iou, abs=1e-3)
+    macs = read_metadata(exported["fp32"])["macs"]
+    assert fp32.gflops == pytest.approx(2 * macs / (fp32.latency_ms_mean * 1e6))
+    assert 0 < fp32.peak_share < 1 and "FLOP/cycle" in fp32.peak_basis
+    if bf16_here():
+        assert bf16.parity_passed and bf16.compute == "bf16" and bf16.peak_gflops > fp32.peak_gflops
+    else:
+        assert bf16.latency_ms_mean is None and "no bf16 instructions" in bf16.note
+
+
+@pytest.mark.slow
+def test_control_eval_and_the_commands_run_their_model_in_openvino(openvino_extra, exported, tmp_path):
+    synth(tmp_path / "synth", SynthConfig(sites=["baone"], frames=3, width=160, height=120, seed=2))
+    site = tmp_path / "synth" / "baone"
+    here = control_eval(exported["fp32"], site, settings=SPCSettings(runtime="openvino"), device="cpu")
+    assert here == control_eval(exported["fp32"], site, device="cpu")  # FP32 masks: the same commands
+    done = runner.invoke(app, ["control-eval", "--model", str(exported["fp32"]), "--data", str(site), "--runtime",
+                               "openvino", "--json", str(tmp_path / "t2.json")])
+    assert done.exit_code == 0, done.output
+    assert read_json(tmp_path / "t2.json")
+    commands = {}
+    for runtime in ("onnxruntime", "openvino"):
+        out = tmp_path / f"{runtime}.csv"
+        done = runner.invoke(app, ["control", "--model", str(exported["fp32"]), "--rgb", str(site / "images"),
+                                   "--depth", str(site / "depth"), "--out", str(out), "--runtime", runtime,
+                                   "--device", "cpu"])
+        assert done.exit_code == 0, done.output
+        commands[runtime] = out.read_text().splitlines()[1:]  # after the settings line, which names the runtime
+    assert len(commands["openvino"]) == 1 + 3 * 3 and commands["openvino"] == commands["onnxruntime"]
+    drives = {}
+    for runtime in ("onnxruntime", "openvino"):
+        done = runner.invoke(app, ["simulate", "--model", str(exported["fp32"]), "--runtime", runtime, "--trials", "1",
+                                   "--row-length", "1", "--image-size", "64", "--json", str(tmp_path / f"{runtime}.json"),
+                                   "--device", "cpu"])
+        assert done.exit_code == 0, done.output
+        drives[runtime] = read_json(tmp_path / f"{runtime}.json")
+    assert drives["openvino"]["settings"]["runtime"] == "openvino"
+    assert drives["openvino"]["mae_m"] == pytest.approx(drives["onnxruntime"]["mae_m"], abs=1e-6)
