@@ -11,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
+from vinetrain.core.errors import VinetrainError
 from vinetrain.sim import robot
 from vinetrain.sim.loop import SimConfig, build_world, simulate
 
@@ -151,3 +152,25 @@ def test_segmin_drives_a_pergola_row_where_spc_finds_no_corridor(tmp_path):
     spc = simulate(None, SimConfig(layout="pergola", trials=1, row_length=8.0, time_limit_factor=1.0)).summary()
     assert spc["completed"] == 0 and spc["fault_rate"] > 0.9
     assert build_world(SimConfig(layout="orchard"), 0).layout.style.name == "orchard"
+
+
+def test_the_layout_matrix_runs_each_combination_as_simulate_does_and_tabulates_it():
+    from vinetrain.sim.matrix import closed_loop_matrix, markdown
+
+    base = SimConfig(trials=1, row_length=2.0)
+    seen = []
+    rows = closed_loop_matrix(None, base, layouts=("pergola",), controllers=("spc", "segmin"),
+                              worlds=("straight",), masks=("true",), done=seen.append)
+    assert seen == rows and [(r["controller"], r["masks"]) for r in rows] == [("spc", "true"), ("segmin", "true")]
+    # Each row is simulate's own figures for that combination.
+    alone = simulate(None, dataclasses.replace(base, layout="pergola", controller="segmin")).summary()
+    assert {key: alone[key] for key in ("mae_m", "completed", "fault_rate")} == {
+        key: rows[1][key] for key in ("mae_m", "completed", "fault_rate")}
+    assert rows[0]["completed"] == 0 and rows[0]["fault_rate"] > 0.9
+    table = markdown(rows).splitlines()
+    assert table[0] == "| layout | controller | straight, true masks |"
+    spc, segmin = rows
+    assert table[2] == f"| pergola | spc | {spc['mae_m']:.3f} m, 0/1, faults {100 * spc['fault_rate']:.1f}% |"
+    assert table[3].startswith(f"| pergola | segmin | {segmin['mae_m']:.3f} m, 1/1, faults ")
+    with pytest.raises(VinetrainError, match="needs a network"):
+        closed_loop_matrix(None, base, masks=("network",))
