@@ -12,7 +12,7 @@ from vinetrain.core.errors import VinetrainError
 from vinetrain.model import MODEL_NAMES
 from vinetrain.model.info import count_macs, count_parameters
 from vinetrain.model.paper import pool_geometry
-from vinetrain.model.pretrained import init_backbone
+from vinetrain.model.pretrained import init_weights
 from vinetrain.model.registry import MODELS, WithSigmoid, build_model
 
 
@@ -108,7 +108,7 @@ def test_pretrained_file_loads_into_the_backbone(tmp_path, name):
     path = tmp_path / "mnv3.pth"
     torch.save(source, path)
     model = build_model(name)
-    report = init_backbone(model, str(path))
+    report = init_weights(model, name, str(path))
     own = model.state_dict()
     prefix = model.backbone_state_prefix()
     backbone_keys = [k for k in own if k.startswith(prefix)]
@@ -122,7 +122,7 @@ def test_pretrained_file_reports_shape_mismatches(tmp_path):
     source = torchvision.models.mobilenet_v3_large(weights=None).state_dict()
     source["features.0.0.weight"] = torch.zeros(16, 1, 3, 3)
     torch.save(source, tmp_path / "bad.pth")
-    report = init_backbone(build_model("paper"), str(tmp_path / "bad.pth"))
+    report = init_weights(build_model("paper"), "paper", str(tmp_path / "bad.pth"))
     assert report.mismatched == ["0.0.weight (16, 1, 3, 3) vs (16, 3, 3, 3)"]
     assert "1 shape mismatches" in report.summary()
 
@@ -130,9 +130,9 @@ def test_pretrained_file_reports_shape_mismatches(tmp_path):
 def test_pretrained_file_of_another_network_is_refused(tmp_path):
     torch.save(torch.nn.Linear(3, 2).state_dict(), tmp_path / "linear.pth")
     with pytest.raises(VinetrainError, match="no tensor matches"):
-        init_backbone(build_model("paper"), str(tmp_path / "linear.pth"))
+        init_weights(build_model("paper"), "paper", str(tmp_path / "linear.pth"))
     with pytest.raises(VinetrainError, match="file not found"):
-        init_backbone(build_model("paper"), str(tmp_path / "missing.pth"))
+        init_weights(build_model("paper"), "paper", str(tmp_path / "missing.pth"))
 
 
 def test_imagenet_offline_explains_how_to_pass_a_file(monkeypatch):
@@ -141,4 +141,4 @@ def test_imagenet_offline_explains_how_to_pass_a_file(monkeypatch):
 
     monkeypatch.setattr(torchvision.models._api, "load_state_dict_from_url", offline)
     with pytest.raises(VinetrainError, match="--pretrained PATH"):
-        init_backbone(build_model("paper"), "imagenet")
+        init_weights(build_model("paper"), "paper", "imagenet")

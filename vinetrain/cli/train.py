@@ -1,4 +1,4 @@
-"""Commands `info`, `train` and `evaluate`."""
+"""Commands `info`, `train`, `pretrain` and `evaluate`."""
 
 from __future__ import annotations
 
@@ -9,13 +9,16 @@ import typer
 from vinetrain.cli import common
 from vinetrain.core import paper
 from vinetrain.core.config import SettingsInput
+from vinetrain.core.errors import VinetrainError
 from vinetrain.evaluate import EvaluateSettings
 from vinetrain.train.config import TrainConfig
+from vinetrain.train.pretrain import PretrainSettings
 
 
 def register(app: typer.Typer) -> None:
     common.command(app, "info", info_command)
     common.command(app, "train", train_command)
+    common.command(app, "pretrain", pretrain_command)
     common.command(app, "evaluate", evaluate_command)
 
 
@@ -51,6 +54,29 @@ def train_command(
     from vinetrain.train.loop import train as run_training
 
     run_training(data, out, settings.path, settings.overrides, device=device, resume=resume, overwrite=overwrite)
+
+
+@common.settings_options(PretrainSettings, panel="Pretraining settings")
+def pretrain_command(
+    out: Path = typer.Option(..., "--out", help="Job folder: the rendered sites, the data set, the run folder and "
+                             "pretrained.pt."),
+    device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
+    resume: bool = typer.Option(False, help="Continue the job in --out with its own settings: finished stages are "
+                                "reused, training continues from run/last.pt."),
+    overwrite: bool = typer.Option(False, help="Replace a non-empty --out folder."),
+    settings: SettingsInput | None = None,
+) -> None:
+    """Train a network on many random synthetic sites (every realism, row layout and camera orientation, true
+    masks as labels) and write OUT/pretrained.pt, for `vinetrain train --pretrained OUT/pretrained.pt` to
+    fine-tune on a few annotated frames of your own site. Under `torchrun --nproc_per_node N -m vinetrain
+    pretrain ...` the processes render in turn and train with DistributedDataParallel.
+    """
+    from vinetrain.train.pretrain import pretrain
+
+    if resume and (settings.path is not None or settings.overrides):
+        raise VinetrainError("--resume: a resumed pretraining keeps the settings in its pretrain.yaml; "
+                             "give no --config, --set or setting flags")
+    pretrain(out, None if resume else settings.build(), device=device, resume=resume, overwrite=overwrite)
 
 
 @common.settings_options(EvaluateSettings, panel="Evaluation settings")

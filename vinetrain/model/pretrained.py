@@ -1,7 +1,9 @@
-"""Backbone initialisation for transfer learning: ImageNet weights, a local state-dict file, or none.
+"""Initial weights for transfer learning: ImageNet weights, a local state-dict file, a vinetrain checkpoint, or none.
 
-Weights are matched by name against torchvision's MobileNetV3-Large (`features.*` keys), so a file saved from
-`torchvision.models.mobilenet_v3_large().state_dict()` works, as does the backbone of a vinetrain checkpoint.
+A state dict's weights are matched by name against torchvision's MobileNetV3-Large (`features.*` keys), so a file
+saved from `torchvision.models.mobilenet_v3_large().state_dict()` gives the backbone. A vinetrain checkpoint
+(`vinetrain train` or `vinetrain pretrain`) gives the whole network, head included, and must therefore be of the
+architecture being trained: its head is what a fine-tune on a few frames cannot afford to learn again.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from torch import nn
 from torchvision.models import MobileNet_V3_Large_Weights
 
 from vinetrain.core.errors import VinetrainError
-from vinetrain.model.checkpoint import read_torch_file
+from vinetrain.model.checkpoint import FORMAT, read_torch_file, restore_model
 
 IMAGENET = MobileNet_V3_Large_Weights.IMAGENET1K_V1
 # Key prefixes under which a MobileNetV3-Large backbone appears in files we accept.
@@ -29,9 +31,10 @@ class LoadReport:
     missing: list[str] = field(default_factory=list)  # backbone keys the file did not provide
     mismatched: list[str] = field(default_factory=list)  # same name, different shape
     unused: int = 0  # keys of the file the backbone does not have (e.g. layers after the tap, the classifier)
+    part: str = "backbone"  # or "network": a checkpoint's every tensor
 
     def summary(self) -> str:
-        text = f"{self.source}: loaded {self.loaded} backbone tensors"
+        text = f"{self.source}: loaded {self.loaded} {self.part} tensors"
         if self.unused:
             text += f", ignored {self.unused} keys the model does not use"
         if self.missing:
@@ -55,16 +58,31 @@ def imagenet_state_dict() -> dict[str, torch.Tensor]:
         ) from exc
 
 
-def file_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
+def read_pretrained(path: str | Path) -> dict:
+    """The file's content: a vinetrain checkpoint (its `format` key says so) or a state dict."""
     path = Path(path)
     if not path.is_file():
         raise VinetrainError(f"--pretrained {path}: file not found (or use 'imagenet' or 'none')")
     state = read_torch_file(path, "state dict", label=f"--pretrained {path}")
-    if isinstance(state, dict) and isinstance(state.get("model"), dict):
-        state = state["model"]  # a vinetrain checkpoint
+    if isinstance(state, dict) and state.get("format") == FORMAT:
+        return state
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise VinetrainError(f"--pretrained {path}: expected a dict of tensors (a state dict)")
+        raise VinetrainError(f"--pretrained {path}: expected a dict of tensors (a state dict) or a vinetrain "
+                             "checkpoint")
     return state
+
+
+def load_whole(model: nn.Module, arch: str, checkpoint: dict, source: str) -> LoadReport:
+    """Every tensor of vinetrain checkpoint `checkpoint` into `model`, a fresh `arch` network."""
+    if checkpoint.get("arch") != arch:
+        raise VinetrainError(f"--pretrained {source}: a {checkpoint.get('arch')!r} checkpoint cannot start a "
+                             f"{arch!r} network (train with --model {checkpoint.get('arch')}, or pretrain with a "
+                             f"recipe whose model is {arch!r})")
+    if checkpoint.get("channels"):
+        raise VinetrainError(f"--pretrained {source}: a pruned checkpoint; fine-tune it with `vinetrain prune "
+                             "--finetune-epochs N` instead")
+    restore_model(checkpoint, f"--pretrained {source}", model)
+    return LoadReport(source=source, loaded=len(checkpoint["model"]), part="network")
 
 
 def _as_features(state: dict[str, torch.Tensor]) -> tuple[dict[str, torch.Tensor], int]:
@@ -97,10 +115,14 @@ def load_backbone(model: nn.Module, state: dict[str, torch.Tensor], source: str)
     return report
 
 
-def init_backbone(model: nn.Module, pretrained: str) -> LoadReport | None:
-    """`pretrained` is 'imagenet', 'none' or a path to a state-dict file."""
+def init_weights(model: nn.Module, arch: str, pretrained: str) -> LoadReport | None:
+    """`pretrained` is 'imagenet', 'none', a state-dict file (the backbone) or a vinetrain checkpoint of network
+    `arch` (all of it)."""
     if pretrained == "none":
         return None
     if pretrained == "imagenet":
         return load_backbone(model, imagenet_state_dict(), f"ImageNet ({IMAGENET.url})")
-    return load_backbone(model, file_state_dict(pretrained), str(pretrained))
+    state = read_pretrained(pretrained)
+    if state.get("format") == FORMAT:
+        return load_whole(model, arch, state, str(pretrained))
+    return load_backbone(model, state, str(pretrained))

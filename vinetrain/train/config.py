@@ -19,8 +19,9 @@ SOURCE = "train config"
 class TrainConfig:
     model: str = setting(DEFAULT_MODEL, f"Network: {', '.join(MODEL_NAMES)} (paper: the paper's Lite R-ASPP head; "
                          "paper-fine: the same with a 1/4-resolution classifier, a sharper mask).")
-    pretrained: str = setting("imagenet", "Backbone weights: imagenet (torchvision's, downloaded once), none, or "
-                              "a state-dict file.")
+    pretrained: str = setting("imagenet", "Initial weights: imagenet (torchvision's backbone, downloaded once), "
+                              "none, a state-dict file (its backbone), or a vinetrain checkpoint of the same model "
+                              "(the whole network: how `vinetrain pretrain`'s pretrained.pt is fine-tuned).")
     freeze_backbone_epochs: int = setting(paper.EPOCHS, "Epochs that train the head only before all layers "
                                           "train (the paper trains the head only).")
     epochs: int = setting(paper.EPOCHS, "Maximum epochs.")

@@ -27,7 +27,7 @@ from vinetrain.core.io import check_outputs, write_csv
 from vinetrain.core.metrics import per_image_scores
 from vinetrain.core.parallel import free_cores
 from vinetrain.model.checkpoint import apply_channel_spec, load_checkpoint, restore_model, save_checkpoint
-from vinetrain.model.pretrained import init_backbone
+from vinetrain.model.pretrained import init_weights
 from vinetrain.model.registry import build_model
 from vinetrain.train import distributed, report, run_folder
 from vinetrain.train.config import TrainConfig, resolve_config
@@ -161,7 +161,7 @@ class Trainer:
         if fresh and initial is not None:
             restore_model(initial, "the starting checkpoint", model)
         elif fresh:
-            loaded = init_backbone(model, self.cfg.pretrained)
+            loaded = init_weights(model, self.cfg.model, self.cfg.pretrained)
             if loaded is not None:
                 self.say(loaded.summary())
         return model

@@ -1,0 +1,194 @@
+"""`vinetrain pretrain`: a network trained on many random synthetic sites, for `train --pretrained` to fine-tune.
+
+    OUT/pretrain.yaml           the PretrainSettings of the job (a resumed job keeps them)
+    OUT/synth/REALISM-LAYOUT/   `synth`'s drives of the sites of that look and row layout (640x480 unless set)
+    OUT/dataset/                the 224x224 data set of every site, built from the TRUE masks (synthetic labels)
+    OUT/train.yaml              the resolved training config (the recipe with this job's epochs, threads, budget)
+    OUT/run/                    `train`'s run folder (best.pt, last.pt, metrics.csv, curves.png)
+    OUT/pretrained.pt           best.pt, written last: the file to fine-tune (`train --pretrained OUT/pretrained.pt`)
+    OUT/pretrain.json           sites, frame counts, minutes per stage (of the last invocation), best
+                                validation scores
+
+The sites are named `pretrain-NN` and drawn from their name and the seed, so no preset (`grugliasco`, `baone`) is
+among them and those stay unseen; they are spread in turn over every realism x layout pair. Each stage's output is
+complete or absent (staged folders, atomic files), so `--resume` reuses what a stopped job finished and continues
+its training from run/last.pt. Under torchrun every process runs this: the sites' groups are rendered by the
+processes in turn, the first builds the data set, and all of them train together (DistributedDataParallel).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from vinetrain.core import paper
+from vinetrain.core.config import at_least, dump_yaml, from_mapping, in_range, load_config, setting, to_dict
+from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import atomic_write_bytes, atomic_write_text, check_outputs, write_json
+from vinetrain.core.progress import console
+from vinetrain.dataset.build import build_dataset
+from vinetrain.synth import SynthConfig, synth
+from vinetrain.train.config import TrainConfig
+from vinetrain.world.field import check_realism
+from vinetrain.world.overhead import check_layout
+
+SOURCE = "pretrain settings"
+SETTINGS_FILE = "pretrain.yaml"
+
+
+@dataclass(frozen=True)
+class PretrainSettings:
+    sites: int = setting(24, "Random sites to render (named pretrain-NN, drawn from the name and the seed).")
+    frames: int = setting(12, "Frames per site and camera orientation (centre, left, right).")
+    realism: list[str] = setting(help="Looks the sites are spread over: clean, field.",
+                                 factory=lambda: ["clean", "field"])
+    layouts: list[str] = setting(help="Row layouts the sites are spread over: vsp, pergola, orchard.",
+                                 factory=lambda: ["vsp", "pergola", "orchard"])
+    width: int = setting(320, "Rendered frame width in pixels (the data set is 224x224, so 640x480 would cost 3x "
+                         "the rendering for little).")
+    height: int = setting(240, "Rendered frame height in pixels.")
+    seed: int = setting(0, "Seed of the sites, the drives, the validation draw and the training.")
+    recipe: str = setting("train_demo", "Training config (a YAML file or a bundled name) the network is trained "
+                          "with; epochs, threads and max_minutes below replace its own.")
+    epochs: int = setting(30, "Epochs over all the sites' frames.")
+    threads: int | None = setting(None, "PyTorch CPU threads (0: the cores free when training starts; unset: the "
+                                  "recipe's).")
+    max_minutes: float | None = setting(None, "Wall-clock budget of the training (unset: none).")
+
+    def __post_init__(self) -> None:
+        at_least(SOURCE, "sites", self.sites, 1)
+        at_least(SOURCE, "frames", self.frames, 1)
+        at_least(SOURCE, "epochs", self.epochs, 1)
+        in_range(SOURCE, "width", self.width, 16, 4096)
+        in_range(SOURCE, "height", self.height, 16, 4096)
+        for name, values, check in (("realism", self.realism, check_realism), ("layouts", self.layouts, check_layout)):
+            if not values or len(set(values)) != len(values):
+                raise VinetrainError(f"{SOURCE}: {name} = {values!r}: list each choice once, at least one")
+            for value in values:
+                check(SOURCE, value)
+        if self.threads is not None:
+            at_least(SOURCE, "threads", self.threads, 0)
+        if self.max_minutes is not None:
+            in_range(SOURCE, "max_minutes", self.max_minutes, 0.0, float("inf"), low_open=True)
+
+
+@dataclass(frozen=True)
+class PretrainResult:
+    out: Path
+    checkpoint: Path  # OUT/pretrained.pt
+    summary: dict[str, Any]  # what OUT/pretrain.json holds
+
+
+def site_groups(settings: PretrainSettings) -> dict[tuple[str, str], list[str]]:
+    """(realism, layout) -> the names of its sites: site i goes to the i-th pair in turn, so every pair gets
+    sites as soon as there are as many sites as pairs, and the pairs differ by at most one site."""
+    pairs = [(realism, layout) for realism in settings.realism for layout in settings.layouts]
+    groups: dict[tuple[str, str], list[str]] = {pair: [] for pair in pairs}
+    for index in range(settings.sites):
+        groups[pairs[index % len(pairs)]].append(f"pretrain-{index:02d}")
+    return {pair: names for pair, names in groups.items() if names}
+
+
+def training_config(settings: PretrainSettings) -> TrainConfig:
+    """The recipe with this job's epochs, threads, budget and seed, trained from no weights: the recipe's own
+    `pretrained` would be ImageNet for train_paper, and pretraining is what stands in for it here."""
+    recipe = load_config(TrainConfig, settings.recipe)
+    threads = settings.threads if settings.threads is not None else recipe.threads
+    return dataclasses.replace(recipe, epochs=settings.epochs, threads=threads, max_minutes=settings.max_minutes,
+                               seed=settings.seed, pretrained="none")
+
+
+def stored_settings(out: Path) -> PretrainSettings:
+    path = out / SETTINGS_FILE
+    if not path.is_file():
+        raise VinetrainError(f"--resume: {out} holds no {SETTINGS_FILE}; it is not a pretraining job's folder")
+    return from_mapping(PretrainSettings, yaml.safe_load(path.read_text(encoding="utf-8")), str(path))
+
+
+def pretrain(out: str | Path, settings: PretrainSettings | None = None, device: str = "auto",
+             resume: bool = False, overwrite: bool = False) -> PretrainResult:
+    """Render, build and train as the module's docstring says; `resume` continues the job in `out` with its own
+    settings (`settings` must then be None)."""
+    # Here, not at the top: the CLI builds its options from PretrainSettings where torch is not installed.
+    from vinetrain.core.device import resolve_device
+    from vinetrain.train import distributed
+    from vinetrain.train.loop import train
+
+    out = Path(out)
+    if resume:
+        if settings is not None:
+            raise VinetrainError("--resume: a resumed pretraining keeps the settings in its pretrain.yaml")
+        settings = stored_settings(out)
+    else:
+        settings = settings if settings is not None else PretrainSettings()
+        check_outputs({"--out": out}, [], overwrite, folders=("--out",))
+    context = distributed.setup(resolve_device(device).type)
+    try:
+        minutes: dict[str, float] = {}
+        if context.is_main and not resume:
+            if out.exists():
+                shutil.rmtree(out)  # --overwrite: no file of the old job is left beside the new one's
+            atomic_write_text(out / SETTINGS_FILE, dump_yaml(settings))
+        distributed.barrier(context)
+        sources = _render(out, settings, context, minutes)
+        if context.is_main:
+            _build(out, sources, settings, minutes)
+            atomic_write_text(out / "train.yaml", dump_yaml(training_config(settings)))
+        distributed.barrier(context)
+        start = time.perf_counter()
+        run = out / "run"
+        resumed = (run / "last.pt").is_file()  # a resumed job whose training had started
+        result = train(out / "dataset", run, None if resumed else out / "train.yaml", device=device,
+                       resume=run if resumed else None,
+                       on_interrupt=f"continue with `vinetrain pretrain --out {out} --resume`")
+        minutes["train"] = (time.perf_counter() - start) / 60
+        if not context.is_main:
+            return PretrainResult(out, out / "pretrained.pt", {})
+        summary = {"settings": to_dict(settings), "sites": {f"{r}-{layout}": names for (r, layout), names in
+                                                            site_groups(settings).items()},
+                   "frames": len(sources) * settings.frames * len(paper.ORIENTATIONS),
+                   "minutes": minutes, "epochs": result.epochs,
+                   "best_epoch": result.best_epoch, "stopped": result.stopped,
+                   "images_per_s": round(result.images_per_s, 2), "best_val": result.best_metrics}
+        checkpoint = atomic_write_bytes(out / "pretrained.pt", result.best.read_bytes())
+        write_json(out / "pretrain.json", summary)
+        console.print(f"pretrained network: {checkpoint} (fine-tune it with `vinetrain train --pretrained "
+                      f"{checkpoint}`)")
+        return PretrainResult(out, checkpoint, summary)
+    finally:
+        distributed.cleanup(context)
+
+
+def _render(out: Path, settings: PretrainSettings, context: Any, minutes: dict[str, float]) -> list[Path]:
+    """Every site's folder; each process renders the groups whose turn is its rank, skipping finished ones."""
+    from vinetrain.train import distributed
+
+    sources = []
+    for index, ((realism, layout), names) in enumerate(site_groups(settings).items()):
+        folder = out / "synth" / f"{realism}-{layout}"
+        sources += [folder / name for name in names]
+        if index % context.world_size != context.rank or (folder / names[-1] / "manifest.csv").is_file():
+            continue
+        start = time.perf_counter()
+        console.print(f"rendering {len(names)} {realism} {layout} site(s) into {folder}")
+        synth(folder, SynthConfig(sites=names, frames=settings.frames, seed=settings.seed, width=settings.width,
+                                  height=settings.height, realism=realism, layout=layout), overwrite=True)
+        minutes[f"render {realism}-{layout}"] = (time.perf_counter() - start) / 60
+    distributed.barrier(context)
+    return sources
+
+
+def _build(out: Path, sources: list[Path], settings: PretrainSettings, minutes: dict[str, float]) -> None:
+    if (out / "dataset" / "manifest.csv").is_file():
+        return
+    start = time.perf_counter()
+    console.print(f"building the {paper.INPUT_SIZE}x{paper.INPUT_SIZE} data set of {len(sources)} sites from "
+                  "their true masks")
+    build_dataset(sources, out / "dataset", seed=settings.seed, overwrite=True)
+    minutes["dataset"] = (time.perf_counter() - start) / 60
