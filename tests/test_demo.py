@@ -9,6 +9,7 @@ import shutil
 import subprocess
 
 import pytest
+import yaml
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
@@ -17,13 +18,14 @@ from vinetrain.core.config import to_dict
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_csv, read_json
 from vinetrain.dataset.layout import read_manifest
+from vinetrain.demo.report import data_uri
 from vinetrain.demo.stages import EXPORTS, DemoConfig, demo
 from vinetrain.model.checkpoint import load_checkpoint
 
 pytestmark = pytest.mark.slow
 
-STAGES = ("synth", "annotate", "dataset", "train", "evaluate", "prune", "export", "bench", "control", "simulate",
-          "vegindex")
+STAGES = ("synth", "annotate", "dataset", "train", "evaluate", "few_shot", "prune", "export", "bench", "control",
+          "simulate", "layouts", "vegindex")
 
 
 # The quick demo with one companion site rather than three: every stage still runs on more than one training
@@ -44,7 +46,8 @@ def test_every_stage_leaves_its_output(demo_run):
                  "train/run/best.pt", "train/run/curves.png", "evaluate/metrics.json", "prune/pruned.pt",
                  "prune/pruned.report.json", *(f"export/{name}" for name in EXPORTS), "bench/rows.json",
                  "bench/table.md", "bench/plot.png", "control/table2.json", "simulate/straight_model.json",
-                 "simulate/curved_oracle.png", "vegindex/stats.csv", "results.json", "report.html"):
+                 "simulate/curved_oracle.png", "layouts/table.md", "vegindex/stats.csv", "few_shot/few_shot.json",
+                 "few_shot/few_shot.md", "few_shot/few_shot.png", "results.json", "report.html"):
         assert (out / path).is_file(), path
     results = json.loads(json.dumps(results))
     assert read_json(out / "results.json") == results
@@ -52,6 +55,8 @@ def test_every_stage_leaves_its_output(demo_run):
         assert re.fullmatch("[0-9a-f]{64}", read_json(out / stage / "stage.json")["fingerprint"]), stage
     # Each stage's own files hold the figures the results show.
     assert read_json(out / "evaluate" / "metrics.json") == results["evaluate"]
+    assert {**read_json(out / "few_shot" / "few_shot.json"), "settings": results["few_shot"]["settings"]} == \
+        results["few_shot"]
     report = read_json(out / "prune" / "pruned.report.json")
     assert {key: results["prune"][key] for key in report} == report
     assert read_json(out / "bench" / "rows.json") == results["bench"]["rows"]
@@ -65,7 +70,7 @@ def test_every_stage_leaves_its_output(demo_run):
     assert [r["image"] for r in stats] == [r["image"] for r in results["vegindex"]["rows"]] and len(stats) == 3
     best = load_checkpoint(out / "train" / "run" / "best.pt")
     assert best["arch"] == results["train"]["model"] == "paper-fine" and best["epoch"] == 1
-    for png in ("train/run/curves.png", "bench/plot.png", "simulate/curved_oracle.png"):
+    for png in ("train/run/curves.png", "bench/plot.png", "simulate/curved_oracle.png", "few_shot/few_shot.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
 
 
@@ -89,6 +94,46 @@ def test_results_hold_every_stages_figures(demo_run):
     assert {r["model"] for r in results["bench"]["rows"]} >= set(EXPORTS)
     assert set(results["control"]) == {"centre", "left", "right"}
     assert results["simulate"]["straight_oracle"]["trials"] == 1
+    # Every layout x controller x world, on the network's masks and on the true ones, one trial each.
+    layouts = results["layouts"]["rows"]
+    assert len(layouts) == 3 * 3 * 2 * 2 and {r["trials"] for r in layouts} == {1}
+    assert {(r["layout"], r["controller"], r["world"], r["masks"]) for r in layouts} == {
+        (layout, controller, world, masks) for layout in ("vsp", "pergola", "orchard")
+        for controller in ("spc", "segmin", "segmind") for world in ("straight", "curved")
+        for masks in ("network", "true")}
+    # Under a closed canopy SPC finds no free column on the true masks: it faults on every frame.
+    assert all(r["fault_rate"] > 0.9 for r in layouts
+               if r["controller"] == "spc" and r["layout"] != "vsp" and r["masks"] == "true")
+
+
+def test_few_shot_fine_tunes_the_trained_network_on_pool_frames_and_scores_the_test_block(demo_run):
+    out, results, config = demo_run
+    curve = results["few_shot"]
+    # 2 frames per drive: the first is the pool, the last the test block (no gap); one step per fine-tune.
+    assert curve["counts"] == [2] and curve["pool"] == 3 and curve["test"] == 3 and curve["steps"] == 1
+    assert curve["baseline"]["steps"] == 3 and "selection" not in curve
+    runs = [curve["zero_shot"], *curve["curve"]["pretrained"].values(), *curve["curve"]["scratch"].values(),
+            curve["baseline"]]
+    assert len(runs) == 4 and all(0.0 <= r["iou"] <= 1.0 and 0.0 <= r["pixel_accuracy"] <= 1.0 for r in runs)
+    assert curve["goal"]["target"] == round(0.95 * curve["baseline"]["iou"], 4)
+    assert curve["goal"]["met"] == (curve["curve"]["pretrained"]["2"]["iou"] >= curve["goal"]["target"])
+    # The fine-tune starts from the demo's network at the lower lr; from scratch, from nothing at the recipe's.
+    folder = out / "few_shot"
+    pretrained = yaml.safe_load((folder / "configs" / "pretrained-2.yaml").read_text())
+    scratch = yaml.safe_load((folder / "configs" / "scratch-2.yaml").read_text())
+    assert pretrained["pretrained"] == str(out / "train" / "run" / "best.pt") and pretrained["lr"] == 5e-4
+    assert scratch["pretrained"] == "none" and scratch["lr"] == 0.002 and scratch["epochs"] == 1
+    # Trained on refined pool frames, each a frame of another place than the test block's (the drives' last).
+    manifest = read_csv(folder / "data" / "runs" / "pretrained-2" / "manifest.csv")
+    trained = {row["id"].split("#")[0] for row in manifest if row["split"] == "train"}
+    tested = {row["id"].split("#")[0] for row in manifest if row["split"] == "test"}
+    assert len(trained) == 2 and len(tested) == 3 and not trained & tested
+    assert all(id_.endswith("_0001") for id_ in tested) and all(id_.endswith("_0000") for id_ in trained)
+    assert "Goal: 2 frames from the pretraining >= 0.95x" in (folder / "few_shot.md").read_text()
+    page = (out / "report.html").read_text()
+    section = page[page.index("<h2>Annotate less</h2>"):]
+    assert data_uri(folder / "few_shot.png") in section and "stands in for the synthetic pretraining" in section
+    assert f"all 3 pool frames (from scratch, 3 steps)</td><td></td><td>{curve['baseline']['iou']:.3f}" in section
 
 
 def test_a_second_run_reuses_every_stage_and_a_change_redoes_what_depends_on_it(demo_run):
@@ -148,6 +193,9 @@ def test_the_report_renders_in_chromium_with_every_image(demo_run, tmp_path):
     ({"train_site": "a,b,a"}, "names a site twice"),
     ({"train_site": "a,,b"}, "empty site name"),
     ({"companion_sites": -1}, "companion_sites"),
+    ({"few_shot_counts": "5,x"}, "few_shot_counts = '5,x': expected whole numbers, comma-separated"),
+    ({"few_shot_counts": "10,5"}, "counts = [10, 5]: give at least one count, each once, in increasing order"),
+    ({"few_shot_steps": 0}, "few_shot_steps = 0 is out of range (at least 1)"),
 ])
 def test_site_choices_are_checked(changes, message):
     with pytest.raises(VinetrainError, match=re.escape(message)):

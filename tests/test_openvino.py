@@ -181,9 +181,9 @@ def test_control_eval_and_the_commands_run_their_model_in_openvino(openvino_extr
     assert len(commands["openvino"]) == 1 + 3 * 3 and commands["openvino"] == commands["onnxruntime"]
     drives = {}
     for runtime in ("onnxruntime", "openvino"):
-        done = runner.invoke(app, ["simulate", "--model", str(exported["fp32"]), "--runtime", runtime, "--trials", "1",
-                                   "--row-length", "1", "--image-size", "64", "--json", str(tmp_path / f"{runtime}.json"),
-                                   "--device", "cpu"])
+        done = runner.invoke(app, ["simulate", "--model", str(exported["fp32"]), "--runtime", runtime, "--trials",
+                                   "1", "--row-length", "1", "--image-size", "64", "--json",
+                                   str(tmp_path / f"{runtime}.json"), "--device", "cpu"])
         assert done.exit_code == 0, done.output
         drives[runtime] = read_json(tmp_path / f"{runtime}.json")
     assert drives["openvino"]["settings"]["runtime"] == "openvino"

@@ -1,10 +1,12 @@
 """OUT/report.html of `vinetrain demo`: one self-contained page (images as data URIs, no network) to send around.
 
 Sections: the summary table (ours beside the paper's), training curves, segmentation overlays of the best and
-worst test frames, the export sizes and the latency/size chart (Table I), Table II, the closed-loop paths against
-the midline (like the paper's Fig. 4/5) and vegetation maps. Each figure has a one-line caption saying what it
-shows and what the paper reported. On load, a small script counts the images that decoded and writes the count
-into the page (`data-images-loaded` on <body>), which the report's browser test reads.
+worst test frames, the few-shot curve (how few annotated frames of the unseen site a fine-tune needs), the export
+sizes and the latency/size chart (Table I), Table II, the closed-loop paths against the midline (like the paper's
+Fig. 4/5), the closed loop per row layout and controller, and vegetation maps.
+Each figure has a one-line caption saying what it shows and what the paper reported. On load, a small script
+counts the images that decoded and writes the count into the page (`data-images-loaded` on <body>), which the
+report's browser test reads.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pathlib import Path
 
 from vinetrain.core import paper
 from vinetrain.core.io import atomic_write_text
+from vinetrain.experiments.few_shot import CURVE_HEADER, FewShotSettings, curve_rows, goal_sentence
 
 REPORT_TITLE = "vinetrain demo report"  # also how a re-run tells its own report.html from a file of the user's
 
@@ -86,6 +89,31 @@ def _mae(summary: dict) -> str:
     return f"{summary['mae_m']:.4f}" + (f" +- {std:.4f} over {seeds} seeds" if std is not None else "")
 
 
+def _layouts(results: dict) -> str:
+    rows = []
+    for row in results["layouts"]["rows"]:
+        rows.append([row["layout"], row["controller"], row["world"], row["masks"], f"{row['mae_m']:.3f}",
+                     f"{row['completed']}/{row['trials']}", f"{row['fault_rate']:.1%}"])
+    return table(["layout", "controller", "world", "masks", "MAE (m)", "completed", "fault rate"], rows)
+
+
+def _few_shot(out: Path, results: dict) -> str:
+    curve = results["few_shot"]
+    settings = FewShotSettings(**curve["settings"])
+    return "".join([
+        f"<p>Test IoU on the unseen {html.escape(curve['site'])} after {curve['steps']} fine-tuning steps on N of its "
+        f"frames (rough polygons refined, spread over the {curve['pool']} frames of its drives before the test "
+        "blocks), and from scratch on the same frames. Here the demo's own network, trained on the training "
+        "sites, stands in for the synthetic pretraining of <code>vinetrain pretrain</code> (24 random sites); the "
+        "curve measured with that pretraining is in the README.</p>",
+        figure(out / "few_shot" / "few_shot.png", f"Test IoU after {curve['steps']} steps on N frames, from the "
+               f"demo's network and from scratch; grey: scratch on all {curve['pool']} pool frames "
+               f"({curve['baseline']['steps']} steps) and {settings.goal}x that."),
+        table(list(CURVE_HEADER), curve_rows(curve)),
+        f"<p>{html.escape(goal_sentence(curve, settings))}</p>",
+    ])
+
+
 def summary_rows(results: dict) -> list[tuple[str, str, str]]:
     """(figure, ours, the paper's) for the terminal table and the report."""
     test, reference = results["evaluate"], results["paper"]
@@ -153,6 +181,8 @@ def write_report(out: Path, results: dict) -> Path:
         "<h2>Segmentation of the unseen site</h2>",
         _overlays(out),
         "<p>The paper reports IoU 0.62 and pixel accuracy 92.7% at threshold 0.9 on its unseen vineyard.</p>",
+        "<h2>Annotate less</h2>",
+        _few_shot(out, results),
         "<h2>Export and device benchmark (Table I)</h2>",
         _exports(results),
         figure(out / "bench" / "plot.png", "Latency and file size per benchmark row on this machine; grey: the "
@@ -167,6 +197,12 @@ def write_report(out: Path, results: dict) -> Path:
                  f"{world} rows with the trained network: MAE {_mae(sim[f'{world}_model'])} m to the midline "
                  f"(paper, Gazebo: {paper_mae} m).") for world, paper_mae in paper.CLOSED_LOOP_MAE_M.items()),
         "</div>",
+        "<h2>Rows that close overhead</h2>",
+        "<p>The closed loop on each row layout with each controller (one trial each, the trained network and the "
+        "renderer's true masks): SPC needs sky between the rows, so under a pergola or between meeting crowns it "
+        "faults and the robot stops; SegMin and SegMinD steer to where the canopy is thinnest (Navone et al., "
+        "2023, 2024).</p>",
+        _layouts(results),
         "<h2>Vegetation maps</h2>",
         '<div class="grid">',
         *(figure(p, "Vegetation index on the canopy pixels only (outliers clipped, min-max scaled), as the "

@@ -6,11 +6,14 @@ OUT/annotate/         refined/SITE/ (annotate-refine of each training site's rou
 OUT/dataset/          data/ (build-dataset, the test site held out with its true masks) and sources/ (links)
 OUT/train/            run/ (vinetrain train with configs/train_demo.yaml)
 OUT/evaluate/         vinetrain evaluate on the held-out site (metrics.json, best and worst overlays)
+OUT/few_shot/         the few-shot curve on the held-out site, from the trained network and from scratch
+                      (few_shot.json, few_shot.md, few_shot.png; vinetrain.experiments.few_shot)
 OUT/prune/            vinetrain prune (structured, ratio 0.3, fine-tuned)
 OUT/export/           vinetrain export: fp32, fp16 (weights mode), int8, pruned fp32 and fp16
 OUT/bench/            vinetrain bench of the exports (rows.json, table.md, plot.png)
 OUT/control/          vinetrain control-eval on the held-out site (Table II)
 OUT/simulate/         vinetrain simulate on straight and curved rows (JSON and path plots)
+OUT/layouts/          the closed loop per row layout x controller x world, network and true masks (table.md)
 OUT/vegindex/         vinetrain vegindex on a few frames of the held-out site
 OUT/results.json      every stage's key figures;  OUT/report.html  the report, self-contained
 
@@ -37,6 +40,7 @@ from vinetrain.core.io import check_outputs, read_json, write_json
 from vinetrain.core.progress import console as shared_console
 from vinetrain.demo.cache import Stages, refuse_foreign
 from vinetrain.demo.report import REPORT_TITLE, summary_rows, write_report
+from vinetrain.experiments.few_shot import FewShotSettings
 from vinetrain.synth import SynthConfig
 from vinetrain.world.field import check_realism
 
@@ -68,12 +72,20 @@ class DemoConfig:
     sim_seeds: int = setting(10, "Seeds of the closed loop (worlds, starts, noise): its MAE is the mean +- std "
                              "over them, since one seed's figure can be off by half.")
     sim_row_length: float = setting(20.0, "Metres driven in each closed-loop trial.")
+    layout_row_length: float = setting(10.0, "Metres driven in each trial of the layout table (every layout x "
+                                       "controller x world, one trial each, with the network and true masks).")
     realism: Literal["clean", "field"] = setting("field", "How the synthetic vineyard looks, for every stage: "
                                                  "field (what footage has: leaves, sun and shadows, exposure, "
                                                  "weeds, RealSense-like depth; docs/synthetic.md) or clean (the "
                                                  "evenly lit world of the figures before 2026-12-16).")
     controller: Literal["spc", "segmin", "segmind"] = setting("spc", "Steering law of the control and closed-loop "
                                                               "stages (docs/controller.md).")
+    few_shot_counts: str = setting("5,10,20", "Annotated frames of the test site the trained network is "
+                                   "fine-tuned on, comma-separated and increasing: the few-shot curve (each also "
+                                   "from scratch).")
+    few_shot_steps: int = setting(50, "Optimizer steps of each few-shot fine-tune (whole epochs of 200 images, so "
+                                  "a multiple of 25 in batches of 8); the baseline, from scratch on all the test "
+                                  "site's pool frames, runs 3x as many.")
 
     def __post_init__(self) -> None:
         if not all(self.train_sites) or not self.test_site:
@@ -93,12 +105,14 @@ class DemoConfig:
         check_realism("demo", self.realism)
         if self.epochs is not None:
             at_least("demo", "epochs", self.epochs, 1)
+        self.few_shot_settings(batch=1)  # its checks, before any stage runs; the stage's batch is the training config's
 
     @classmethod
     def quick(cls, **changes: object) -> DemoConfig:
         """Tiny sizes that still run every stage (a test, or a first look): about half a minute on 2 cores."""
         tiny = {"frames": 2, "width": 160, "height": 120, "workers": 1, "epochs": 1, "finetune_epochs": 1,
-                "bench_seconds": 0.0, "sim_trials": 1, "sim_seeds": 1, "sim_row_length": 3.0}
+                "bench_seconds": 0.0, "sim_trials": 1, "sim_seeds": 1, "sim_row_length": 3.0,
+                "layout_row_length": 1.0, "few_shot_counts": "2", "few_shot_steps": 1}
         return cls(**{**tiny, **changes})
 
     @property
@@ -109,6 +123,23 @@ class DemoConfig:
     @property
     def is_quick(self) -> bool:
         return self.bench_seconds == 0.0
+
+    def few_shot_settings(self, batch: int) -> FewShotSettings:
+        """The few_shot stage's settings, for fine-tunes in batches of `batch`. The drive's last quarter is the
+        test block and a twentieth the gap (40 frames: 10 and 2, as scripts/few_shot.py); an epoch is 200 images
+        or, when fewer, the images of the steps (a quick demo's one step); the goal is checked at the count
+        nearest to the issue's 10 frames; pre-annotate's selection is not measured."""
+        try:
+            counts = [int(n) for n in self.few_shot_counts.split(",")]
+        except ValueError:
+            raise VinetrainError(f"demo: few_shot_counts = {self.few_shot_counts!r}: expected whole numbers, "
+                                 "comma-separated (e.g. 5,10,20)") from None
+        at_least("demo", "few_shot_steps", self.few_shot_steps, 1)
+        return FewShotSettings(counts=counts, select=min(counts, key=lambda n: abs(n - FewShotSettings.select)),
+                               draws=0, steps=self.few_shot_steps, baseline_steps=3 * self.few_shot_steps,
+                               test_block=max(1, self.frames // 4), gap=self.frames // 20,
+                               epoch_images=min(FewShotSettings.epoch_images, self.few_shot_steps * batch),
+                               recipe=self.train_config)
 
 
 def demo(out: str | Path, config: DemoConfig = DemoConfig(), overwrite: bool = False,
@@ -246,6 +277,26 @@ def _evaluate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
                                        out=folder, overwrite=True).metrics)  # the stage's own folder
 
 
+def _few_shot(stages: Stages, config: DemoConfig, out: Path, train_config: Path) -> None:
+    from vinetrain.annotations.refine import RefineSettings
+    from vinetrain.core.config import load_config
+    from vinetrain.experiments.few_shot import few_shot
+    from vinetrain.train.config import TrainConfig
+
+    # The demo's network, trained on the training sites, stands in for `vinetrain pretrain`'s; the held-out
+    # site, which it has not seen, is the site a user would annotate a few frames of.
+    settings = config.few_shot_settings(load_config(TrainConfig, train_config).batch_size)
+
+    def work(folder: Path) -> dict[str, Any]:
+        results = few_shot(out / "synth" / config.test_site, folder, out / "train" / "run" / "best.pt", settings,
+                           config.workers, stages.console)
+        return {**results, "settings": asdict(settings)}
+
+    # The refinement defaults are part of the fingerprint, as in the annotate stage.
+    fingerprint = {"settings": asdict(settings), "refine": asdict(RefineSettings())}
+    stages.run("few_shot", fingerprint, ("synth", "train"), work)
+
+
 def _prune(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.evaluate import evaluate
     from vinetrain.prune.pruner import PruneSettings, prune
@@ -347,6 +398,22 @@ def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     stages.run("simulate", fingerprint, ("export",), work)
 
 
+def _layouts(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.core.io import atomic_write_text
+    from vinetrain.runtime.predictor import load_model
+    from vinetrain.sim.loop import SimConfig
+    from vinetrain.sim.matrix import closed_loop_matrix, markdown
+
+    def work(folder: Path) -> dict[str, Any]:
+        base = SimConfig(trials=1, seeds=1, row_length=config.layout_row_length, site=config.test_site,
+                         seed=config.seed, realism=config.realism)
+        rows = closed_loop_matrix(load_model(out / "export" / "fp32.onnx", "cpu"), base)
+        atomic_write_text(folder / "table.md", markdown(rows))
+        return {"rows": rows}
+
+    stages.run("layouts", {"row_length": config.layout_row_length, "realism": config.realism}, ("export",), work)
+
+
 def _vegindex(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.vegindex import vegindex
 
@@ -359,7 +426,8 @@ def _vegindex(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     stages.run("vegindex", {}, ("export",), work)
 
 
-_STAGES = (_synth, _annotate, _dataset, _train, _evaluate, _prune, _export, _bench, _control, _simulate, _vegindex)
+_STAGES = (_synth, _annotate, _dataset, _train, _evaluate, _few_shot, _prune, _export, _bench, _control, _simulate,
+           _layouts, _vegindex)
 
 
 def _link_source(source: Path, synth_site: Path, masks: Path) -> Path:

@@ -1,0 +1,1 @@
+"""Experiments that measure the pipeline end to end, shared by the scripts in scripts/ and the demo."""
