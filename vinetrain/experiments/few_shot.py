@@ -247,6 +247,8 @@ def few_shot(folder: Path, out: Path, pretrained: Path, settings: FewShotSetting
     results["goal"] = {"target": round(target, 4), "measured": measured, "met": measured >= target}
     results["imagenet"] = "not measured: no ImageNet weights file on this machine, and nothing is downloaded"
     results["minutes"] = round((time.perf_counter() - start) / 60, 1)  # of this invocation (cached runs: none)
+    # What the fine-tunes took when they ran, cached or not: the figure a user planning the run needs.
+    results["fine_tune_minutes"] = round(sum(run["minutes"] for run in _fine_tunes(results)), 1)
     write_json(out / "few_shot.json", results)
     atomic_write_text(out / "few_shot.md", tables(results, settings))
     plot(results, out / "few_shot.png", settings, site.realism)
@@ -310,9 +312,15 @@ def _cell(scores: dict) -> str:
     return f"{scores['iou']:.3f} / {scores['pixel_accuracy']:.1%}"
 
 
+def _fine_tunes(results: dict) -> list[dict]:
+    curve = [scores for init in results["curve"].values() for scores in init.values()]
+    selection = results.get("selection", {})
+    return [*curve, results["baseline"], *([selection["selected"], *selection["random"]] if selection else [])]
+
+
 def plot(results: dict, path: Path, settings: FewShotSettings, realism: str) -> Path:
     plt = pyplot()
-    figure, axes = plt.subplots(figsize=(6.4, 4.2))
+    figure, axes = plt.subplots(figsize=(6.4, 5.0))
     base = results["baseline"]["iou"]
     counts = results["counts"]
     for init, style in (("pretrained", "o-"), ("scratch", "s--")):
@@ -323,10 +331,12 @@ def plot(results: dict, path: Path, settings: FewShotSettings, realism: str) -> 
     axes.axhline(results["zero_shot"]["iou"], color="C0", lw=1, ls="-.", label="pretrained, no fine-tuning")
     axes.set_xscale("log")
     axes.set_xticks(counts, [str(n) for n in counts])
+    axes.minorticks_off()  # a log axis labels its minor ticks (6x10^0, ...) beside the counts otherwise
     axes.set_xlabel("annotated frames (refined rough polygons)")
     axes.set_ylabel(f"test IoU, unseen `{results['site']}` ({realism})")
     axes.set_title(f"Fine-tuning for {results['steps']} steps on N frames")
     axes.grid(alpha=0.3)
-    axes.legend(fontsize=8, loc="lower right")
+    # Below the axes: inside, it hides the points of one curve or the other, whichever the data put there.
+    axes.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2)
     figure.tight_layout()
     return write_figure(path, figure)
