@@ -1,6 +1,7 @@
 import hashlib
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -60,3 +61,22 @@ def wheel(tmp_path_factory) -> Path:
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(dist),
                     str(source)], check=True, capture_output=True, timeout=300)
     return next(dist.glob("vinetrain-*.whl"))
+
+
+def run_torchrun(args: list[str], timeout: float) -> str:
+    """`torchrun --standalone --nproc_per_node 2 -m vinetrain ARGS` on the CPU, as a user starts it; its stdout.
+    The test fails with both outputs when it exits non-zero or runs past `timeout` seconds."""
+    torchrun = shutil.which("torchrun", path=str(Path(sys.executable).parent)) or "torchrun"
+    env = {**os.environ, "VINETRAIN_PROGRESS": "0", "OMP_NUM_THREADS": "1"}
+    command = [torchrun, "--standalone", "--nproc_per_node", "2", "-m", "vinetrain", *args, "--device", "cpu"]
+    # Own process group, so that a hang kills the workers too, not only torchrun.
+    process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    try:
+        stdout, stderr = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        stdout, stderr = process.communicate()
+        pytest.fail(f"torchrun did not finish in {timeout:g} s:\n{stdout}\n{stderr}")
+    assert process.returncode == 0, stdout + stderr
+    return stdout

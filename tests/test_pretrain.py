@@ -3,16 +3,12 @@ curve (vinetrain.experiments.few_shot, run by scripts/few_shot.py and the demo).
 
 from __future__ import annotations
 
-import os
 import re
-import shutil
-import signal
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
+from conftest import run_torchrun
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
@@ -161,19 +157,7 @@ def test_few_shot_steps_must_be_whole_epochs_of_the_recipes_batch():
 
 @pytest.mark.slow
 def test_pretrain_under_torchrun_renders_in_turn_and_trains_together(tmp_path):
-    torchrun = shutil.which("torchrun", path=str(Path(sys.executable).parent)) or "torchrun"
-    env = {**os.environ, "VINETRAIN_PROGRESS": "0", "OMP_NUM_THREADS": "1"}
-    command = [torchrun, "--standalone", "--nproc_per_node", "2", "-m", "vinetrain", "pretrain", "--out",
-               str(tmp_path / "job"), "--device", "cpu", *TINY]
-    process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               start_new_session=True)
-    try:
-        stdout, stderr = process.communicate(timeout=180)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        stdout, stderr = process.communicate()
-        pytest.fail(f"torchrun did not finish in 180 s:\n{stdout}\n{stderr}")
-    assert process.returncode == 0, stdout + stderr
+    stdout = run_torchrun(["pretrain", "--out", str(tmp_path / "job"), *TINY], timeout=180)
     assert stdout.count("rendering 1 clean") == 2  # one group each
     assert stdout.count("epoch 1:") == 1  # only the first process reports
     assert load_checkpoint(tmp_path / "job" / "pretrained.pt")["epoch"] == 1
