@@ -285,8 +285,8 @@ def test_control_and_control_eval_take_a_bag_directly(tmp_path, monkeypatch):
 
     from vinetrain.control import sequence, table2
 
-    monkeypatch.setattr(sequence, "load_model", lambda model, device, runtime: GreenPredictor())
-    monkeypatch.setattr(table2, "load_model", lambda model, device, runtime: GreenPredictor())
+    monkeypatch.setattr(sequence, "load_model", lambda *_: GreenPredictor())
+    monkeypatch.setattr(table2, "load_model", lambda *_: GreenPredictor())
     bag = realsense_bag(tmp_path, name="row_7_left.bag")
     with monkeypatch.context() as no_files:  # control decodes the messages: no JPEG round trip, no temporary site
         no_files.setattr(bags, "write_rgb", lambda *_: pytest.fail("control wrote the bag's frames to files"))

@@ -44,7 +44,7 @@ def test_a_blind_model_stops_the_robot_on_every_frame(site, blind, tmp_path):
 
 
 def test_white_frames_stop_a_model_that_sees_canopy_elsewhere(site, monkeypatch, tmp_path):
-    monkeypatch.setattr(sequence, "load_model", lambda model, device, runtime="onnxruntime": GreenPredictor())
+    monkeypatch.setattr(sequence, "load_model", lambda *_: GreenPredictor())
     seen = sequence.control(tmp_path / "seen.csv", model="green", rgb=site / "images", depth=site / "depth").rows
     # The stand-in finds the corridor of the centre drive (the folder's first frames; the jump to the left drive
     # loses it, as a new drive should start from rest).

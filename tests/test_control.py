@@ -49,7 +49,7 @@ def site(tmp_path_factory):
 
 
 def test_table2_on_synthetic_drives_follows_the_camera_orientation(site, monkeypatch, tmp_path):
-    monkeypatch.setattr(table2, "load_model", lambda model, device, runtime: GreenPredictor())
+    monkeypatch.setattr(table2, "load_model", lambda *_: GreenPredictor())
     results = table2.control_eval("green", site, tmp_path / "t2.json")
     assert list(results) == ["centre", "left", "right"]
     for row in results.values():
@@ -74,7 +74,7 @@ def test_table2_on_synthetic_drives_follows_the_camera_orientation(site, monkeyp
 def test_v_max_caps_every_command_and_the_csv_replays(site, monkeypatch, tmp_path):
     """The issue's check: v_max 0.5 gives v_x <= 0.5 in every row and the CSV records it; the CSV given back as
     --config replays the drive to the same bytes; --threshold changes the masks the controller sees."""
-    monkeypatch.setattr(sequence, "load_model", lambda model, device, runtime: GradedGreenPredictor())
+    monkeypatch.setattr(sequence, "load_model", lambda *_: GradedGreenPredictor())
     drive = ["--model", "green", "--rgb", str(site / "images"), "--depth", str(site / "depth")]
     first = tmp_path / "first.csv"
     result = runner.invoke(app, ["control", *drive, "--out", str(first), "--v-max", "0.5", "--ema-alpha", "0.5"])

@@ -59,7 +59,7 @@ def test_control_runs_on_a_video_naming_frames_as_extract_frames_does(tmp_path, 
     from vinetrain.control import sequence
 
     video = write_video(tmp_path / "row.avi", frames=3)
-    monkeypatch.setattr(sequence, "load_model", lambda model, device, runtime: GreenPredictor())
+    monkeypatch.setattr(sequence, "load_model", lambda *_: GreenPredictor())
     with pytest.warns(VinetrainWarning, match="no --depth"):
         rows = sequence.control(tmp_path / "c.csv", model="green", rgb=video).rows
     assert [r["frame"] for r in rows] == ["row_000000", "row_000001", "row_000002"]

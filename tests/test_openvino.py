@@ -100,6 +100,8 @@ def test_openvino_computes_what_pytorch_does_within_the_export_limits(openvino_e
     assert (fp32.input_size, fp32.threshold, fp32.compute) == (size, 0.5, "fp32")
     assert np.abs(fp32.predict(frames) - reference).max() <= LIMITS["fp32"][0]
     assert fp32.predict(frames[:1]).shape == (1, 1, *size)
+    one = load_model(exported["fp32"], "cpu", "openvino", threads=1)
+    assert int(one.compiled.get_property("INFERENCE_NUM_THREADS")) == 1
     if bf16_here():
         bf16 = load_model(exported["fp32"], "cpu", "openvino-bf16").predict(frames)
         assert np.abs(bf16 - reference).max() < 0.1  # 8 bits of mantissa: close, not equal

@@ -8,6 +8,7 @@ import threading
 import time
 
 import pytest
+from typer.testing import CliRunner
 
 from vinetrain.control import sequence
 from vinetrain.core.errors import VinetrainError
@@ -66,7 +67,7 @@ def test_control_gives_the_same_commands_with_and_without_read_ahead_and_reports
 
     synth(tmp_path / "s", SynthConfig(sites=["baone"], frames=8, width=224, height=224, seed=5))
     site = tmp_path / "s" / "baone"
-    monkeypatch.setattr(sequence, "load_model", lambda model, device, runtime: GreenPredictor())
+    monkeypatch.setattr(sequence, "load_model", lambda *_: GreenPredictor())
     runs = {ahead: sequence.control(tmp_path / f"c{ahead}.csv", model="green", rgb=site / "images",
                                     depth=site / "depth", json_path=tmp_path / f"c{ahead}.json", read_ahead=ahead)
             for ahead in (0, 3)}
@@ -94,3 +95,42 @@ def test_read_ahead_below_zero_and_a_json_that_is_not_json_are_refused(tmp_path)
         sequence.control(tmp_path / "c.csv", masks=tmp_path, read_ahead=-1)
     with pytest.raises(VinetrainError, match="--json"):
         sequence.control(tmp_path / "c.csv", masks=tmp_path, json_path=tmp_path / "t.txt")
+
+
+def test_threads_reach_the_runtime_and_leave_the_commands_as_they_were(trained, tmp_path):
+    """--threads sets the network's CPU threads (the cores the reader thread then has to itself); the commands
+    do not depend on it, and the CSV records it."""
+    import torch
+
+    from vinetrain.cli import app
+    from vinetrain.export.exporter import export
+    from vinetrain.runtime.predictor import load_model
+    from vinetrain.synth import SynthConfig, synth
+
+    onnx_file = export(trained.checkpoint, tmp_path / "m.onnx", trained.ds).path
+    assert load_model(onnx_file, "cpu", threads=1).session.get_session_options().intra_op_num_threads == 1
+    assert load_model(onnx_file, "cpu").session.get_session_options().intra_op_num_threads == 0  # ORT's own
+    before = torch.get_num_threads()
+    try:
+        load_model(trained.checkpoint, "cpu", threads=1)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+    with pytest.raises(VinetrainError, match="--threads 0"):
+        load_model(onnx_file, "cpu", threads=0)
+
+    synth(tmp_path / "s", SynthConfig(sites=["baone"], frames=3, width=96, height=96, seed=5))
+    site = tmp_path / "s" / "baone"
+    commands = {}
+    for threads in ([], ["--threads", "1"]):
+        out = tmp_path / f"c{len(threads)}.csv"
+        done = CliRunner().invoke(app, ["control", "--model", str(onnx_file), "--rgb", str(site / "images"),
+                                        "--depth", str(site / "depth"), "--out", str(out), "--device", "cpu",
+                                        *threads])
+        assert done.exit_code == 0, done.output
+        settings_line, *commands[len(threads)] = out.read_text().splitlines()
+        assert json.loads(settings_line.removeprefix("# settings: "))["threads"] == (1 if threads else None)
+    assert commands[0] == commands[2] and len(commands[0]) == 1 + 9
+    refused = CliRunner().invoke(app, ["control", "--model", str(onnx_file), "--rgb", str(site / "images"),
+                                       "--out", str(tmp_path / "bad.csv"), "--threads", "0"])
+    assert refused.exit_code == 2 and "threads" in refused.output and not (tmp_path / "bad.csv").exists()

@@ -106,7 +106,7 @@ def test_twists_match_vinetrain_control_and_the_watchdog_stops_the_robot(drive, 
     for frame in frames:
         (folder / "rgb" / frame.name).symlink_to(frame)
         (folder / "depth" / f"{frame.stem}.png").symlink_to(site / "depth" / f"{frame.stem}.png")
-    monkeypatch.setattr(sequence, "load_model", lambda model, device, runtime: GreenPredictor())
+    monkeypatch.setattr(sequence, "load_model", lambda *_: GreenPredictor())
     rows = sequence.control(tmp_path / "c.csv", model="green", rgb=folder / "rgb", depth=folder / "depth",
                             settings=ControlSettings(v_max=0.6)).rows
     assert sum(int(r["fault"]) for r in rows) <= 1

@@ -51,11 +51,12 @@ def ros_node_command(
         raise VinetrainError(f"unexpected argument {ros_args[0]!r}: ROS 2 arguments follow --ros-args")
     if ros == "1" and (stray := [arg for arg in ros_args if ":=" not in arg]):
         raise VinetrainError(f"unexpected argument {stray[0]!r}: ROS 1 arguments are NAME:=VALUE")
-    predictor = load_model(model, device, settings.runtime)
+    predictor = load_model(model, device, settings.runtime, settings.threads)
 
     def make_core(final: NodeSettings) -> NodeCore:
-        # Loaded before ROS starts, so that a bad model fails at once; a ROS parameter may still name another runtime.
-        used = predictor if final.runtime == settings.runtime else load_model(model, device, final.runtime)
+        # Loaded before ROS starts, so that a bad model fails at once; ROS parameters may still change its runtime.
+        same = (final.runtime, final.threads) == (settings.runtime, settings.threads)
+        used = predictor if same else load_model(model, device, final.runtime, final.threads)
         pipeline = FramePipeline(used, final.spc(), on_fault=final.on_fault, threshold=final.threshold)
         return NodeCore(pipeline, final)
 

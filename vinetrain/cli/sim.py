@@ -44,7 +44,8 @@ def simulate_command(
         check_video_path(video)  # before the drive, not after it
     check_outputs({"--json": json_path, "--plot": plot, "--video": video}, [model], overwrite)
     frames: list | None = [] if video is not None else None
-    result = simulate(load_model(model, device, config.runtime) if model is not None else None, config, frames)
+    predictor = load_model(model, device, config.runtime, config.threads) if model is not None else None
+    result = simulate(predictor, config, frames)
     summary = result.summary()
     spread = f" +- {summary['mae_std_m']:.4f} (std over {config.seeds} seeds)" if config.seeds > 1 else ""
     typer.echo(f"{config.world} {config.layout} rows, {config.controller}, {summary['model']}: MAE "

@@ -128,7 +128,7 @@ def control(out: str | Path, model: str | Path | None = None, masks: str | Path 
         require_suffix("--json", Path(json_path), ".json")
     check_outputs({"--out": out, "--json": json_path}, [model, masks, rgb, depth], overwrite)
     with recording(rgb, depth, masks) as (sequence, total, has_depth):
-        predictor = load_model(model, device, settings.runtime) if model is not None else None
+        predictor = load_model(model, device, settings.runtime, settings.threads) if model is not None else None
         if not has_depth:
             warn_no_depth("no --depth")
         pipeline = FramePipeline(predictor, settings.spc(), settings.on_fault, threshold=settings.threshold)

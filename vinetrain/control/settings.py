@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 from vinetrain.control.spc import FAULT_POLICIES, MAX_CORRIDOR_SHARE, MIN_CLUSTER_COLUMNS, SPCConfig
 from vinetrain.core import paper
-from vinetrain.core.config import in_range, one_of, setting, to_dict
+from vinetrain.core.config import at_least, in_range, one_of, setting, to_dict
 from vinetrain.runtime.predictor import RUNTIMES
 
 
@@ -20,6 +20,9 @@ class SPCSettings:
         "onnxruntime", "Where an ONNX --model runs: onnxruntime, openvino (OpenVINO on the CPU, float ops in fp32; "
         "an INT8 file of `export --int8 --quantizer nncf` runs faster than FP32 there) or openvino-bf16 (float ops "
         "in bf16, on CPUs with AMX or AVX512-BF16); OpenVINO: pip install 'vinetrain[openvino]'.")
+    threads: int | None = setting(None, "CPU threads of the network's runtime (unset: the runtime's default, one "
+                                  "per core). Fewer leave cores to decoding: 640x480 frames on 2 cores run faster "
+                                  "under `control` with 1 (docs/benchmarks.md).")
     controller: Literal["spc", "segmin", "segmind"] = setting(
         "spc", "Steering law: spc (the free corridor, Aghi et al.), segmin or segmind (the thinnest near canopy, "
         "plain or weighted by nearness, Navone et al.: for pergolas and orchards, where the canopy closes "
@@ -42,6 +45,8 @@ class SPCSettings:
 
     def __post_init__(self) -> None:
         one_of("controller settings", "runtime", self.runtime, RUNTIMES)
+        if self.threads is not None:
+            at_least("controller settings", "threads", self.threads, 1)
         if self.threshold is not None:
             in_range("controller settings", "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
         self.spc()  # SPCConfig checks every range

@@ -59,14 +59,14 @@ def control_eval(model: str | Path | None, data: str | Path, json_path: str | Pa
         raise VinetrainError(f"{data}: a bag has no true masks; give --model")
     check_outputs({"--json": json_path, "--markdown": markdown_path}, [data, model], overwrite)
     if is_bag(data):
-        predictor = _predictor(model, device, settings.runtime)
+        predictor = _predictor(model, device, settings)
         with extracted(data) as site:
             _orientation_from_name(site, Path(data))
             results, threshold = _table2(site, site.drives(), predictor, settings)
     else:
         site = Site(Path(data))
         groups = site.drives()  # the site's errors before the model is loaded
-        results, threshold = _table2(site, groups, _predictor(model, device, settings.runtime), settings)
+        results, threshold = _table2(site, groups, _predictor(model, device, settings), settings)
     if json_path is not None:
         write_json(json_path, {"settings": settings.record(threshold), **results})
     if markdown_path is not None:
@@ -74,8 +74,8 @@ def control_eval(model: str | Path | None, data: str | Path, json_path: str | Pa
     return results
 
 
-def _predictor(model: str | Path | None, device: str, runtime: str) -> Predictor | None:
-    return load_model(model, device, runtime) if model is not None else None
+def _predictor(model: str | Path | None, device: str, settings: SPCSettings) -> Predictor | None:
+    return load_model(model, device, settings.runtime, settings.threads) if model is not None else None
 
 
 def _table2(site: Site, groups: dict[str, list[dict[str, str]]], predictor: Predictor | None,

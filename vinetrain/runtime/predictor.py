@@ -84,23 +84,28 @@ class OnnxPredictor:
                               self.single_batch)
 
 
-def load_model(path: str | Path, device: str = "auto", runtime: str = "onnxruntime") -> Predictor:
+def load_model(path: str | Path, device: str = "auto", runtime: str = "onnxruntime",
+               threads: int | None = None) -> Predictor:
     """A Predictor for a vinetrain checkpoint (.pt) or an ONNX file (.onnx), refused with VinetrainError
     before any frame when it is not what its suffix says or does not fit the pipeline. `runtime` (RUNTIMES) runs
-    ONNX files in ONNX Runtime or in OpenVINO on the CPU (float ops in fp32 or bf16)."""
+    ONNX files in ONNX Runtime or in OpenVINO on the CPU (float ops in fp32 or bf16). `threads`: the runtime's
+    CPU threads (None: its default, one per core; for a checkpoint, PyTorch's, which is process-wide)."""
     path = Path(path)
     check_device_name(device)
     check_runtime(runtime, device, path)
+    if threads is not None and threads < 1:
+        raise VinetrainError(f"--threads {threads}: give 1 or more CPU threads, or leave it unset (the runtime's "
+                             "default)")
     if path.suffix.lower() == ".onnx":
         if not path.is_file():
             raise VinetrainError(f"{path}: ONNX file not found")
         if not is_onnx_file(path):  # before the runtime, whose protobuf error does not say what the file is
             raise VinetrainError(f"{path}: not an ONNX model: {describe_file(path)}")
         if runtime == "onnxruntime":
-            return OnnxPredictor(path, device)
+            return OnnxPredictor(path, device, threads)
         from vinetrain.runtime.openvino_predictor import OpenVinoPredictor
 
-        return OpenVinoPredictor(path, OPENVINO_PRECISIONS[runtime])
+        return OpenVinoPredictor(path, OPENVINO_PRECISIONS[runtime], threads)
     from vinetrain.runtime.torch_predictor import load_checkpoint_predictor
 
-    return load_checkpoint_predictor(path, device)
+    return load_checkpoint_predictor(path, device, threads)

@@ -31,7 +31,9 @@ class TorchPredictor:
         return self.model(batch).float().cpu().numpy()
 
 
-def load_checkpoint_predictor(path: Path, device: str) -> TorchPredictor:
+def load_checkpoint_predictor(path: Path, device: str, threads: int | None = None) -> TorchPredictor:
+    if threads is not None:
+        torch.set_num_threads(threads)  # PyTorch has no per-model thread count
     checkpoint = load_checkpoint(path)
     model = restore_model(checkpoint, path)
     return TorchPredictor(model, checkpoint["arch"], tuple(checkpoint["input_size"]), resolve_device(device),
