@@ -21,4 +21,4 @@ bn_momentum: 0.1
 augment: true
 seed: 0
 max_minutes: 9.0
-threads: 0  # the cores free when training starts: 24.6 img/s with 2 threads on a quiet 2-core machine against 17.8 with 1; with one core taken 2 threads fall to 8.1, so it takes 1
+threads: 0  # the cores free before each epoch, decided again every epoch (a busy core makes 2 threads slower than 1)

@@ -4,6 +4,7 @@ traceback, nothing written."""
 from __future__ import annotations
 
 import shutil
+import sys
 
 import pytest
 import torch
@@ -55,6 +56,8 @@ CASES = {
                                "broken.yaml: not valid YAML (line 2, column 1"),
     "extract-frames: not a video": (["extract-frames", "{root}/notes.txt", "--out", "{out}"],
                                     "notes.txt: OpenCV cannot open this video"),
+    "extract-frames: a folder": (["extract-frames", "{root}/images", "--out", "{out}"],
+                                 "images: a folder, not a video; give its video files"),
     "extract-frames: every 0": (["extract-frames", "{root}/notes.txt", "--out", "{out}", "--every", "0"],
                                 ("Invalid value for '--every': Input should be greater than or equal to 1",
                                  "every = 0 is out of range (at least 1)")),
@@ -197,3 +200,23 @@ def test_synth_refuses_any_bad_value_in_one_line(option, value, files, tmp_path)
     line = check_clean_failure(args, out, result=result)
     # The line names what it refuses: the option, the setting, or (a radius too tight for the rows) in words.
     assert any(name in line for name in (option, f"{field} = ", field.replace("_", " "))), line
+
+
+def test_a_figure_is_checked_before_the_work_it_comes_after(tmp_path, monkeypatch):
+    """Issue 32, items 18 and 19: `simulate --plot` without matplotlib ran the whole drive and then failed, and
+    `bench-table --plot` wrote its Markdown first; an output named for another format was taken as it was."""
+    rows = tmp_path / "rows.json"
+    rows.write_text("[]")
+    table = tmp_path / "t.md"
+    for args, out, fragment in [
+        (["bench-table", rows, "--markdown", table, "--plot", tmp_path / "p.txt"], table, "must be a .png file"),
+        (["bench-table", rows, "--markdown", tmp_path / "t.json"], tmp_path / "t.json", "must be a .md file"),
+        (["bench", tmp_path / "m.onnx", "--markdown", tmp_path / "b.json"], tmp_path / "b.json", "must be a .md file"),
+        (["simulate", "--oracle", "--plot", tmp_path / "p.jpg"], tmp_path / "p.jpg", "must be a .png file"),
+    ]:
+        assert fragment in check_clean_failure([str(a) for a in args], out)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # as a runtime install, without the train extra
+    for args, out in [(["simulate", "--oracle", "--plot", tmp_path / "p.png"], tmp_path / "p.png"),
+                      (["bench-table", rows, "--markdown", table, "--plot", tmp_path / "p.png"], table)]:
+        line = check_clean_failure([str(a) for a in args], out)
+        assert "needs matplotlib" in line and "vinetrain[train]" in line, line

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
-from vinetrain.core.io import read_csv, read_depth, read_rgb
+from vinetrain.core.io import MARKER, read_csv, read_depth, read_rgb
 from vinetrain.frames import bags
 from vinetrain.frames.bag_reader import MISSING_ROSBAGS
 from vinetrain.frames.bags import MANIFEST_COLUMNS, extract_bag, is_bag
@@ -135,7 +135,7 @@ def test_realsense_ros1_bag_round_trip(tmp_path):
     manifest = read_csv(out / "manifest.csv")
     assert list(manifest[0]) == list(MANIFEST_COLUMNS)
     assert manifest == [{k: str(v) for k, v in row.items()} for row in rows]
-    assert sorted(p.name for p in out.iterdir()) == ["depth", "images", "manifest.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "depth", "images", "manifest.csv"]
 
 
 def test_ros2_bag_every_and_stamp_order(tmp_path):

@@ -398,3 +398,16 @@ def test_named_meter_unavailable_and_none(tmp_path):
 def test_unknown_spec():
     with pytest.raises(VinetrainError, match=r"--energy: unknown meter 'joules'; expected one of auto, nvml, rapl"):
         open_meter("joules")
+
+
+def test_bench_refuses_a_meter_asked_for_by_name_that_is_not_there_before_the_run(tmp_path, monkeypatch):
+    """Issue 32, item 19: `bench --energy rapl` without RAPL measured every row, gave none an energy and exited 0."""
+    from onnx_models import conv_model
+
+    from vinetrain.bench import run
+    from vinetrain.bench.run import BenchSettings
+
+    monkeypatch.setattr(run, "_prepare", lambda *args: pytest.fail("the run started"))
+    with pytest.raises(VinetrainError, match=r"--energy rapl: no RAPL interface.*--energy auto takes whichever"):
+        run.bench([conv_model(tmp_path / "m.onnx")], BenchSettings(energy="rapl", runs=1, warmup=0),
+                  root=tmp_path)

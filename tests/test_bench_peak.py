@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from vinetrain.bench.peak import achieved_gflops, clock_ghz, cpu_flags, cpu_peak, flops_per_cycle
+from vinetrain.bench.peak import achieved_gflops, clock_ghz, cpu_peak, flops_per_cycle
+from vinetrain.core.cpu import cpu_flags, int8_class
 
 SAPPHIRE_RAPIDS = {"sse2", "avx", "avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_bf16", "amx_int8",
                    "avx_vnni"}
@@ -88,3 +89,17 @@ def test_table_shows_the_share_of_the_peak_with_its_basis_and_the_quality_column
     older = {key: value for key, value in row.items() if key not in ("gflops", "peak_share", "test_iou",
                                                                        "parity_mask_iou")}
     assert "| n/a | n/a |" in markdown([older])  # files of an older bench lack the new keys
+
+
+@pytest.mark.parametrize(("flags", "expected"), [
+    (SAPPHIRE_RAPIDS, "x86 AMX-INT8"),
+    (CASCADE_LAKE, "x86 AVX512-VNNI"),
+    (SKYLAKE_SERVER | {"avx512bw"}, "x86 AVX-512 without VNNI"),
+    (HASWELL, "x86 AVX2 without VNNI"),  # and AMD Zen 2/3: their int8 kernels saturate 16-bit sums
+    ({"sse2", "avx", "avx2", "fma", "avx_vnni"}, "x86 AVX-VNNI"),  # Alder Lake: VNNI without AVX-512
+    (CORTEX_A76, "ARM NEON with SDOT"),
+    ({"fp", "asimd"}, "ARM NEON without SDOT"),
+    ({"sse2"}, "other (no AVX2 or NEON)"),
+])
+def test_int8_class_of_a_cpu_from_its_flags(flags, expected):
+    assert int8_class(flags) == expected

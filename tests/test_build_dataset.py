@@ -160,7 +160,7 @@ def test_augmentation_moves_image_and_mask_together_and_keeps_the_mask_binary():
     image = np.where(mask[..., None], np.float32(0.8), np.float32(0.15)) * np.ones(3, np.float32)
     changed = 0
     for seed in range(20):
-        out_image, out_mask = augment(image, mask, np.random.default_rng(seed))
+        out_image, out_mask, _ = augment(image, mask, np.random.default_rng(seed))
         assert out_mask.dtype == bool and out_mask.shape == mask.shape
         assert out_image.dtype == np.float32 and 0.0 <= out_image.min() and out_image.max() <= 1.0
         brightness = out_image.mean(axis=2)

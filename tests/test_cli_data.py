@@ -240,9 +240,15 @@ def test_existing_output_folder_is_kept_unless_overwrite(site, tmp_path):
     result = run("annotate-refine", *args)
     assert result.exit_code == 2 and "not empty (pass --overwrite" in result.output
     assert (out / "keep.txt").read_text() == "mine"
+    result = run("annotate-refine", *args, "--overwrite")  # nor with it: annotate-refine did not write it
+    assert result.exit_code == 2 and "holds files vinetrain did not write" in result.output, result.output
+    assert (out / "keep.txt").read_text() == "mine"
+    (out / "keep.txt").unlink()
+    assert run("annotate-refine", *args).exit_code == 0
+    (out / "stale.png").write_bytes(b"left in the earlier run's folder")
     result = run("annotate-refine", *args, "--overwrite")
     assert result.exit_code == 0, result.output
-    assert not (out / "keep.txt").exists()
+    assert not (out / "stale.png").exists()
     assert [r["mask"] for r in read_csv(out / "report.csv")] == ["f0.png", "f1.png", "day2/f2.png"]
     np.testing.assert_array_equal(read_mask(out / "f0.png"), np.pad(np.ones((56, 128), bool), ((32, 32), (16, 16))))
 

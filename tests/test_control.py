@@ -240,3 +240,50 @@ def test_table2_markdown_scales_abscissae_of_another_width_to_the_papers_224():
     wide = markdown({"centre": {**row, "mask_width": 320}})
     assert "| centre | vinetrain | 112.00 / 5.60 (160.00 / 8.00 of 320 px) |" in wide  # 160 * 224 / 320 = 112
     assert "| centre | vinetrain | 160.00 / 8.00 |" in markdown({"centre": {**row, "mask_width": 224}})
+
+
+def test_frames_no_camera_gives_are_refused_or_named(site, tmp_path):
+    """Issue 32, item 17: an 8-bit depth PNG (or depth pointed at the masks) would read as within 0.255 m; a 4x3
+    frame, a grayscale frame and an ONNX file of another tool got commands as any other, without a word."""
+    from onnx_models import conv_model
+
+    from vinetrain.core.io import write_rgb
+
+    out = tmp_path / "c.csv"
+    (tmp_path / "eight").mkdir()
+    for path in sorted((site / "images").iterdir()):  # 200 mm everywhere, in 8 bits
+        cv2.imwrite(str(tmp_path / "eight" / f"{path.stem}.png"), np.full((240, 320), 200, np.uint8))
+    for depth in (site / "masks", tmp_path / "eight"):
+        result = runner.invoke(app, ["control", "--masks", str(site / "masks"), "--depth", str(depth),
+                                     "--out", str(out)])
+        assert result.exit_code == 2 and "an 8-bit image, not a depth PNG" in result.output, result.output
+        assert not out.exists()
+    for name, rgb, warning in [
+        ("tiny", np.full((3, 4, 3), (40, 160, 40), np.uint8), "a 4x3 frame, smaller than any camera's"),
+        ("gray", np.full((48, 64, 3), 90, np.uint8), "a grayscale frame (its three channels are equal)"),
+    ]:
+        write_rgb(tmp_path / name / "f_0000.png", rgb)
+        model = conv_model(tmp_path / f"{name}.onnx")
+        result = runner.invoke(app, ["control", "--model", str(model), "--rgb", str(tmp_path / name), "--out",
+                                     str(tmp_path / f"{name}.csv"), "--device", "cpu"])
+        assert result.exit_code == 0, result.output
+        assert f"warning: f_0000: {warning}" in result.output, result.output
+        assert f"{name}.onnx: no vinetrain metadata (not a file of `vinetrain export`)" in result.output
+
+
+def test_replays_across_commands_and_what_given_masks_do_not_use(site, tmp_path):
+    """Issue 32, item 19: control-eval refused control's own CSV as --config (its on_fault); control --masks
+    recorded a --threshold and --runtime it did not use."""
+    out = tmp_path / "c.csv"
+    result = runner.invoke(app, ["control", "--masks", str(site / "masks"), "--out", str(out), "--threshold", "0.3",
+                                 "--runtime", "openvino", "--on-fault", "hold", "--v-max", "0.5"])
+    assert result.exit_code == 0, result.output
+    assert "--masks: no network runs, so runtime, threshold go unused" in result.output
+    recorded = json.loads(out.read_text().splitlines()[0].removeprefix("# settings: "))
+    assert (recorded["threshold"], recorded["runtime"], recorded["on_fault"], recorded["v_max"]) == (
+        None, "onnxruntime", "hold", 0.5)
+    result = runner.invoke(app, ["control-eval", "--oracle", "--data", str(site), "--config", str(out), "--json",
+                                 str(tmp_path / "t.json")])
+    assert result.exit_code == 0, result.output
+    assert f"{out}: recorded setting(s) on_fault are not settings of this command; left out" in result.output
+    assert json.loads((tmp_path / "t.json").read_text())["settings"]["v_max"] == 0.5

@@ -3,6 +3,7 @@ useless training run."""
 
 from __future__ import annotations
 
+import errno
 import os
 import subprocess
 import sys
@@ -13,11 +14,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from dsfixture import make_dataset
+from dsfixture import make_dataset, untrained_checkpoint
+from test_bad_input import check_clean_failure
+from typer.testing import CliRunner
 from via_files import via2_json
 
 from vinetrain.annotations.annotate import annotate_refine
 from vinetrain.annotations.refine import RefineSettings
+from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import read_csv, staged_dir, write_json, write_mask, write_rgb
 from vinetrain.dataset.build import build_dataset
@@ -91,10 +95,10 @@ def test_a_signal_the_process_ignores_stays_ignored_inside_staged_dir(tmp_path):
         with staged_dir("out") as stage:
             os.kill(os.getpid(), signal.SIGINT)
             (stage / "done.txt").write_text("x")
-        print(sorted(os.listdir(".")), os.listdir("out"), signal.getsignal(signal.SIGINT) == signal.SIG_IGN)
+        print(sorted(os.listdir(".")), sorted(os.listdir("out")), signal.getsignal(signal.SIGINT) == signal.SIG_IGN)
     """, tmp_path)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == "['out'] ['done.txt'] True"
+    assert result.stdout.strip() == "['out'] ['.vinetrain', 'done.txt'] True"
 
 
 def dead_pid() -> int:
@@ -211,3 +215,83 @@ def test_training_refuses_a_split_without_canopy(tmp_path, split):
     with pytest.raises(VinetrainError, match=rf"ds: no mask of the '{split}' split has canopy .*exported empty"):
         train(ds, out, overrides={"pretrained": "none", "epochs": 1, "batch_size": 4}, device="cpu")
     assert not out.exists()
+
+
+# --- 8. a full disk (issue 32, item 6): one `error:` line naming the file, no traceback, nothing half-written -
+
+
+class _FullDisk:
+    """What a write to a full disk raises: an OSError with no file name."""
+
+    def __init__(self, fd: int, mode: str) -> None:
+        os.close(fd)
+
+    def __enter__(self) -> _FullDisk:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
+    def write(self, data: bytes) -> int:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def test_a_full_disk_is_one_error_line(tmp_path, monkeypatch):
+    ds = make_dataset(tmp_path / "ds", per_split={"train": 2, "val": 1}, size=32)
+    checkpoint = untrained_checkpoint(tmp_path / "m.pt", size=32)
+    monkeypatch.setattr(os, "fdopen", _FullDisk)
+    for args, out in [
+        (["synth", tmp_path / "s", "--sites", "q", "--frames", "1", "--size", "64x48"], tmp_path / "s"),
+        (["pre-annotate", checkpoint, "--images", ds / "images", "--out", tmp_path / "p.json", "--device", "cpu"],
+         tmp_path / "p.json"),
+        (["export", checkpoint, "-o", tmp_path / "m.onnx"], tmp_path / "m.onnx"),
+    ]:
+        result = CliRunner().invoke(app, [str(a) for a in args])
+        line = check_clean_failure(args, out, result=result)
+        assert os.strerror(errno.ENOSPC) in line, line
+    result = CliRunner().invoke(app, [str(a) for a in ["train", "--data", ds, "--out", tmp_path / "run",
+                                                       "--pretrained", "none", "--epochs", "1", "--device", "cpu"]])
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert result.output.startswith("error: ") and os.strerror(errno.ENOSPC) in result.output, result.output
+
+
+# --- 9. annotate-refine --label: images left without a region (issue 32, item 7) ----------------------------
+
+
+def test_images_whose_regions_all_fail_the_label_filter_are_named(tmp_path):
+    """`--label source=person` on a pre-annotated project: the frames nobody corrected keep only source=model
+    regions, and their all-black masks would teach "no canopy"; each is named in a warning."""
+    for name in ("a.png", "b.png", "c.png"):
+        write_rgb(tmp_path / "img" / name, np.zeros((30, 40, 3), np.uint8))
+    write_json(tmp_path / "v.json", via2_json({
+        "a.png": [(("rect", 2, 2, 10, 10), {"source": "person"})],
+        "b.png": [(("rect", 2, 2, 10, 10), {"source": "model"})],
+        "c.png": [(("rect", 2, 2, 10, 10), {"source": "model"}), (("rect", 20, 2, 5, 5), {"source": "model"})],
+    }))
+    with pytest.warns(VinetrainWarning, match=r"v.json: 2 image\(s\) have regions but none matching source=person, "
+                                              r"so their masks are written with no canopy at all: 'b.png', 'c.png'"):
+        rows = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out", refine=False,
+                               labels=["source=person"])
+    assert [(r["image"], r["regions"], r["rough_px"]) for r in rows] == [("a.png", 1, 100), ("b.png", 0, 0),
+                                                                          ("c.png", 0, 0)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # every image keeps a region: nothing to say
+        annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out2", refine=False)
+
+
+# --- 10. annotate-refine keeps pre-annotate's polygons as drawn (issue 32, item 8) --------------------------
+
+
+def test_refinement_keeps_model_drawn_regions_as_drawn(tmp_path):
+    """A region the model drew (source=model) outlines its pixel mask already; refinement by colour would drop
+    its shaded leaves. A region drawn by a person is rough and is refined."""
+    rng = np.random.default_rng(0)
+    image = leafy_frame(rng)
+    image[40:, :40] = image[40:, :40] // 3  # shaded leaves and soil
+    write_rgb(tmp_path / "img" / "a.png", image)
+    for source, refined_whole in (("model", True), ("person", False)):
+        write_json(tmp_path / f"{source}.json", via2_json({"a.png": [(("rect", 0, 20, 80, 40), {"source": source})]}))
+        (row,) = annotate_refine(tmp_path / f"{source}.json", tmp_path / "img", tmp_path / source,
+                                 settings=RefineSettings(sample=2000))
+        assert row["rough_px"] == 80 * 40
+        assert (row["refined_px"] == row["rough_px"]) == refined_whole, (source, row)

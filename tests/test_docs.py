@@ -49,6 +49,8 @@ def cli() -> tuple[dict[str, set[str]], set[str]]:
 
     def options(command) -> set[str]:  # noqa: ANN001
         found = {"--help"}
+        for sub in getattr(command, "commands", {}).values():  # a group (`vinetrain data get`): its commands'
+            found |= options(sub)
         for param in command.params:
             found.update(o for o in [*param.opts, *getattr(param, "secondary_opts", [])] if o.startswith("-"))
         return found

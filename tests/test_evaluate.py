@@ -9,6 +9,7 @@ from typer.testing import CliRunner
 from vinetrain import evaluate as evaluate_module
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError
+from vinetrain.core.io import read_csv
 from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.evaluate import evaluate
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
@@ -57,7 +58,11 @@ def test_metrics_of_a_known_predictor_per_site_and_orientation(ds, tmp_path, mon
     # 3 best and 3 worst frames, next to the JSON
     assert sorted(p.name.split("_")[0] for p in result.overlays) == ["best1", "best2", "best3",
                                                                      "worst1", "worst2", "worst3"]
-    assert all(p.parent == tmp_path for p in result.overlays)
+    # beside the JSON, in a folder named after it, with the per-frame CSV
+    assert all(p.parent == tmp_path / "m.overlays" for p in result.overlays)
+    frames = read_csv(tmp_path / "m.frames.csv")
+    assert [row["frame"] for row in frames] == [s.id for s in test.samples]
+    assert [float(row["iou"]) for row in frames] == pytest.approx(fractions, abs=1e-6)
 
 
 def test_evaluate_command_on_a_trained_checkpoint(ds, checkpoint, tmp_path):

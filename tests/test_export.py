@@ -11,6 +11,7 @@ import torch
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
+from vinetrain.core.cpu import cpu_flags, int8_class
 from vinetrain.core.errors import VinetrainError
 from vinetrain.evaluate import evaluate
 from vinetrain.export import parity
@@ -79,8 +80,22 @@ def test_fp16_full_and_int8_pass_their_limits(checkpoint, ds, tmp_path):
     assert any(n.op_type == "Cast" for n in onnx.load(str(full.path)).graph.node)
     int8 = export(checkpoint, tmp_path / "int8.onnx", ds, ExportSettings(int8=True))
     assert int8.metadata["precision"] == "int8" and int8.parity.mask_iou >= 0.97
+    assert int8.metadata["parity"]["cpu"] == int8_class(cpu_flags())  # the CPU class its kernels were checked on
     assert any(n.op_type == "QuantizeLinear" for n in onnx.load(str(int8.path)).graph.node)
+    assert int8_weight_range(int8.path) <= 64
     assert auto_mode(checkpoint, tmp_path, "cpu") == "weights" and auto_mode(checkpoint, tmp_path, "cuda") == "full"
+
+
+def int8_weight_range(path) -> int:
+    """The largest |q| of the int8 weights of the dense convolutions (those summing over input channels): within
+    7 bits (64), no pair of u8 x s8 products can saturate the 16-bit sums of x86 int8 kernels without VNNI
+    (255 x 64 x 2 = 32640 <= 32767; with 8 bits, 255 x 127 x 2 = 64770 can). Depthwise kernels (one input channel)
+    sum no channel pairs: NNCF leaves them at 8 bits."""
+    graph = onnx.load(str(path)).graph
+    weights = [w for w in (onnx.numpy_helper.to_array(t) for t in graph.initializer
+                           if t.data_type == onnx.TensorProto.INT8) if w.ndim == 4 and w.shape[1] > 1]
+    assert len(weights) > 20  # MobileNetV3's pointwise convolutions and the head's
+    return max(int(np.abs(w.astype(np.int32)).max()) for w in weights)
 
 
 def auto_mode(checkpoint, tmp_path, target):

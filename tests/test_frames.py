@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
-from vinetrain.core.io import read_rgb
+from vinetrain.core.io import MARKER, read_rgb
 from vinetrain.frames.video import extract_frames, kept_count, read_video
 
 
@@ -29,7 +29,7 @@ def test_keeps_one_frame_in_every_and_names_it_after_video_and_index(tmp_path):
     names = [p.name for p in written]
     assert names == ["row_a_000000.jpg", "row_a_000025.jpg", "row_a_000050.jpg",
                      "row_b_000000.jpg", "row_b_000025.jpg"]
-    assert sorted(p.name for p in (tmp_path / "frames").iterdir()) == names
+    assert sorted(p.name for p in (tmp_path / "frames").iterdir()) == [MARKER, *names]
     for path in written:
         index = int(path.stem.rsplit("_", 1)[1])
         assert abs(float(read_rgb(path).mean()) - 4 * index) < 6  # the frame of that index, not a neighbour

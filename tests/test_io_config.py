@@ -11,7 +11,9 @@ import pytest
 from vinetrain.core.config import load_config
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import (
+    MARKER,
     atomic_write_text,
+    mark_output,
     read_depth,
     read_json,
     read_mask,
@@ -47,6 +49,7 @@ def test_staged_dir_refuses_then_replaces_with_overwrite(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     (out / "old.txt").write_text("old")
+    mark_output(out)  # an earlier run's output
     with pytest.raises(VinetrainError, match="--overwrite"), staged_dir(out):
         pass
     with pytest.raises(RuntimeError), staged_dir(out, overwrite=True) as stage:
@@ -55,7 +58,7 @@ def test_staged_dir_refuses_then_replaces_with_overwrite(tmp_path):
     assert (out / "old.txt").read_text() == "old", "a failed re-run must keep the previous result"
     with staged_dir(out, overwrite=True) as stage:
         (stage / "new.txt").write_text("new")
-    assert sorted(p.name for p in out.iterdir()) == ["new.txt"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "new.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 

@@ -19,12 +19,14 @@ import pytest
 import tomllib
 from conftest import ROOT
 from test_bad_input import check_clean_failure
+from test_export import int8_weight_range
 from typer.testing import CliRunner
 
 from vinetrain.bench.run import BenchSettings, bench
 from vinetrain.cli import app
 from vinetrain.control.settings import SPCSettings
 from vinetrain.control.table2 import control_eval
+from vinetrain.core.cpu import cpu_flags, int8_class
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_json
 from vinetrain.evaluate import evaluate
@@ -136,6 +138,12 @@ def test_nncf_int8_export_records_its_quantizer_and_passes_parity(trained, nncf_
     _, network, size = load_network(trained.checkpoint)
     assert metadata["macs"] == count_macs(network, *size) > 0
     assert nncf_int8.parity.passed and nncf_int8.parity.mask_iou >= LIMITS["int8"][1]
+    # Checked in OpenVINO too, whose int8 kernels it is made for, on this CPU's class; and its weights in 7 bits,
+    # which is what holds that parity on CPUs without VNNI (an AVX2-only AMD Zen 3 missed it with 8 bits).
+    in_openvino = metadata["parity_openvino"]
+    assert in_openvino["passed"] and in_openvino["runtime"] == "openvino"
+    assert in_openvino["cpu"] == int8_class(cpu_flags()) and in_openvino["frames_from"] == str(trained.ds)
+    assert int8_weight_range(nncf_int8.path) <= 64
     graph = onnx.load(str(nncf_int8.path))
     assert sum(node.op_type == "QuantizeLinear" for node in graph.graph.node) > 10
 

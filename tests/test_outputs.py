@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import check_outputs, write_json
+from vinetrain.core.io import check_outputs, mark_output, write_json
 from vinetrain.core.progress import console
 from vinetrain.demo.cache import RECORD, Stages, refuse_foreign
 
@@ -65,6 +65,7 @@ def test_check_outputs_lets_through_what_touches_nothing(place, monkeypatch):
     monkeypatch.chdir(place)
     check_outputs({"--json": "new.json", "--out": "empty", "--plot": None}, ["inputs"], overwrite=False,
                   folders=("--out",))
+    mark_output("full")  # a folder a command wrote: its --overwrite may replace it
     check_outputs({"--json": "old.json", "--out": "full"}, ["inputs"], overwrite=True, folders=("--out",))
     check_outputs({"--json": "new/deeper/m.json"}, ["inputs"], overwrite=False)  # folders made on writing
     assert sorted(p.name for p in place.iterdir()) == ["empty", "full", "inputs", "old.json"]  # no probe left
@@ -117,6 +118,77 @@ def test_train_and_the_data_commands_check_their_folders(files, tmp_path):
             "exists and is not a folder")
     refused(["extract-frames", tmp_path / "v.mp4", "--out", run], "folder exists and is not empty")
     assert digest(root) == before
+
+
+def test_overwrite_never_replaces_a_file_the_command_reads(files, tmp_path):
+    """Issue 32, item 2: a config, recipe, replayed CSV or starting weights is an input of the output check,
+    wherever the command reads it (vinetrain.core.scope), so --overwrite neither deletes nor replaces it."""
+    root, checkpoint, ds = files
+    site = tmp_path / "s"
+    synth_args = ["synth", site, "--sites", "q", "--frames", "1", "--size", "64x48"]
+    assert runner.invoke(app, [str(a) for a in synth_args]).exit_code == 0
+    (site / "synth.yaml").write_text("frames: 1\n")
+    project = tmp_path / "myproj"
+    mark_output(project)  # an earlier job's folder, which --overwrite may replace, but not with its recipe
+    (project / "recipe.yaml").write_text("epochs: 1\n")
+    run = tmp_path / "trp"
+    mark_output(run)
+    (run / "best.pt").write_bytes(checkpoint.read_bytes())
+    (run / "empty.yaml").write_text("{}\n")  # every setting its default, for any command
+    (site / "empty.yaml").write_text("{}\n")
+    replay = tmp_path / "c.csv"
+    replay.write_text("# settings: {}\nframe\n")
+    settings = tmp_path / "settings.json"
+    settings.write_text("{}\n")
+    before = digest(tmp_path)
+    q = site / "q"
+    contains, same = "the output folder contains the input", "the output is the input"
+    for args, message in [
+        ([*synth_args, "--config", site / "synth.yaml", "--overwrite"], contains),
+        (["pretrain", "--out", project, "--recipe", project / "recipe.yaml", "--overwrite"], contains),
+        (["train", "--data", ds, "--out", run, "--pretrained", run / "best.pt", "--overwrite"], contains),
+        (["annotate-refine", q / "via.json", "--images", q / "images", "--out", site, "--config", site / "empty.yaml",
+          "--overwrite"], contains),
+        (["build-dataset", q, "--out", run, "--config", run / "empty.yaml", "--overwrite"], contains),
+        (["control", "--masks", q / "masks", "--out", replay, "--config", replay, "--overwrite"], same),
+        (["control-eval", "--oracle", "--data", q, "--json", settings, "--config", settings, "--overwrite"], same),
+        (["simulate", "--oracle", "--json", settings, "--config", settings, "--overwrite"], same),
+        (["pre-annotate", checkpoint, "--images", q / "images", "--out", settings, "--config", settings,
+          "--overwrite"], same),
+    ]:
+        refused(args, message)
+        assert digest(tmp_path) == before, args[0]
+
+
+def test_overwrite_replaces_only_a_folder_of_the_command_s_own(files, tmp_path):
+    """Issue 32, item 3: --overwrite replaces a folder that carries the command's marker, never one of the
+    user's (no marker) nor another command's output."""
+    root, checkpoint, ds = files
+    site = tmp_path / "s"
+    assert runner.invoke(app, ["synth", str(site), "--sites", "q", "--frames", "1", "--size", "64x48"]).exit_code == 0
+    q = site / "q"
+    other = tmp_path / "other"
+    assert runner.invoke(app, ["synth", str(other), "--sites", "q", "--frames", "1", "--size", "64x48"]).exit_code == 0
+    important = tmp_path / "important"
+    important.mkdir()
+    (important / "thesis.txt").write_text("two years of work")
+    before = digest(tmp_path)
+    for command in (["annotate-refine", q / "via.json", "--images", q / "images", "--no-refine"],
+                    ["build-dataset", q], ["pretrain"], ["train", "--data", ds],
+                    ["extract-frames", q / "images" / "q_centre_0000.jpg"]):
+        refused([*command, "--out", important, "--overwrite"], "holds files vinetrain did not write")
+        refused(["synth", important, "--sites", "q", "--overwrite"], "holds files vinetrain did not write")
+    # Another command's output: a data set is not annotate-refine's to replace.
+    refused(["annotate-refine", q / "via.json", "--images", q / "images", "--no-refine", "--out", other,
+             "--overwrite"], "the output of `vinetrain synth`")
+    assert digest(tmp_path) == before
+    masks = tmp_path / "masks"
+    args = ["annotate-refine", str(q / "via.json"), "--images", str(q / "images"), "--no-refine", "--out", str(masks)]
+    assert runner.invoke(app, args).exit_code == 0
+    (masks / "stale.png").write_bytes(b"left by the earlier run")
+    result = runner.invoke(app, [*args, "--overwrite"])  # its own folder: replaced whole
+    assert result.exit_code == 0, result.output
+    assert not (masks / "stale.png").exists() and (masks / "report.csv").is_file()
 
 
 def test_evaluate_refuses_an_earlier_result_without_overwrite(files, tmp_path):

@@ -25,6 +25,46 @@ def test_every_package_of_the_source_tree_is_listed():
     assert found | {"vinetrain.configs"} == listed
 
 
+# Modules that come with ROS itself (apt, robostack), never from pip.
+ROS_MODULES = {"rospy", "rclpy", "geometry_msgs", "sensor_msgs", "rcl_interfaces"}
+
+
+def _normal(distribution: str) -> str:
+    return distribution.lower().replace("_", "-").replace(".", "-")
+
+
+def test_every_module_imported_is_a_declared_dependency():
+    """Issue 32, item 5: a module that only came with another package (threadpoolctl with scikit-learn) crashed
+    the runtime install. Each third-party module vinetrain imports is a core dependency, or one of an extra,
+    which a command that needs it names (the training side's: TRAIN_EXTRA_MODULES)."""
+    import ast
+    import importlib.metadata
+    import re
+
+    from vinetrain.cli.common import TRAIN_EXTRA_MODULES
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    name = re.compile(r"^[A-Za-z0-9_.-]+")
+    core = {_normal(name.match(d).group()) for d in project["dependencies"]}
+    train = {_normal(name.match(d).group()) for d in project["optional-dependencies"]["train"]}
+    extras = {_normal(name.match(d).group()) for deps in project["optional-dependencies"].values() for d in deps}
+    imported = set()
+    for path in (ROOT / "vinetrain").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name.partition(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                imported.add(node.module.partition(".")[0])
+    third_party = imported - set(sys.stdlib_module_names) - {"vinetrain", "__future__"} - ROS_MODULES
+    distributions = importlib.metadata.packages_distributions()
+    for module in sorted(third_party):
+        found = {_normal(d) for d in distributions.get(module, [])}
+        assert found, f"{module}: imported but installed by no distribution here"
+        assert found & (core | extras), f"{module} ({', '.join(found)}): not a declared dependency"
+        if found & train - core:  # missing from a runtime install: the error names the extra
+            assert module in TRAIN_EXTRA_MODULES, f"{module}: of the train extra, unknown to TRAIN_EXTRA_MODULES"
+
+
 def test_the_wheel_carries_the_configs(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     shipped = {Path(n).name for n in names if n.startswith("vinetrain/configs/")}

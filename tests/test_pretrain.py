@@ -40,7 +40,7 @@ def test_pretrain_writes_a_checkpoint_of_every_site(job):
     assert checkpoint["arch"] == "paper-fine" and checkpoint["config"]["pretrained"] == "none"  # the recipe's net
     assert checkpoint["input_size"] == [224, 224] and checkpoint["epoch"] == 1
     summary = read_json(job / "pretrain.json")
-    assert summary["sites"] == {"clean-vsp": ["pretrain-00"], "clean-pergola": ["pretrain-01"]}
+    assert summary["sites"] == {"photo-vsp": ["pretrain-00", "pretrain-01"]}  # the defaults: photo look, vsp rows
     assert summary["frames"] == 6
     manifest = (job / "dataset" / "manifest.csv").read_text()
     assert "pretrain-00__pretrain-00_left_0000" in manifest and "pretrain-01__pretrain-01_right_0000" in manifest
@@ -51,12 +51,32 @@ def test_pretrain_refuses_to_replace_a_job_and_resumes_one_without_rendering_aga
     assert again.exit_code == 2 and "folder exists and is not empty" in again.output
     flagged = runner.invoke(app, ["pretrain", "--out", str(job), "--resume", "--epochs", "3"])
     assert flagged.exit_code == 2 and "keeps the settings in its pretrain.yaml" in flagged.output
-    rendered = job / "synth" / "clean-vsp" / "pretrain-00" / "manifest.csv"
+    rendered = job / "synth" / "photo-vsp" / "pretrain-00" / "manifest.csv"
     stamp = rendered.stat().st_mtime_ns
     resumed = runner.invoke(app, ["pretrain", "--out", str(job), "--resume", "--device", "cpu"])
     assert resumed.exit_code == 0, resumed.output
     assert rendered.stat().st_mtime_ns == stamp and "rendering" not in resumed.output
     assert load_checkpoint(job / "pretrained.pt")["epoch"] == 1  # the job had done its epochs
+
+
+def test_pretrain_refuses_before_rendering_what_would_stop_it_after(job, tmp_path):
+    """Issue 32, items 10 and 19: a bad recipe, too few frames for a validation split and --resume with
+    --overwrite are refused before anything is rendered or replaced."""
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("lr: -1\n")
+    out = tmp_path / "p"
+    for args, message in [
+        (["--sites", "1", "--frames", "1"], "3 frames leave none for validation"),
+        (["--recipe", str(bad)], "lr = -1.0 is out of range"),
+        (["--recipe", str(tmp_path / "missing.yaml")], "config file not found"),
+    ]:
+        result = runner.invoke(app, ["pretrain", "--out", str(out), *TINY, *args])
+        assert result.exit_code == 2 and message in result.output, result.output
+        assert not out.exists()
+    before = sorted(p.relative_to(job) for p in job.rglob("*"))
+    result = runner.invoke(app, ["pretrain", "--out", str(job), "--resume", "--overwrite"])
+    assert result.exit_code == 2 and "--resume with --overwrite" in result.output, result.output
+    assert sorted(p.relative_to(job) for p in job.rglob("*")) == before
 
 
 def test_train_pretrained_loads_head_and_backbone(job, tmp_path):
@@ -105,7 +125,7 @@ def test_train_refuses_a_checkpoint_of_another_network(job, tmp_path, change, ex
 
 
 def test_sites_are_spread_over_every_realism_and_layout_in_turn():
-    groups = site_groups(PretrainSettings(sites=8))
+    groups = site_groups(PretrainSettings(sites=8, realism=["clean", "field"], layouts=["vsp", "pergola", "orchard"]))
     assert groups == {("clean", "vsp"): ["pretrain-00", "pretrain-06"], ("clean", "pergola"): ["pretrain-01",
                       "pretrain-07"], ("clean", "orchard"): ["pretrain-02"], ("field", "vsp"): ["pretrain-03"],
                       ("field", "pergola"): ["pretrain-04"], ("field", "orchard"): ["pretrain-05"]}
@@ -157,7 +177,25 @@ def test_few_shot_steps_must_be_whole_epochs_of_the_recipes_batch():
 
 @pytest.mark.slow
 def test_pretrain_under_torchrun_renders_in_turn_and_trains_together(tmp_path):
-    stdout = run_torchrun(["pretrain", "--out", str(tmp_path / "job"), *TINY], timeout=180)
-    assert stdout.count("rendering 1 clean") == 2  # one group each
+    stdout = run_torchrun(["pretrain", "--out", str(tmp_path / "job"), *TINY, "--realism", "photo,field"], timeout=180)
+    assert stdout.count("rendering 1 photo vsp") == 1 and stdout.count("rendering 1 field vsp") == 1  # one group each
     assert stdout.count("epoch 1:") == 1  # only the first process reports
     assert load_checkpoint(tmp_path / "job" / "pretrained.pt")["epoch"] == 1
+
+
+def test_interrupted_rendering_and_train_resume_of_a_job_say_how_to_go_on(tmp_path, monkeypatch):
+    """Issue 32, item 19: Ctrl-C while rendering, and `train --resume` given a pretraining job's folder, said
+    nothing of `pretrain --resume`."""
+    import vinetrain.train.pretrain as pretrain_module
+
+    def ctrl_c(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pretrain_module, "synth", ctrl_c)
+    out = tmp_path / "job"
+    result = runner.invoke(app, ["pretrain", "--out", str(out), "--device", "cpu", *TINY])
+    assert result.exit_code == 130, result.output
+    assert f"continue with `vinetrain pretrain --out {out} --resume`" in " ".join(result.output.split())
+    result = runner.invoke(app, ["train", "--resume", str(out), "--device", "cpu"])
+    assert result.exit_code == 2 and "a pretraining job's folder" in result.output, result.output
+    assert f"`vinetrain pretrain --out {out} --resume`" in " ".join(result.output.split())

@@ -85,9 +85,9 @@ def test_control_gives_the_same_commands_with_and_without_read_ahead_and_reports
         assert 0.5 < loop <= 1.0 + 1e-3
         assert all(value["ms"] > 0 for value in stages.values())
         assert {value["thread"] for value in stages.values()} == ({"loop"} if ahead == 0 else {"loop", "reader"})
-    # Without read-ahead the loop waits while the frame is read and prepared: wait holds both.
+    # Without read-ahead every stage is a disjoint stretch of the loop's time (issue 32: they summed to 150%).
     quiet = runs[0].timing["stages"]
-    assert quiet["wait"]["ms"] >= quiet["read"]["ms"] + quiet["prepare"]["ms"]
+    assert 0.5 < sum(value["share"] for value in quiet.values()) <= 1.0 + 1e-3
 
 
 def test_read_ahead_below_zero_and_a_json_that_is_not_json_are_refused(tmp_path):
@@ -134,3 +134,24 @@ def test_threads_reach_the_runtime_and_leave_the_commands_as_they_were(trained, 
     refused = CliRunner().invoke(app, ["control", "--model", str(onnx_file), "--rgb", str(site / "images"),
                                        "--out", str(tmp_path / "bad.csv"), "--threads", "0"])
     assert refused.exit_code == 2 and "threads" in refused.output and not (tmp_path / "bad.csv").exists()
+
+
+def test_more_threads_than_cores_and_a_huge_read_ahead_are_refused_before_work(tmp_path):
+    """Issue 32, item 15: `--threads 256` ran at 0.5 frames/s without a word, `--read-ahead 100000` would hold
+    that many frames; control, simulate and ros-node refuse them as bench does, before any work."""
+    from test_bad_input import check_clean_failure
+
+    from vinetrain.core.parallel import usable_cores
+    from vinetrain.ros_node import NodeSettings
+
+    cores = usable_cores()
+    out = tmp_path / "c.csv"
+    for args in (["control", "--masks", tmp_path, "--out", out, "--threads", cores + 1],
+                 ["simulate", "--oracle", "--json", out.with_suffix(".json"), "--threads", cores + 1]):
+        line = check_clean_failure([str(a) for a in args], out if args[0] == "control" else out.with_suffix(".json"))
+        assert f"threads = {cores + 1} is more than the {cores} cores here" in line, line
+    with pytest.raises(VinetrainError, match=f"threads = {cores + 1} is more than"):
+        NodeSettings(threads=cores + 1)
+    assert NodeSettings(threads=cores).threads == cores
+    line = check_clean_failure(["control", "--masks", str(tmp_path), "--out", str(out), "--read-ahead", "100000"], out)
+    assert "--read-ahead 100000: give 0 (off) to 64 frames" in line, line

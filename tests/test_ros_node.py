@@ -45,6 +45,9 @@ class FakeRospy:
     def get_param(self, name):
         return self.params[name.removeprefix("/vinetrain_spc/")]
 
+    def delete_param(self, name):
+        del self.params[name.removeprefix("/vinetrain_spc/")]
+
     def Publisher(self, topic, cls, queue_size):  # noqa: N802 (rospy's names)
         sent = self.published.setdefault(topic, [])
         return SimpleNamespace(publish=sent.append)
@@ -158,6 +161,21 @@ def test_ros_parameters_override_the_options_through_the_same_checks():
 def test_an_unknown_private_parameter_is_refused():
     with pytest.raises(VinetrainError, match="ROS parameters of /vinetrain_spc: unknown key.* vmax"):
         run_ros1(NodeSettings(), lambda final: None, rospy=FakeRospy(params={"vmax": 0.5}), msgs=MSGS)
+
+
+def test_a_refused_private_parameter_does_not_stay_on_the_master():
+    """Issue 32, item 9: ROS 1 keeps private parameters on the master after the node exits. A bad one given now
+    is deleted again, so the corrected command starts; one from before is named with how to remove it."""
+    rospy = FakeRospy(params={"rate": 0.0})
+    with pytest.raises(VinetrainError, match=r"rate = 0.0 is out of range .*this command line; the master keeps "
+                                             r"none of them"):
+        run_ros1(NodeSettings(), lambda final: None, ["_rate:=0"], rospy=rospy, msgs=MSGS)
+    assert rospy.params == {}
+    rospy = FakeRospy(params={"rate": 0.0, "vmax": 0.5})
+    with pytest.raises(VinetrainError, match=r"unknown key.* vmax.* holds /vinetrain_spc/vmax from an earlier "
+                                             r"start.*`rosparam delete /vinetrain_spc/NAME`"):
+        run_ros1(NodeSettings(), lambda final: None, ["_rate:=0"], rospy=rospy, msgs=MSGS)
+    assert rospy.params == {"vmax": 0.5}
 
 
 def test_no_frame_yet_and_a_fault_give_zero_velocity():

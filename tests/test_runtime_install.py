@@ -22,6 +22,7 @@ from vinetrain.control.table2 import control_eval
 from vinetrain.core.io import read_csv, read_json
 from vinetrain.evaluate import evaluate
 from vinetrain.export.exporter import export
+from vinetrain.predict import predict
 from vinetrain.synth import SynthConfig, synth
 from vinetrain.vegindex import vegindex
 
@@ -101,6 +102,13 @@ def test_the_runtime_has_no_torch_and_runs_an_onnx_model(runtime, drive, trained
     assert done.returncode == 0, done.stderr
     vegindex(model, site / "images", tmp_path / "veg-full", device="cpu")
     assert read_csv(tmp_path / "veg" / "stats.csv") == read_csv(tmp_path / "veg-full" / "stats.csv")
+
+    done = run(runtime, "predict", str(model), str(site / "images"), "--out", "pred", "--video", "pred.mp4",
+               "--device", "cpu", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    predict(model, site / "images", tmp_path / "pred-full", device="cpu")
+    assert read_csv(tmp_path / "pred" / "predict.csv") == read_csv(tmp_path / "pred-full" / "predict.csv")
+    assert (tmp_path / "pred.mp4").stat().st_size > 0
 
     done = run(runtime, "bench", str(model), "--runs", "5", "--warmup", "1", "--min-seconds", "0", "--threads", "1",
                "--json", "bench.json", cwd=tmp_path)

@@ -154,3 +154,31 @@ def test_control_takes_the_controller_settings_from_flags_and_a_file(tmp_path):
         assert float(row["w_z"]) == pytest.approx(0.25 * r * (1 - 0.8**n), abs=1e-6)
     bad = runner.invoke(app, ["control", "--masks", str(masks), "--out", str(tmp_path / "d.csv"), "--v-max", "0"])
     assert bad.exit_code == 2 and "v_max" in bad.output
+
+
+@given(mantissa=st.integers(-999, 999), exponent=st.integers(-12, 12), upper=st.booleans(), dot=st.booleans())
+def test_scientific_notation_is_a_number_in_files_and_set(tmp_path_factory, mantissa, exponent, upper, dot):
+    """Issue 32, item 14: PyYAML reads 5e-4 (no dot) as a string; a config file and --set read it as the number
+    it is, as the flag does."""
+    text = f"{mantissa}{'.' if dot else ''}{'E' if upper else 'e'}{exponent}"
+    config = tmp_path_factory.mktemp("sci") / "toy.yaml"
+    config.write_text(f"rate: {text}\n")
+    expected = float(f"{mantissa}e{exponent}")
+    assert run_toy("--config", str(config))["rate"] == expected
+    assert run_toy("--set", f"rate={text}")["rate"] == expected
+    assert run_toy("--rate", text)["rate"] == expected
+    assert parse_assignments([f"names=[{text}]"]) == {"names": [expected]}
+
+
+def test_a_key_given_twice_and_a_range_error_name_the_file(tmp_path):
+    """Issue 32, item 19: PyYAML keeps the last of a key given twice without a word, and a range check named the
+    settings, not the file the value came from."""
+    twice = tmp_path / "twice.yaml"
+    twice.write_text("count: 2\nrate: 0.1\ncount: 5\n")
+    result = runner.invoke(toy_app(), ["show", "--config", str(twice)])
+    assert result.exit_code == 2 and f"{twice}: not valid YAML (line 3, column 1: key 'count' is given twice)" \
+        in result.output, result.output
+    low = tmp_path / "low.yaml"
+    low.write_text("count: 0\n")
+    result = runner.invoke(toy_app(), ["show", "--config", str(low)])
+    assert result.exit_code == 2 and f"{low}: toy: count = 0 is out of range (at least 1)" in result.output

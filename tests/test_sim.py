@@ -174,3 +174,18 @@ def test_the_layout_matrix_runs_each_combination_as_simulate_does_and_tabulates_
     assert table[3].startswith(f"| pergola | segmin | {segmin['mae_m']:.3f} m, 1/1, faults ")
     with pytest.raises(VinetrainError, match="needs a network"):
         closed_loop_matrix(None, base, masks=("network",))
+
+
+def test_a_robot_that_completes_no_row_gets_no_mae_beside_the_paper_s(tmp_path):
+    """Issue 32, item 16: under a pergola SPC finds no corridor and the robot never starts; its tiny "MAE" was
+    printed beside the paper's as if it had driven. And a speed no Jackal reaches is refused."""
+    out = tmp_path / "s.json"
+    result = runner.invoke(app, ["simulate", "--oracle", "--layout", "pergola", "--trials", "1", "--row-length", "2",
+                                 "--time-limit-factor", "1", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(out.read_text())
+    assert summary["completed"] == 0 and summary["driven_m"] < 2.0
+    assert f"no row completed: the robot drove {summary['driven_m']:.1f} of 2 m" in result.output, result.output
+    assert "MAE 0" not in result.output and "paper 0" not in result.output
+    refused = runner.invoke(app, ["simulate", "--oracle", "--v-max", "100"])
+    assert refused.exit_code == 2 and "v_max = 100.0 is out of range (0.0, 2.0]" in refused.output, refused.output

@@ -14,7 +14,7 @@ from vinetrain.annotations.raster import rasterise
 from vinetrain.annotations.via import read_via
 from vinetrain.cli import app
 from vinetrain.core import paper
-from vinetrain.core.io import read_csv, read_depth, read_json, read_mask, read_rgb
+from vinetrain.core.io import MARKER, read_csv, read_depth, read_json, read_mask, read_rgb
 from vinetrain.synth import WALKING_SPEED, SynthConfig, synth
 
 runner = CliRunner()
@@ -134,10 +134,15 @@ def test_refuses_non_empty_output_without_overwrite(tmp_path):
     assert result.exit_code == 2
     assert "not empty" in result.output and "--overwrite" in result.output
     assert (out / "keep.txt").read_text() == "user data"
+    result = runner.invoke(app, [*args, "--overwrite"])  # nor with it: synth did not write that folder
+    assert result.exit_code == 2 and "vinetrain did not write" in result.output, result.output
+    assert (out / "keep.txt").read_text() == "user data"
+    (out / "keep.txt").unlink()
+    assert runner.invoke(app, args).exit_code == 0
+    (out / "stale.txt").write_text("left in synth's own folder")
     result = runner.invoke(app, [*args, "--overwrite"])
     assert result.exit_code == 0, result.output
-    assert not (out / "keep.txt").exists()
-    assert sorted(p.name for p in out.iterdir()) == ["q", "synth.json"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "q", "synth.json"]
     assert sorted(image.filename for image in read_via(out / "q" / "via.json").images) == [
         f"q_{o}_0000.jpg" for o in sorted(paper.ORIENTATIONS)]
     assert read_rgb(out / "q" / "images" / "q_left_0000.jpg").shape == (48, 64, 3)

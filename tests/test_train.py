@@ -79,6 +79,49 @@ def test_resume_gives_the_same_result_as_an_uninterrupted_run(ds, tmp_path, monk
             == [{k: v for k, v in r.items() if k not in timing} for r in split["metrics"]])
 
 
+def test_ctrl_c_mid_epoch_keeps_the_last_whole_epoch_and_resumes_exactly(ds, tmp_path, monkeypatch):
+    """Issue 32, item 12: Ctrl-C after epoch 3 has trained (during its validation) must not write the weights it
+    reached over last.pt, or the resumed run trains epoch 3 again from them."""
+    settings = {"epochs": 3, "scheduler": "cosine"}
+    run_train(ds, tmp_path / "full", **settings)
+    real_validate = loop.Trainer.validate
+
+    def ctrl_c_in_epoch_3(self):
+        if self.epoch == 2:
+            raise KeyboardInterrupt
+        return real_validate(self)
+
+    monkeypatch.setattr(loop.Trainer, "validate", ctrl_c_in_epoch_3)
+    with pytest.raises(KeyboardInterrupt):
+        run_train(ds, tmp_path / "split", **settings)
+    monkeypatch.setattr(loop.Trainer, "validate", real_validate)
+    assert load_checkpoint(tmp_path / "split" / "last.pt")["epoch"] == 2
+    loop.train(None, resume=tmp_path / "split", device="cpu")
+    full, split = load_checkpoint(tmp_path / "full" / "last.pt"), load_checkpoint(tmp_path / "split" / "last.pt")
+    for key, tensor in full["model"].items():
+        assert torch.equal(tensor, split["model"][key]), key
+
+
+def test_resume_trains_with_the_settings_it_is_given(ds, tmp_path):
+    """Issue 32, item 4: `--resume RUN --lr 0.01 --epochs N` trains at that lr, and a cosine schedule over the N
+    epochs (the restored optimizer and scheduler states kept the old lr and T_max)."""
+    run_train(ds, tmp_path / "flat", epochs=1, lr=0.001)
+    result = cli("train", "--resume", tmp_path / "flat", "--lr", 0.01, "--epochs", 2, "--device", "cpu")
+    assert result.exit_code == 0, result.output
+    assert [float(r["lr"]) for r in read_csv(tmp_path / "flat" / "metrics.csv")] == pytest.approx([0.001, 0.01])
+    assert yaml.safe_load((tmp_path / "flat" / "config.yaml").read_text())["lr"] == 0.01
+
+    run_train(ds, tmp_path / "cosine", epochs=2, lr=0.001, scheduler="cosine")
+    result = cli("train", "--resume", tmp_path / "cosine", "--epochs", 3, "--device", "cpu")
+    assert result.exit_code == 0, result.output
+    # Cosine over 3 epochs at epoch 2: 0.001 * (1 + cos(2 pi / 3)) / 2 = 0.00025 (over the old 2 epochs: 0).
+    lrs = [float(r["lr"]) for r in read_csv(tmp_path / "cosine" / "metrics.csv")]
+    assert lrs == pytest.approx([0.001, 0.0005, 0.00025])
+
+    result = cli("train", "--resume", tmp_path / "flat", "--optimizer", "adam", "--epochs", 3, "--device", "cpu")
+    assert result.exit_code == 2 and "cannot switch optimizers" in result.output
+
+
 def test_early_stopping_keeps_the_best_epoch(ds, tmp_path, monkeypatch):
     losses = iter([0.5, 0.4, 0.45, 0.46, 0.3])
     monkeypatch.setattr(loop.Trainer, "validate",
@@ -198,6 +241,33 @@ def test_every_config_key_can_be_overridden_on_the_command_line(ds, tmp_path):
     generated = CliRunner().invoke(app, ["train", "--help"], env={"COLUMNS": "250"}).output
     for field in TrainConfig.__dataclass_fields__:
         assert "--" + field.replace("_", "-") in generated, field
+
+
+def test_threads_0_decides_the_threads_again_before_every_epoch(ds, tmp_path, monkeypatch):
+    """A busy core when training starts must not hold the whole run on one thread: the choice is made again before
+    each epoch, said in the log when it changes, and PyTorch runs with it."""
+    free_now = iter([1, 2, 2])
+    seen = []
+    monkeypatch.setattr(loop, "free_cores", lambda: next(free_now))
+    monkeypatch.setattr(loop, "usable_cores", lambda: 2)
+    real_epoch = loop.Trainer.train_one_epoch
+
+    def counted(self, epoch):
+        seen.append(torch.get_num_threads())
+        return real_epoch(self, epoch)
+
+    monkeypatch.setattr(loop.Trainer, "train_one_epoch", counted)
+    lines = []
+    monkeypatch.setattr(loop.report.console, "print", lambda text, *a, **k: lines.append(str(text)))
+    before = torch.get_num_threads()
+    try:
+        run_train(ds, tmp_path / "run", epochs=3, threads=0)
+    finally:
+        torch.set_num_threads(before)
+    assert seen == [1, 2, 2]
+    said = [line for line in lines if "thread(s)" in line]
+    assert said == ["epoch 1: training on 1 thread(s) of 2: the cores free now (decided again before every epoch)",
+                    "epoch 2: training on 2 thread(s) of 2: the cores free now (decided again before every epoch)"]
 
 
 def test_free_cores_counts_the_idle_share_of_the_machine(tmp_path, monkeypatch):

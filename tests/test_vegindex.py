@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 from vinetrain import vegindex as vi
 from vinetrain.cli.vegindex import register
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import read_csv, read_rgb, write_rgb
+from vinetrain.core.io import MARKER, read_csv, read_rgb, write_rgb
 
 runner = CliRunner()
 app = typer.Typer()
@@ -103,7 +103,7 @@ def test_vegindex_writes_maps_and_canopy_only_stats(predictor, tmp_path):
     assert result.exit_code == 0, result.output
     assert "wrote 2 vari maps" in result.output
     assert all(shape == (1, 3, 16, 16) for shape in predictor.shapes)  # fed at the network's input size
-    assert sorted(p.name for p in out.iterdir()) == ["a.png", "bare.png", "stats.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "a.png", "bare.png", "stats.csv"]
     for name in ("a.png", "bare.png"):
         assert out.joinpath(name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         figure = read_rgb(out / name)  # the image and the map side by side: wider than high

@@ -4,6 +4,7 @@
     cleaned  = canopy without blobs of fewer than `min_area` pixels, its holes of fewer than `min_area` filled
     polygons = outlines of the cleaned canopy (cv2.findContours), simplified (cv2.approxPolyDP, `tolerance` px)
     OUT      = a VIA 2 project: per frame one polygon region per blob, region attributes type=vine, source=model
+               (or, with `--format`, COCO JSON, CVAT for images 1.1 XML or Label Studio tasks: annotations.write)
 
 Holes. VIA polygons have none, so each hole is joined to its blob's outline by a cut: the polygon runs along the
 outline to the vertex nearest the hole, once round the hole the other way, and back along the same cut. The
@@ -13,11 +14,12 @@ cut shows as a line from the outline to the hole; the hole's vertices are dragge
 as a region of its own could not work: annotate-refine rasterises the union of the regions. Canopy inside a
 hole is a blob of its own.
 
-Selection (`select` N). The frames, in name order, are split into N runs of (nearly) equal length, and from each
-the one the model is least sure about is taken: the highest mean binary entropy of its probabilities, after a
-piecewise-linear map that puts the model's threshold at 1/2, where it decides (an exported model may decide at
-0.9). One per run spreads the frames over the drive: the N least sure frames overall are often neighbours that
-show the same stretch of row and teach the model little more than one of them.
+Selection (`select` N). The frames, in name order, are split into N runs of (nearly) equal length, and from each the
+one the model is least sure about is taken: the highest mean binary entropy of its probabilities, after a
+piecewise-linear map that puts the model's threshold at 1/2, where it decides (an exported model may decide at 0.9),
+over the pixels not left out (`ignore`: a watermark's doubt would otherwise pick its frame). One per run spreads the
+frames over the drive: the N least sure frames overall are often neighbours that show the same stretch of row and
+teach the model little more than one of them.
 """
 
 from __future__ import annotations
@@ -29,16 +31,19 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vinetrain.annotations.write import AnnotatedImage, via2_project
+from vinetrain.annotations.annotate import MODEL_SOURCE
+from vinetrain.annotations.write import AnnotatedImage, coco_json, cvat_xml, labelstudio_tasks, via2_project
 from vinetrain.control.inputs import listed
 from vinetrain.core.config import at_least, setting
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import check_outputs, read_rgb, require_suffix, write_json
+from vinetrain.core.io import atomic_write_text, check_outputs, read_mask, read_rgb, require_suffix, write_json
 from vinetrain.core.progress import track
+from vinetrain.runtime.postprocess import full_size_mask
 from vinetrain.runtime.predictor import Predictor, load_model
 from vinetrain.runtime.preprocess import to_network_input
 
-SOURCE = "model"  # region attribute `source` of every polygon drawn here
+SOURCE = MODEL_SOURCE  # region attribute `source` of every polygon drawn here (kept as drawn by annotate-refine)
+OUTPUT_FORMATS = {"via": ".json", "coco": ".json", "cvat": ".xml", "labelstudio": ".json"}  # --format: suffix
 
 
 @dataclass(frozen=True)
@@ -68,18 +73,30 @@ def probabilities(predictor: Predictor, rgb: np.ndarray) -> np.ndarray:
 def canopy_mask(predictor: Predictor, rgb: np.ndarray) -> np.ndarray:
     """The model's canopy at the image's size: bool H x W. The probabilities are resized, not the thresholded mask,
     so that outlines come out smooth instead of in steps of the upscaling factor."""
-    height, width = rgb.shape[:2]
-    upscaled = cv2.resize(probabilities(predictor, rgb).astype(np.float32), (width, height),
-                          interpolation=cv2.INTER_LINEAR)
-    return upscaled > predictor.threshold
+    return full_size_mask(probabilities(predictor, rgb), rgb.shape[:2], predictor.threshold)
 
 
-def uncertainty(probs: np.ndarray, threshold: float) -> float:
-    """Mean binary entropy (bits, 0 = sure, 1 = undecided) of the probabilities, mapped so the threshold is 1/2."""
+def uncertainty(probs: np.ndarray, threshold: float, ignore: np.ndarray | None = None) -> float:
+    """Mean binary entropy (bits, 0 = sure, 1 = undecided) of the probabilities, mapped so the threshold is 1/2,
+    over the pixels not in `ignore` (bool, the probabilities' size; all of them left out: 0)."""
     p = np.asarray(probs, dtype=np.float64)
+    if ignore is not None:
+        p = p[~ignore]
+        if p.size == 0:
+            return 0.0
     q = np.where(p < threshold, p / (2 * threshold), 0.5 + (p - threshold) / (2 * (1 - threshold)))
     q = np.clip(q, 1e-12, 1 - 1e-12)  # 0 log 0 = 0
     return float(np.mean(-(q * np.log2(q) + (1 - q) * np.log2(1 - q))))
+
+
+def ignored_at(ignore: Path | None, frame: Path, size: tuple[int, int]) -> np.ndarray | None:
+    """The pixels of `frame` to leave out, from IGNORE/<frame stem>.png when there is one, at `size` (height,
+    width): a pixel is left out when any of the area it covers is."""
+    path = ignore / f"{frame.stem}.png" if ignore is not None else None
+    if path is None or not path.is_file():
+        return None
+    mask = read_mask(path)
+    return cv2.resize(mask.astype(np.float32), size[::-1], interpolation=cv2.INTER_AREA) > 0
 
 
 def select_frames(scores: Sequence[float], count: int) -> list[int]:
@@ -180,27 +197,45 @@ def model_drawn(project: dict) -> dict:
 
 def preannotate(model: str | Path, images: str | Path, out: str | Path,
                 settings: PreannotateSettings = PreannotateSettings(), device: str = "auto",
-                overwrite: bool = False) -> list[AnnotatedImage]:
+                overwrite: bool = False, ignore: str | Path | None = None,
+                label_format: str = "via") -> list[AnnotatedImage]:
     """Write the VIA 2 project `out` with the model's canopy polygons on every frame of `images`, or on the
-    `settings.select` frames chosen as the module's docstring says; returns the frames written, in name order."""
+    `settings.select` frames chosen as the module's docstring says, leaving out of the choice the pixels marked
+    in the folder `ignore` (a site's ignore/: IGNORE/<frame stem>.png, for the frames that need one); returns the
+    frames written, in name order."""
     images, out = Path(images), Path(out)
+    ignore = Path(ignore) if ignore is not None else None
+    if ignore is not None and not ignore.is_dir():
+        raise VinetrainError(f"--ignore {ignore}: folder not found")
     files = listed(images, "--images", "images")
     if settings.select is not None and settings.select > len(files):
         raise VinetrainError(f"--select {settings.select}: {images} has only {len(files)} image(s)")
-    require_suffix("--out", out, ".json")
-    check_outputs({"--out": out}, [images, model], overwrite)
+    if label_format not in OUTPUT_FORMATS:
+        raise VinetrainError(f"--format {label_format!r}: choose one of {', '.join(OUTPUT_FORMATS)}")
+    require_suffix("--out", out, OUTPUT_FORMATS[label_format])
+    check_outputs({"--out": out}, [images, model, ignore], overwrite)
     predictor = load_model(model, device)
     if not 0 < predictor.threshold < 1:
         raise VinetrainError(f"{model}: threshold {predictor.threshold} is not between 0 and 1; not a model "
                              "of probabilities")
     chosen = files
     if settings.select is not None:
-        scores = [uncertainty(probabilities(predictor, read_rgb(path)), predictor.threshold)
+        scores = [uncertainty(probabilities(predictor, read_rgb(path)), predictor.threshold,
+                              ignored_at(ignore, path, tuple(predictor.input_size)))
                   for path in track(files, "ranking frames", total=len(files))]
         chosen = [files[index] for index in select_frames(scores, settings.select)]
     annotated = []
     for path in track(chosen, "drawing polygons", total=len(chosen)):
-        polygons = canopy_polygons(canopy_mask(predictor, read_rgb(path)), settings.tolerance, settings.min_area)
-        annotated.append(AnnotatedImage(path.name, path.stat().st_size, polygons))
-    write_json(out, model_drawn(via2_project(annotated, project_name=f"vinetrain pre-annotate {images.name}")))
+        rgb = read_rgb(path)
+        polygons = canopy_polygons(canopy_mask(predictor, rgb), settings.tolerance, settings.min_area)
+        annotated.append(AnnotatedImage(path.name, path.stat().st_size, polygons, width=rgb.shape[1],
+                                        height=rgb.shape[0]))
+    if label_format == "via":
+        write_json(out, model_drawn(via2_project(annotated, project_name=f"vinetrain pre-annotate {images.name}")))
+    elif label_format == "coco":
+        write_json(out, coco_json(annotated, SOURCE))
+    elif label_format == "cvat":
+        atomic_write_text(out, cvat_xml(annotated, SOURCE))
+    else:
+        write_json(out, labelstudio_tasks(annotated, f"vinetrain pre-annotate {Path(model).name}"))
     return annotated

@@ -174,7 +174,10 @@ def run_ros1(settings: NodeSettings, make_core: Callable[[NodeSettings], NodeCor
         private = rospy.get_name() + "/"
         parameters = {name.removeprefix(private): rospy.get_param(name) for name in rospy.get_param_names()
                       if name.startswith(private)}
-        settings = with_parameters(settings, parameters, f"ROS parameters of {rospy.get_name()}")
+        try:
+            settings = with_parameters(settings, parameters, f"ROS parameters of {rospy.get_name()}")
+        except VinetrainError as exc:
+            raise VinetrainError(f"{exc}{_left_on_the_master(rospy, private, ros_args, parameters)}") from exc
         core = make_core(settings)
         publisher = rospy.Publisher(settings.cmd_topic, msgs.Twist, queue_size=1)
         mask_publisher = rospy.Publisher(settings.mask_topic, msgs.Image, queue_size=1) if settings.mask_topic \
@@ -200,6 +203,21 @@ def run_ros1(settings: NodeSettings, make_core: Callable[[NodeSettings], NodeCor
         publisher.publish(_twist(msgs.Twist, 0.0, 0.0))
         time.sleep(ROS1_FLUSH_S)
         rospy.signal_shutdown("SIGINT or SIGTERM")
+
+
+def _left_on_the_master(rospy: Any, private: str, ros_args: Sequence[str], parameters: Mapping[str, Any]) -> str:
+    """What to add to the refusal of a node's private parameters. The ROS 1 master keeps them after the node
+    exits, so a bad one would refuse every later start, given or not: those this start set are deleted again,
+    and the others (an earlier start's, a launch file's) are named with the command that removes them."""
+    given = {arg[1:].partition(":=")[0] for arg in ros_args if arg.startswith("_") and ":=" in arg}
+    for name in sorted(given & set(parameters)):
+        rospy.delete_param(private + name)
+    earlier = sorted(set(parameters) - given)
+    if not earlier:
+        return " (the values come from this command line; the master keeps none of them)"
+    names = ", ".join(private + name for name in earlier)
+    return (f" (the master's parameter server holds {names} from an earlier start or a launch file, and gives "
+            f"them to every start: `rosparam delete {private}NAME` removes one)")
 
 
 def run_ros2(settings: NodeSettings, make_core: Callable[[NodeSettings], NodeCore],

@@ -22,7 +22,7 @@ from vinetrain.core import paper
 from vinetrain.core.config import at_least, in_range, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.figures import write_video
-from vinetrain.core.io import staged_dir, write_csv, write_depth, write_json, write_mask, write_rgb
+from vinetrain.core.io import check_outputs, staged_dir, write_csv, write_depth, write_json, write_mask, write_rgb
 from vinetrain.core.progress import track
 from vinetrain.world import Motion, Pose, World, make_world, render
 from vinetrain.world.annotator import rough_polygons
@@ -53,10 +53,11 @@ class SynthConfig:
     heading_amplitude_deg: float = setting(2.0, "Heading noise along a drive, degrees.")
     bump_amplitude_deg: float = setting(1.0, "Terrain pitch and roll of the camera, degrees.")
     jpeg_quality: int = setting(92, "JPEG quality of the RGB frames.")
-    realism: Literal["clean", "field"] = setting(
+    realism: Literal["clean", "field", "photo"] = setting(
         "clean", "How hard the world is to see: 'clean' (even light, clean sky and ground, exact depth) or 'field' "
         "(leaves, hard sun and shadows, auto-exposure, weeds, tracks, trees past the rows, RealSense-like depth, "
-        "motion blur, JPEG; docs/synthetic.md).")
+        "motion blur, JPEG; docs/synthetic.md) or 'photo' (field with the camera, wide-angle lens, growth stages, "
+        "tree lines and carrier's shadow of real rows' footage; docs/real_rows.md).")
     layout: Literal["vsp", "pergola", "orchard"] = setting(
         "vsp", "Row layout: 'vsp' (hedge rows, sky over the corridor), 'pergola' (a trellis at about 2 m whose "
         "canopy covers the corridor) or 'orchard' (trees 3-4.5 m tall whose crowns meet over it; "
@@ -185,6 +186,7 @@ def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path
     except VinetrainError as exc:
         raise VinetrainError(f"cannot build the vineyard: {exc}") from exc
     size = (config.width, config.height)
+    check_outputs({"OUT": out}, [], overwrite, folders=("OUT",))  # its config file may not be inside
     with staged_dir(out, overwrite) as stage:
         rows: dict[str, list[dict]] = {site: [] for site in config.sites}
         annotated: dict[str, list[AnnotatedImage]] = {site: [] for site in config.sites}

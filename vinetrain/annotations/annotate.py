@@ -1,18 +1,21 @@
-"""`vinetrain annotate-refine`: a VIA file and its images -> one 0/255 canopy mask per annotated image.
+"""`vinetrain annotate-refine`: labels (VIA, COCO, CVAT, LabelMe, Supervisely, Label Studio or mask files:
+vinetrain.annotations.formats) and their images -> one 0/255 canopy mask per annotated image.
 
     OUT/<image path, suffix .png>     mask of the image's size (sub-folders of the VIA names are kept)
     OUT/report.csv                    per image: size, regions used, rough and refined canopy area in pixels
     OUT/previews/<image path>.jpg     with `preview`: the refined mask tinted over the image, rough outline
 
 Images listed in the VIA file without any region are taken as not annotated yet and get no mask; an image
-whose regions all fail the class filter is annotated as having no canopy and gets an empty mask. A region
-reaching outside its image is clipped to it with a warning; one lying wholly outside is an error, since it
-usually means the frames were annotated at another size. Refinement tells canopy by colour, so it refuses
+whose regions all fail the class filter is annotated as having no canopy and gets an empty mask, with a warning
+naming it (a filter on who drew the regions would otherwise teach "no canopy" silently). A region reaching
+outside its image is clipped to it with a warning; one lying wholly outside is an error, since it usually means
+the frames were annotated at another size. Refinement tells canopy by colour, so it refuses
 grayscale images, which it would otherwise keep whole.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import warnings
 from collections.abc import Sequence
@@ -21,6 +24,7 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
+from vinetrain.annotations.formats import read_labels
 from vinetrain.annotations.labels import parse_label_filter, region_matches
 from vinetrain.annotations.raster import bounds, lies_outside, rasterise, reaches_outside
 from vinetrain.annotations.refine import (
@@ -35,15 +39,28 @@ from vinetrain.annotations.via import (
     ImageAnnotation,
     Region,
     ViaFile,
-    read_via,
     resolve_image,
 )
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
-from vinetrain.core.io import check_outputs, read_rgb, staged_dir, write_csv, write_mask, write_rgb
+from vinetrain.core.io import (
+    check_outputs,
+    is_grayscale,
+    read_mask,
+    read_rgb,
+    staged_dir,
+    write_csv,
+    write_mask,
+    write_rgb,
+)
 from vinetrain.core.overlay import paint
 from vinetrain.core.parallel import map_ordered
 
 REPORT = "report.csv"
+# `vinetrain pre-annotate` marks its polygons source=model: outlines of a network's pixel mask, already as fine as
+# refinement would make them, which refinement by colour only makes worse (it drops shaded leaves), so they are
+# kept as drawn (docs/data.md).
+MODEL_SOURCE = "model"
+MODEL_DRAWN = {"source": frozenset({MODEL_SOURCE})}
 PREVIEWS = "previews"
 MAGENTA, YELLOW = (255, 0, 255), (255, 255, 0)  # previews: refined mask, rough outline
 REPORT_COLUMNS = ("image", "mask", "width", "height", "regions", "clipped_regions", "rough_px", "refined_px")
@@ -56,6 +73,7 @@ class _Job:
     image: Path
     mask: PurePosixPath  # relative to the output folder
     regions: tuple[Region, ...]  # those passing the class filter
+    ignore: Path | None = None  # the image's pixels to leave out of the mixture fit, if any
 
 
 @dataclass(frozen=True)
@@ -80,22 +98,30 @@ def annotate_refine(
     workers: int = 1,
     preview: bool = False,
     overwrite: bool = False,
+    ignore: str | Path | None = None,
+    label_format: str | None = None,
 ) -> list[dict[str, object]]:
     """Write one mask per annotated image of `via` into `out`, refined by a Gaussian mixture unless not `refine`.
 
     `labels` ("key=value") keep only the regions whose attributes match; `shared` fits one mixture on a sample
-    of all images (one site, one light) instead of one per image. Returns the report rows. Nothing is left in
-    `out` unless every image succeeds.
+    of all images (one site, one light) instead of one per image. The pixels marked in the folder `ignore`
+    (IGNORE/<mask path>, 255 = leave out: a watermark, a border) stay out of the mixture fit. Returns the report
+    rows. Nothing is left in `out` unless every image succeeds.
     """
     via, images, out = Path(via), Path(images), Path(out)
     if not images.is_dir():
         raise VinetrainError(f"{images}: images folder not found")
-    check_outputs({"--out": out}, [images, via], overwrite, folders=("--out",))
+    if ignore is not None and not Path(ignore).is_dir():
+        raise VinetrainError(f"--ignore {ignore}: folder not found")
+    check_outputs({"--out": out}, [images, via, ignore], overwrite, folders=("--out",))
     if line_width <= 0:
         raise VinetrainError(f"--line-width must be positive, got {line_width}")
     if point_radius is not None and point_radius <= 0:
         raise VinetrainError(f"--point-radius must be positive, got {point_radius}")
-    jobs = _plan(read_via(via), images, parse_label_filter(labels))
+    jobs = _plan(read_labels(via, images, label_format), images, parse_label_filter(labels))
+    if ignore is not None:
+        jobs = [dataclasses.replace(job, ignore=Path(ignore) / job.mask) if (Path(ignore) / job.mask).is_file()
+                else job for job in jobs]
     settings = (settings or RefineSettings()) if refine else None
     options = _Options(line_width, point_radius, settings, preview)
     with staged_dir(out, overwrite) as staging:
@@ -144,6 +170,15 @@ def _plan(annotations: ViaFile, images: Path, wanted: dict[str, frozenset[str]])
         jobs.append(_Job(source, image.filename, path, mask, regions))
     if missing:
         raise VinetrainError(f"{source}: {len(missing)} annotated image(s) not found in {images}: {_examples(missing)}")
+    filtered = [job.filename for job in jobs if not job.regions]
+    if filtered:  # right for a class filter (no vine drawn), wrong for one on who drew the regions
+        warnings.warn(
+            f"{source}: {len(filtered)} image(s) have regions but none matching {_describe(wanted)}, so their "
+            f"masks are written with no canopy at all: {_examples(filtered)}; if those regions are canopy (a filter "
+            "on who drew them, say), leave these images out or drop the --label",
+            VinetrainWarning,
+            stacklevel=3,
+        )
     return jobs
 
 
@@ -171,7 +206,7 @@ def _rough(job: _Job, options: _Options) -> tuple[np.ndarray, np.ndarray, list[s
                 f"is {width}x{height} (the region spans x {x0:g} to {x1:g}, y {y0:g} to {y1:g}); were the frames "
                 "annotated at another size?"
             )
-    if options.settings is not None and job.regions and _is_grayscale(rgb):
+    if options.settings is not None and job.regions and is_grayscale(rgb):
         raise VinetrainError(
             f"{job.image}: grayscale image (its three channels are equal); refinement needs colour to tell canopy "
             "(excess green) from background and would keep every polygon whole: pass --no-refine to keep the "
@@ -182,9 +217,15 @@ def _rough(job: _Job, options: _Options) -> tuple[np.ndarray, np.ndarray, list[s
     return rgb, rough, clipped
 
 
-def _is_grayscale(rgb: np.ndarray) -> bool:
-    # read_rgb gives a single-channel file (8 or 16 bits) three equal channels.
-    return bool(np.array_equal(rgb[..., 0], rgb[..., 1]) and np.array_equal(rgb[..., 1], rgb[..., 2]))
+def _fitted(job: _Job, rough: np.ndarray) -> np.ndarray:
+    """The pixels the mixture is fitted on: the rough mask's, less those to leave out."""
+    if job.ignore is None:
+        return rough
+    ignore = read_mask(job.ignore)
+    if ignore.shape != rough.shape:
+        raise VinetrainError(f"{job.ignore}: {ignore.shape[1]}x{ignore.shape[0]}, but its image {job.filename!r} is "
+                             f"{rough.shape[1]}x{rough.shape[0]}")
+    return rough & ~ignore
 
 
 def _rng(settings: RefineSettings, job: _Job) -> np.random.Generator:
@@ -198,7 +239,7 @@ def _sample(task: tuple[_Job, _Options, int]) -> tuple[np.ndarray, np.ndarray]:
     job, options, count = task
     settings = options.settings
     rgb, rough, _ = _rough(job, options)
-    return pixel_sample(rgb, features(rgb, settings.color_space), rough, count, _rng(settings, job))
+    return pixel_sample(rgb, features(rgb, settings.color_space), _fitted(job, rough), count, _rng(settings, job))
 
 
 def _shared_model(jobs: Sequence[_Job], options: _Options, workers: int) -> CanopyModel | None:
@@ -218,8 +259,12 @@ def _process(task: tuple[_Job, _Options, Path, CanopyModel | None]) -> tuple[dic
     else:
         feats = features(rgb, settings.color_space)
         if model is None:
-            model = fit_canopy_model(*pixel_sample(rgb, feats, rough, settings.sample, _rng(settings, job)), settings)
+            sample = pixel_sample(rgb, feats, _fitted(job, rough), settings.sample, _rng(settings, job))
+            model = fit_canopy_model(*sample, settings)
         refined = apply_model(rgb, feats, rough, model, settings)
+        drawn = [region for region in job.regions if region_matches(region, MODEL_DRAWN)]
+        if drawn:
+            refined = refined | rasterise(drawn, *rough.shape[::-1], options.line_width, options.point_radius)
     write_mask(staging / job.mask, refined)
     if options.preview:
         preview = paint(rgb, [(refined, MAGENTA)], 0.5, outlines=[(rough, YELLOW)])

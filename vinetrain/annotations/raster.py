@@ -11,7 +11,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from vinetrain.annotations.via import Ellipse, Point, Polygon, Polyline, Region, Shape
+from vinetrain.annotations.via import Bitmap, Ellipse, Point, Polygon, Polyline, Region, Shape
 from vinetrain.core.errors import VinetrainError
 
 
@@ -49,6 +49,8 @@ def _draw(mask: np.ndarray, shape: Shape, line_width: float, point_radius: float
     elif isinstance(shape, Point):
         if point_radius is not None:
             _fill_ellipse(mask, Ellipse(shape.x, shape.y, point_radius, point_radius))
+    elif isinstance(shape, Bitmap):
+        _paste(mask, shape)
     else:
         raise TypeError(f"not a shape: {shape!r}")
 
@@ -109,8 +111,35 @@ def _fill_ellipse(mask: np.ndarray, e: Ellipse) -> None:
     mask[y0:y1, x0:x1] |= (u * u + v * v <= 1.0).astype(np.uint8)
 
 
+def _paste(mask: np.ndarray, bitmap: Bitmap) -> None:
+    height, width = mask.shape
+    rows, cols = bitmap.mask.shape
+    y0, x0 = max(bitmap.y, 0), max(bitmap.x, 0)
+    y1, x1 = min(bitmap.y + rows, height), min(bitmap.x + cols, width)
+    if y0 < y1 and x0 < x1:
+        mask[y0:y1, x0:x1] |= bitmap.mask[y0 - bitmap.y : y1 - bitmap.y, x0 - bitmap.x : x1 - bitmap.x]
+
+
+def polygon_with_holes(exterior: np.ndarray, holes: Iterable[np.ndarray]) -> Bitmap:
+    """A polygon less its holes (Supervisely's interiors), as a Bitmap over the exterior's bounding box: the union
+    of regions that annotate-refine rasterises could not take a hole away otherwise."""
+    x0, y0 = (int(np.floor(v)) for v in exterior.min(axis=0))
+    x1, y1 = (int(np.ceil(v)) + 1 for v in exterior.max(axis=0))
+    offset = np.array([x0, y0], dtype=np.float64)
+    filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    _fill_polygon(filled, exterior - offset)
+    for hole in holes:
+        cut = np.zeros_like(filled)
+        _fill_polygon(cut, np.asarray(hole, dtype=np.float64) - offset)
+        filled &= 1 - cut
+    return Bitmap(filled.astype(bool), x0, y0)
+
+
 def bounds(shape: Shape) -> tuple[float, float, float, float]:
     """(x min, y min, x max, y max) of the shape's outline, before any clipping."""
+    if isinstance(shape, Bitmap):
+        rows, cols = shape.mask.shape
+        return float(shape.x), float(shape.y), float(shape.x + cols), float(shape.y + rows)
     if isinstance(shape, Polygon | Polyline):
         (x0, y0), (x1, y1) = shape.points.min(axis=0), shape.points.max(axis=0)
         return float(x0), float(y0), float(x1), float(y1)

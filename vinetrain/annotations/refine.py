@@ -220,13 +220,16 @@ def refine_mask(
     rough: np.ndarray,
     settings: RefineSettings = RefineSettings(),
     rng: np.random.Generator | None = None,
+    ignore: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Refine one image's rough mask with a mixture fitted on that image alone (the authors' way)."""
+    """Refine one image's rough mask with a mixture fitted on that image alone (the authors' way), on the rough
+    mask's pixels less those of `ignore`."""
     if rgb.shape[:2] != rough.shape:
         raise VinetrainError(
             f"image is {rgb.shape[1]}x{rgb.shape[0]} but the mask is {rough.shape[1]}x{rough.shape[0]}"
         )
     rng = rng if rng is not None else np.random.default_rng(settings.seed)
     feats = features(rgb, settings.color_space)
-    model = fit_canopy_model(*pixel_sample(rgb, feats, rough, settings.sample, rng), settings)
+    fitted = rough if ignore is None else rough & ~ignore
+    model = fit_canopy_model(*pixel_sample(rgb, feats, fitted, settings.sample, rng), settings)
     return apply_model(rgb, feats, rough, model, settings)

@@ -53,7 +53,16 @@ class Point:
     y: float
 
 
-Shape = Polygon | Polyline | Ellipse | Point
+@dataclass(frozen=True, eq=False)
+class Bitmap:
+    """A mask drawn with a brush or stored as run lengths (COCO, CVAT, Supervisely, Label Studio, mask files):
+    pixel (row r, column c) of `mask` is pixel (y + r, x + c) of the image."""
+    mask: np.ndarray  # (h, w) bool
+    x: int = 0
+    y: int = 0
+
+
+Shape = Polygon | Polyline | Ellipse | Point | Bitmap
 
 
 @dataclass(frozen=True)
@@ -102,6 +111,12 @@ class _Bad(Exception):
 def read_via(path: str | Path) -> ViaFile:
     """Parse a VIA file of any supported flavour (see the module docstring)."""
     return parse_via(read_json(path), str(path))
+
+
+def is_via(data: object) -> bool:
+    """Whether decoded JSON has the structure of one of the VIA flavours (its regions unchecked)."""
+    return isinstance(data, dict) and ("_via_img_metadata" in data or {"file", "view", "metadata"} <= data.keys()
+                                       or (bool(data) and all(_looks_like_image_entry(v) for v in data.values())))
 
 
 def parse_via(data: object, source: str = "<VIA>") -> ViaFile:

@@ -7,6 +7,8 @@ import re
 from collections import Counter
 from pathlib import Path
 
+from vinetrain.core.cpu import read_text
+
 # ARM Ltd. (implementer 0x41) core part numbers of the boards such a benchmark meets.
 ARM_PARTS = {
     0xD03: "Cortex-A53",
@@ -19,22 +21,15 @@ ARM_PARTS = {
 ARM_IMPLEMENTER = 0x41
 
 
-def _read(path: Path) -> str:
-    try:
-        return path.read_bytes().decode(errors="replace")
-    except OSError:
-        return ""
-
-
 def board_name(root: Path = Path("/")) -> str:
     """The device tree's model (Jetson, Raspberry Pi, ...); "" on machines without one (x86)."""
     # The device tree stores strings NUL-terminated.
-    return _read(root / "proc/device-tree/model").strip("\x00 \n\t")
+    return read_text(root / "proc/device-tree/model").strip("\x00 \n\t")
 
 
 def _cpuinfo(root: Path) -> list[tuple[str, str]]:
     fields = []
-    for line in _read(root / "proc/cpuinfo").splitlines():
+    for line in read_text(root / "proc/cpuinfo").splitlines():
         key, sep, value = line.partition(":")
         if sep:
             fields.append((key.strip().lower(), value.strip()))

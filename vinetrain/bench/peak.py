@@ -17,6 +17,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from vinetrain.core.cpu import cpu_flags, cpuinfo_value, read_text
+
 # compute precision -> (flag, FLOPs per cycle per core, what that is), best first: the first flag the CPU has wins
 FLOPS_PER_CYCLE: dict[str, tuple[tuple[str, int, str], ...]] = {
     "fp32": (("avx512f", 64, "AVX-512 FP32 FMA, 2 units"), ("avx2", 32, "AVX2 FP32 FMA, 2 units"),
@@ -36,42 +38,21 @@ class Peak:
     basis: str  # e.g. "1 core x 2.60 GHz (cpu MHz) x 64 FLOP/cycle (AVX-512 FP32 FMA, 2 units)"
 
 
-def _read(path: Path) -> str:
-    try:
-        return path.read_text(errors="replace")
-    except OSError:
-        return ""
-
-
-def _cpuinfo_value(root: Path, key: str) -> str:
-    """The first core's `key` of /proc/cpuinfo ("" when absent)."""
-    for line in _read(root / "proc/cpuinfo").splitlines():
-        name, sep, value = line.partition(":")
-        if sep and name.strip().lower() == key:
-            return value.strip()
-    return ""
-
-
-def cpu_flags(root: Path = Path("/")) -> set[str]:
-    """The instruction-set flags of the first core: "flags" on x86, "Features" on ARM."""
-    return set((_cpuinfo_value(root, "flags") or _cpuinfo_value(root, "features")).split())
-
-
 def _khz(path: Path) -> float | None:
-    text = _read(path).strip()
+    text = read_text(path).strip()
     return float(text) / 1e6 if text.isdigit() and int(text) > 0 else None
 
 
 def clock_ghz(root: Path = Path("/")) -> tuple[float, str] | None:
     """The CPU's base clock in GHz and where it was read, or None when nothing says it."""
-    if match := MODEL_NAME_CLOCK.search(_cpuinfo_value(root, "model name")):
+    if match := MODEL_NAME_CLOCK.search(cpuinfo_value(root, "model name")):
         return float(match.group(1)), "model name"
     cpufreq = root / "sys/devices/system/cpu/cpu0/cpufreq"
     for name in ("base_frequency", "cpuinfo_max_freq"):
         if (ghz := _khz(cpufreq / name)) is not None:
             return ghz, name
     try:
-        return float(_cpuinfo_value(root, "cpu mhz")) / 1e3, "cpu MHz"
+        return float(cpuinfo_value(root, "cpu mhz")) / 1e3, "cpu MHz"
     except ValueError:
         return None
 

@@ -48,7 +48,8 @@ class Checks:
             from vinetrain.model.checkpoint import load_network
 
             _, model, input_size = load_network(checkpoint)
-            self.frames = parity.sample_frames(data, input_size, PARITY_FRAMES)
+            # Test frames: an INT8 file was calibrated on the other splits, so parity here is on frames it never saw.
+            self.frames = parity.sample_frames(data, input_size, PARITY_FRAMES, splits=("test",))
             self.reference = parity.torch_probabilities(model, self.frames)
             self.sha256 = sha256_of(checkpoint)
             self.check_parity = parity.check_parity

@@ -31,6 +31,7 @@ from vinetrain.core.config import at_least, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_data_folder, signals_raise
 from vinetrain.core.model_files import describe_file, is_onnx_file
+from vinetrain.core.parallel import check_threads
 from vinetrain.core.progress import console
 from vinetrain.export.settings import ExportSettings
 from vinetrain.runtime.metadata import onnx_threshold, session_metadata
@@ -69,9 +70,8 @@ class BenchSettings:
         at_least(SOURCE, "min_seconds", self.min_seconds, 0.0)
         if self.threads is not None:
             at_least(SOURCE, "threads", self.threads, 1)
-            if self.threads > available_cores() and not self.allow_oversubscribe:
-                raise VinetrainError(f"{SOURCE}: threads = {self.threads} is more than the {available_cores()} "
-                                     "cores here; pass --allow-oversubscribe to run them anyway")
+            check_threads(SOURCE, self.threads, self.allow_oversubscribe,
+                          hint="fewer, or pass --allow-oversubscribe to run them anyway")
 
 
 def available_cores() -> int:
@@ -148,6 +148,7 @@ def bench(models: Sequence[str | Path], settings: BenchSettings = BenchSettings(
     if torch_checkpoint is not None:
         _check_checkpoint(Path(torch_checkpoint))
     check_data_folder(data)
+    _check_named_meter(settings.energy, root)
     runtimes = runners.parse_runtimes(settings.runtime)
     providers = runners.parse_providers(settings.providers)
     # SIGTERM raises inside, so the temporary folder goes as on an error or Ctrl-C.
@@ -208,6 +209,16 @@ def _declared_size(session, path: Path) -> tuple[int, int]:  # noqa: ANN001 (an 
         raise VinetrainError(f"{path}: the input has no fixed size and no vinetrain metadata; export it with "
                              "`vinetrain export`")
     return height, width
+
+
+def _check_named_meter(spec: str, root: Path) -> None:
+    """A meter asked for by name that is not there is refused before the run: its rows would give no energy
+    and the run would end as if it had."""
+    if spec in ("nvml", "jetson", "rapl"):
+        meter, reason = energy.open_meter(spec, root)
+        if meter is None:
+            raise VinetrainError(f"--energy {spec}: {reason}; --energy auto takes whichever meter there is, "
+                                 "--energy none measures none")
 
 
 class _Meters:

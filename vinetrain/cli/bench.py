@@ -18,10 +18,16 @@ def register(app: typer.Typer) -> None:
 
 def _check(json_path: Path | None, markdown: Path | None, plot: Path | None, inputs: list[Path | None],
            overwrite: bool) -> None:
-    """The outputs, before any work: none may be an input or another output, nor exist unless `overwrite`."""
-    from vinetrain.core.io import check_outputs
+    """The outputs, before any work: none may be an input or another output, nor exist unless `overwrite`; each
+    named for what it is, and matplotlib there for --plot."""
+    from vinetrain.core.figures import check_figure_path
+    from vinetrain.core.io import check_outputs, require_suffix
 
     check_outputs({"--json": json_path, "--markdown": markdown, "--plot": plot}, inputs, overwrite)
+    for flag, path, suffix in (("--json", json_path, ".json"), ("--markdown", markdown, ".md")):
+        if path is not None:
+            require_suffix(flag, path, suffix)
+    check_figure_path("--plot", plot)
 
 
 def _outputs(rows: list[dict], json_path: Path | None, markdown: Path | None, plot: Path | None,

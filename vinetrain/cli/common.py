@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import functools
 import importlib
 import inspect
@@ -32,6 +33,7 @@ from typer.core import TyperGroup
 
 from vinetrain.core.config import SettingsInput, bundled_configs, field_help, parse_assignments
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.scope import command_scope
 
 F = TypeVar("F", bound=Callable[..., Any])
 # Typer vendors Click and exports BadParameter but not its base UsageError, which missing and unknown options
@@ -42,7 +44,7 @@ UsageError = next(base for base in typer.BadParameter.__mro__ if base.__name__ =
 COMMAND_SETTINGS: dict[str, type] = {}
 
 # One module per pipeline stage; each defines `register(app)`.
-STAGE_MODULES = ("synth", "data", "train", "export", "bench", "control", "sim", "vegindex", "ros", "demo")
+STAGE_MODULES = ("synth", "data", "train", "predict", "export", "bench", "control", "sim", "vegindex", "ros", "demo")
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:
@@ -102,12 +104,17 @@ def missing_extra_message(exc: ModuleNotFoundError) -> str | None:
             "`pip install 'vinetrain[train]'` (a runtime install runs ONNX models only)")
 
 
-def handled(func: F) -> F:
-    """The shared policy: VinetrainError and OS errors on files as `error: ...` (exit 2), warnings as lines."""
+# A full disk or quota is the environment's fault, never a bug, even where the OS error names no file.
+_ENVIRONMENT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
+
+
+def handled(func: F, name: str | None = None) -> F:
+    """The shared policy: VinetrainError and OS errors on files as `error: ...` (exit 2), warnings as lines;
+    the command runs in its own scope (`name`: what core.scope knows it as)."""
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        with _warnings_as_lines():
+        with _warnings_as_lines(), command_scope(name or func.__name__):
             try:
                 return func(*args, **kwargs)
             except VinetrainError as exc:
@@ -118,9 +125,10 @@ def handled(func: F) -> F:
                     raise
                 raise fail(message) from exc
             except OSError as exc:  # e.g. no space left, a read-only output folder
-                if exc.filename is None:
+                if exc.filename is None and exc.errno not in _ENVIRONMENT_ERRNOS:
                     raise
-                raise fail(f"{exc.filename}: {exc.strerror or exc}") from exc
+                where = exc.filename if exc.filename is not None else "writing an output"
+                raise fail(f"{where}: {exc.strerror or exc}") from exc
 
     return wrapper  # type: ignore[return-value]
 
@@ -129,7 +137,7 @@ def command(app: typer.Typer, name: str, func: Callable[..., Any], **kwargs: Any
     """Register `func` as command `name` under the shared error policy."""
     if hasattr(func, "settings_class"):
         COMMAND_SETTINGS[name] = func.settings_class
-    app.command(name, **kwargs)(handled(func))
+    app.command(name, **kwargs)(handled(func, name))
 
 
 def register_all(app: typer.Typer) -> None:

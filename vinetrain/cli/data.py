@@ -21,6 +21,32 @@ def register(app: typer.Typer) -> None:
     common.command(app, "pre-annotate", preannotate_command)
     common.command(app, "annotate-refine", annotate_refine_command)
     common.command(app, "build-dataset", build_dataset_command)
+    published = typer.Typer(help="Published data sets: `vinetrain data get aghi2021 --out DIR`.",
+                            no_args_is_help=True)
+    common.command(published, "get", data_get_command)
+    app.add_typer(published, name="data")
+
+
+def data_get_command(
+    name: str = typer.Argument(..., help="The data set: aghi2021 (the paper's 500 frames with canopy masks, Zenodo "
+                               "record 4601472, CC BY 4.0)."),
+    out: Path = typer.Option(..., "--out", help="Folder for the site folders (SITE/images, masks, ignore)."),
+    archive: Path = typer.Option(None, "--from", help="Import this archive (a zip, a tar, or the folder it unpacks "
+                                 "to) downloaded by hand, instead of downloading."),
+    overwrite: bool = typer.Option(False, help="Replace a non-empty --out folder."),
+) -> None:
+    """Download a published data set (resumed if cut off, checked against the record's MD5) and import it into
+    site folders, images and masks paired by name; then says which build-dataset line trains on it."""
+    from vinetrain.dataset.published import DATASETS, get_dataset
+
+    sites, unpaired = get_dataset(name, out, archive, overwrite)
+    for site, count in sites.items():
+        typer.echo(f"{out / site}: {count} images with masks")
+    if unpaired:
+        typer.echo(f"left out, unpaired: {len(unpaired)} file(s), e.g. {', '.join(unpaired[:3])}")
+    test = f" --test-site {list(sites)[-1]}" if len(sites) > 1 else ""
+    typer.echo(f"next: vinetrain build-dataset {' '.join(str(out / site) for site in sites)} --out {out}-dataset{test}")
+    typer.echo(f"cite: {DATASETS[name].cite}")
 
 
 @common.settings_options(ExtractSettings, panel="Extraction settings")
@@ -73,7 +99,13 @@ def _extract_bag(bag: Path, out: Path, chosen: ExtractSettings, overwrite: bool)
 def preannotate_command(
     model: Path = typer.Argument(..., help="Checkpoint (.pt) or ONNX file that segments the canopy."),
     images: Path = typer.Option(..., "--images", help="Folder of the frames to pre-annotate."),
-    out: Path = typer.Option(..., "--out", help="VIA 2 project to write (.json); open it in VIA 2 with the frames."),
+    ignore: Path = typer.Option(None, "--ignore", help="Folder of masks of pixels to leave out of --select's "
+                                "choice (255), named after the frames (a site's ignore/)."),
+    out: Path = typer.Option(..., "--out", help="VIA 2 project to write (.json); open it in VIA 2 with the frames "
+                             "(--format: a COCO .json, a CVAT .xml or Label Studio tasks .json)."),
+    label_format: str = typer.Option("via", "--format", help="via (a VIA 2 project), coco (COCO JSON), cvat "
+                                     "(CVAT for images 1.1 XML) or labelstudio (tasks with the polygons as "
+                                     "predictions), for the team's own labelling tool."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists."),
     settings: SettingsInput | None = None,
@@ -88,7 +120,8 @@ def preannotate_command(
     from vinetrain.preannotate import preannotate
 
     chosen = settings.build()
-    frames = preannotate(model, images, out, chosen, device=device, overwrite=overwrite)
+    frames = preannotate(model, images, out, chosen, device=device, overwrite=overwrite, ignore=ignore,
+                         label_format=label_format)
     points = sum(len(polygon) for frame in frames for polygon in frame.polygons)
     polygons = sum(len(frame.polygons) for frame in frames)
     typer.echo(f"wrote {polygons} polygon(s) on {len(frames)} frame(s) to {out} "
@@ -97,8 +130,12 @@ def preannotate_command(
 
 @common.settings_options(RefineSettings, rename={"n_init": "--inits"}, panel="Refinement")
 def annotate_refine_command(
-    via: Path = typer.Argument(..., help="VIA file: a VIA 1/2 annotation export, a VIA 2 project or a VIA 3 project."),
-    images: Path = typer.Option(..., "--images", help="Folder the VIA file's image names are relative to."),
+    via: Path = typer.Argument(..., help="Labels: a VIA 1/2/3 file, COCO JSON, CVAT for images 1.1 XML, LabelMe "
+                               "JSON (or a folder of them), a Supervisely project folder, Label Studio JSON, or a "
+                               "folder of binary masks named after the images."),
+    label_format: str = typer.Option(None, "--format", help="The labels' format, when not told from their "
+                                     "content: via, coco, cvat, labelme, supervisely, labelstudio or masks."),
+    images: Path = typer.Option(..., "--images", help="Folder the labels' image names are relative to."),
     out: Path = typer.Option(..., "--out", help="Output folder: IMAGE.png masks, report.csv, previews/."),
     refine: bool = typer.Option(
         True, "--refine/--no-refine", help="Refine the rough masks with a Gaussian mixture, or keep them as drawn."
@@ -116,6 +153,8 @@ def annotate_refine_command(
     ),
     workers: int = typer.Option(1, min=0, help="Worker processes, one image at a time each (0: all cores)."),
     preview: bool = typer.Option(False, help="Also write previews/IMAGE.jpg: refined mask over the image."),
+    ignore: Path = typer.Option(None, "--ignore", help="Folder of masks of pixels to leave out of the mixture "
+                                "fit (255), named as the masks are (a site's ignore/)."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
     settings: SettingsInput | None = None,
 ) -> None:
@@ -130,6 +169,7 @@ def annotate_refine_command(
     rows = annotate_refine(
         via, images, out, refine=refine, settings=settings.build(), labels=label, line_width=line_width,
         point_radius=point_radius, shared=shared, workers=workers, preview=preview, overwrite=overwrite,
+        ignore=ignore, label_format=label_format,
     )
     rough = sum(int(r["rough_px"]) for r in rows)
     refined = sum(int(r["refined_px"]) for r in rows)

@@ -31,7 +31,7 @@ def simulate_command(
     """Drive the robot along synthetic rows with the SPC controller in the loop and report the mean absolute
     error of its path to the row midline (the paper, in Gazebo: about 8 cm on straight rows, 19 cm on curved)."""
     from vinetrain.core.errors import VinetrainError
-    from vinetrain.core.figures import check_video_path
+    from vinetrain.core.figures import check_figure_path, check_video_path
     from vinetrain.core.io import check_outputs, write_json
     from vinetrain.runtime.predictor import load_model
     from vinetrain.sim.loop import simulate
@@ -42,14 +42,18 @@ def simulate_command(
     config = settings.build()
     if video is not None:
         check_video_path(video)  # before the drive, not after it
+    check_figure_path("--plot", plot)
     check_outputs({"--json": json_path, "--plot": plot, "--video": video}, [model], overwrite)
     frames: list | None = [] if video is not None else None
     predictor = load_model(model, device, config.runtime, config.threads) if model is not None else None
     result = simulate(predictor, config, frames)
     summary = result.summary()
     spread = f" +- {summary['mae_std_m']:.4f} (std over {config.seeds} seeds)" if config.seeds > 1 else ""
-    typer.echo(f"{config.world} {config.layout} rows, {config.controller}, {summary['model']}: MAE "
-               f"{summary['mae_m']:.4f}{spread} m (paper {summary['paper_mae_m']} m), "
+    mae = f"MAE {summary['mae_m']:.4f}{spread} m (paper {summary['paper_mae_m']} m)"
+    if not summary["completed"]:  # the error of a robot that stopped short is no path's, beside the paper's
+        mae = (f"no row completed: the robot drove {summary['driven_m']:.1f} of {config.row_length:g} m on "
+               f"average, so there is no MAE to set beside the paper's (its error: {summary['mae_m']:.4f} m)")
+    typer.echo(f"{config.world} {config.layout} rows, {config.controller}, {summary['model']}: {mae}, "
                f"{summary['completed']}/{summary['trials']} rows completed, fault rate {summary['fault_rate']:.1%}")
     if json_path is not None:
         typer.echo(f"wrote {write_json(json_path, summary)}")

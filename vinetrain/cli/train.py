@@ -82,19 +82,30 @@ def pretrain_command(
 @common.settings_options(EvaluateSettings, panel="Evaluation settings")
 def evaluate_command(
     model: Path = typer.Argument(..., help="Checkpoint (.pt from `vinetrain train`) or ONNX file."),
-    data: Path = typer.Option(..., "--data", help="Data set folder."),
-    json_path: Path = typer.Option(None, "--json", help="Where to write the metrics JSON."),
-    out: Path = typer.Option(None, "--out", help="Folder for the overlays (default: next to --json, or "
-                             "MODEL's folder/eval-SPLIT)."),
+    data: Path = typer.Option(None, "--data", help="Data set folder (or give --images and --masks)."),
+    images: Path = typer.Option(None, "--images", help="Folder of images, each scored at its own size, instead "
+                                "of a data set; pairs with --masks by file name without its suffix."),
+    masks: Path = typer.Option(None, "--masks", help="Folder of the true masks of --images: 0/255, 0/1, or label "
+                               "indices with 255 for pixels to leave out."),
+    ignore: Path = typer.Option(None, "--ignore", help="Folder of masks of pixels to leave out (255), for the "
+                                "images that need one, named as they are."),
+    skip_unpaired: bool = typer.Option(False, "--skip-unpaired", help="Score the pairs alone when some images "
+                                       "have no mask or some masks no image (refused otherwise)."),
+    json_path: Path = typer.Option(None, "--json", help="Where to write the metrics JSON (alone: X.frames.csv and "
+                                   "the overlays in X.overlays/ go beside it)."),
+    out: Path = typer.Option(None, "--out", help="Folder for the metrics, frames.csv (each frame's IoU and "
+                             "accuracy) and the overlays (default: MODEL's folder/eval-SPLIT, or eval-FOLDER)."),
     device: str = typer.Option("auto", help="auto, cpu or cuda."),
-    overwrite: bool = typer.Option(False, help="Replace an existing --json, and overlays in a non-empty --out."),
+    overwrite: bool = typer.Option(False, help="Replace an existing --json, --out and the overlays."),
     settings: SettingsInput | None = None,
 ) -> None:
-    """The paper's metrics on a split: IoU, pixel accuracy, precision at IoU > 0.4...0.7, per site and
-    orientation, with overlays of the best and worst frames."""
+    """The paper's metrics on a split of a data set, or on a folder of images and masks: IoU, pixel accuracy,
+    precision at IoU > 0.4...0.7 (per site and orientation on a data set), each frame's scores, and overlays of
+    the best and worst frames."""
     from vinetrain.evaluate import evaluate as run_evaluation
     from vinetrain.evaluate import print_report
 
     chosen = settings.build()
     print_report(run_evaluation(model, data, chosen.split, chosen.threshold, json_path, out, device, chosen.batch_size,
-                                chosen.overlays, overwrite))
+                                chosen.overlays, overwrite, images=images, masks=masks, ignore=ignore,
+                                skip_unpaired=skip_unpaired))

@@ -13,13 +13,13 @@ from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
-from vinetrain.core.io import list_images
+from vinetrain.core.io import is_grayscale, list_images, read_mask
 
 SHOWN = 3  # names quoted in an error about unmatched frames
+SMALLEST_FRAME = 32  # pixels a side: less than any camera gives
 
 
 def listed(folder: Path, flag: str, what: str) -> list[Path]:
@@ -50,6 +50,18 @@ def paired_depth(frames: Sequence[Path], depth: Path, flag: str) -> list[Path]:
     return [by_stem[frame.stem] for frame in frames]
 
 
+def check_camera_frame(name: str, rgb: np.ndarray) -> None:
+    """Warn of a first frame no camera gives, which would get commands as any other does, without a word."""
+    height, width = rgb.shape[:2]
+    if min(height, width) < SMALLEST_FRAME:
+        warnings.warn(f"{name}: a {width}x{height} frame, smaller than any camera's ({SMALLEST_FRAME} pixels a side "
+                      "at least): the network sees it blown up to its input size, and its commands mean little",
+                      VinetrainWarning, stacklevel=2)
+    if is_grayscale(rgb):
+        warnings.warn(f"{name}: a grayscale frame (its three channels are equal), while the network tells canopy "
+                      "by colour: give the colour stream", VinetrainWarning, stacklevel=2)
+
+
 def warn_no_depth(missing: str) -> None:
     """The one warning of both commands when a sequence has no depth: `missing` says what was not there."""
     warnings.warn(f"{missing}: the depth cut is skipped, so canopy of far rows counts as obstacle",
@@ -57,20 +69,6 @@ def warn_no_depth(missing: str) -> None:
 
 
 def read_single_channel_mask(path: Path) -> np.ndarray:
-    """A mask file as bool (True = canopy: above half the pixel range), refused unless it has one channel.
-
-    A colour image is no mask: its grey level would make canopy of whatever is bright (a photo given as --masks,
-    or an RGB overlay), and the controller would steer by it.
-    """
-    if not path.is_file():
-        raise VinetrainError(f"{path}: mask not found")
-    image = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise VinetrainError(f"{path}: not a readable mask image")
-    if image.ndim == 3 and image.shape[2] > 1:
-        raise VinetrainError(f"{path}: an image of {image.shape[2]} channels, not a mask; --masks takes "
-                             "single-channel masks (0 = background, 255 = canopy)")
-    image = image.reshape(image.shape[:2])
-    if not np.issubdtype(image.dtype, np.integer):
-        raise VinetrainError(f"{path}: a {image.dtype} image, not an 8- or 16-bit mask")
-    return image > np.iinfo(image.dtype).max // 2
+    """A mask file as bool (True = canopy, core.io.mask_values' rule), refused unless it has one channel: a
+    photo given as --masks would make canopy of whatever is bright, and the controller would steer by it."""
+    return read_mask(path, single_channel=True)

@@ -9,7 +9,8 @@
 
 A stage's share is its mean time over the wall time per frame. The loop's shares add up to about 1; the reader's
 run beside them (read ahead), so a reader share below 1 means decoding keeps ahead of the network, and `wait`
-is what it failed to hide. Without read-ahead the reader's stages run in the loop, inside `wait`.
+is what it failed to hide. Without read-ahead the reader's stages run in the loop, while it waits: `wait` is then
+the rest of that wait, so that all six shares add up to about 1.
 """
 
 from __future__ import annotations
@@ -46,14 +47,17 @@ class LoopTimes:
         ms per frame, share of the wall time per frame and thread."""
         frames = max(self.frames, 1)
         wall_ms = 1e3 * self.wall_seconds / frames
+        seconds = dict(self.seconds)
+        if not read_ahead:  # the reading was timed inside the wait too: counted once
+            seconds["wait"] = max(0.0, seconds["wait"] - sum(seconds[stage] for stage in READER_STAGES))
         return {
             "frames": self.frames,
             "seconds": round(self.wall_seconds, 4),
             "frames_per_second": round(self.frames / self.wall_seconds, 1) if self.wall_seconds > 0 else None,
             "read_ahead": read_ahead,
             "stages": {
-                stage: {"ms": round(1e3 * self.seconds[stage] / frames, 4),
-                        "share": round(1e3 * self.seconds[stage] / frames / wall_ms, 4) if wall_ms > 0 else None,
+                stage: {"ms": round(1e3 * seconds[stage] / frames, 4),
+                        "share": round(1e3 * seconds[stage] / frames / wall_ms, 4) if wall_ms > 0 else None,
                         "thread": "reader" if stage in READER_STAGES and read_ahead else "loop"}
                 for stage in STAGES
             },

@@ -13,23 +13,25 @@ the colour frames (or masks) by name and must be of the same size (`vinetrain.co
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from vinetrain.control.inputs import listed, paired_depth, read_single_channel_mask, warn_no_depth
+from vinetrain.control.inputs import check_camera_frame, listed, paired_depth, read_single_channel_mask, warn_no_depth
 from vinetrain.control.loop_times import LoopTimes
 from vinetrain.control.pipeline import FramePipeline, PreparedFrame
 from vinetrain.control.settings import ControlSettings
 from vinetrain.control.spc import Command
 from vinetrain.core.config import record_comment
-from vinetrain.core.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import IMAGE_SUFFIXES, check_outputs, read_depth, read_rgb, require_suffix, write_csv, write_json
 from vinetrain.core.progress import track
-from vinetrain.core.read_ahead import DEFAULT_READ_AHEAD
+from vinetrain.core.read_ahead import DEFAULT_READ_AHEAD, check_read_ahead
 from vinetrain.core.read_ahead import read_ahead as read_ahead_of
 from vinetrain.frames.bags import bag_frames, is_bag
 from vinetrain.frames.video import frame_stem, read_video
@@ -119,14 +121,15 @@ def control(out: str | Path, model: str | Path | None = None, masks: str | Path 
     Frames are decoded and prepared by a thread `read_ahead` frames ahead of the network (0: in the loop)."""
     if (model is None) == (masks is None):
         raise VinetrainError("control: give either --model (run the network on --rgb) or --masks (given masks)")
-    if read_ahead < 0:
-        raise VinetrainError(f"--read-ahead must be 0 (off) or more frames, got {read_ahead}")
+    check_read_ahead(read_ahead)
     out = Path(out)
     if out.suffix.lower() != ".csv":
         raise VinetrainError(f"--out {out}: the commands file must be a .csv")
     if json_path is not None:
         require_suffix("--json", Path(json_path), ".json")
     check_outputs({"--out": out, "--json": json_path}, [model, masks, rgb, depth], overwrite)
+    if masks is not None:
+        settings = _without_network(settings)
     with recording(rgb, depth, masks) as (sequence, total, has_depth):
         predictor = load_model(model, device, settings.runtime, settings.threads) if model is not None else None
         if not has_depth:
@@ -138,6 +141,20 @@ def control(out: str | Path, model: str | Path | None = None, masks: str | Path 
     if json_path is not None:
         write_json(json_path, {**timing, "faults": sum(int(row["fault"]) for row in rows)})
     return ControlRun(rows, timing)
+
+
+NETWORK_SETTINGS = ("runtime", "threads", "threshold")
+
+
+def _without_network(settings: ControlSettings) -> ControlSettings:
+    """Given masks run no network, so its settings are not used: the CSV records their defaults, not what it
+    did not use."""
+    defaults = ControlSettings()
+    given = [name for name in NETWORK_SETTINGS if getattr(settings, name) != getattr(defaults, name)]
+    if given:
+        warnings.warn(f"--masks: no network runs, so {', '.join(given)} go unused (the CSV records the defaults)",
+                      VinetrainWarning, stacklevel=3)
+    return dataclasses.replace(settings, **{name: getattr(defaults, name) for name in NETWORK_SETTINGS})
 
 
 def _run(pipeline: FramePipeline, sequence: Iterator[Frame], total: int | None,
@@ -180,9 +197,16 @@ def recording(rgb: str | Path | None, depth: str | Path | None,
         if depth is not None:
             raise VinetrainError(f"--rgb {rgb} is a bag, which holds its own depth: leave out --depth")
         with bag_frames(rgb) as (stream, total):
-            yield (Frame(name, image, None, metres) for name, image, metres in stream), total, True
+            yield _first_checked(Frame(name, image, None, metres) for name, image, metres in stream), total, True
         return
     # The frames' errors come here, before the model loads.
     sequence, total = frames(Path(rgb) if rgb else None, Path(depth) if depth else None,
                              Path(masks) if masks else None)
-    yield sequence, total, depth is not None
+    yield _first_checked(sequence), total, depth is not None
+
+
+def _first_checked(sequence: Iterator[Frame]) -> Iterator[Frame]:
+    for index, frame in enumerate(sequence):
+        if index == 0 and frame.rgb is not None:
+            check_camera_frame(frame.name, frame.rgb)
+        yield frame

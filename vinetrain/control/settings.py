@@ -11,6 +11,7 @@ from typing import Any, Literal
 from vinetrain.control.spc import FAULT_POLICIES, MAX_CORRIDOR_SHARE, MIN_CLUSTER_COLUMNS, SPCConfig
 from vinetrain.core import paper
 from vinetrain.core.config import at_least, in_range, one_of, setting, to_dict
+from vinetrain.core.parallel import check_threads
 from vinetrain.runtime.predictor import RUNTIMES
 
 
@@ -47,6 +48,7 @@ class SPCSettings:
         one_of("controller settings", "runtime", self.runtime, RUNTIMES)
         if self.threads is not None:
             at_least("controller settings", "threads", self.threads, 1)
+            check_threads("controller settings", self.threads)
         if self.threshold is not None:
             in_range("controller settings", "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
         self.spc()  # SPCConfig checks every range

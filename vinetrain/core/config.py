@@ -13,8 +13,10 @@ from __future__ import annotations
 import dataclasses
 import importlib.resources
 import json
+import re
 import types
 import typing
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +24,8 @@ from typing import Any, TypeVar
 
 import yaml
 
-from vinetrain.core.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.scope import note_input
 
 C = TypeVar("C")
 HELP = "help"  # dataclass field metadata key of a setting's one-line description
@@ -141,6 +144,29 @@ def record_comment(record: Mapping[str, Any]) -> str:
     return f"{RECORD_PREFIX[2:]}{json.dumps(dict(record))}"
 
 
+class _SettingsLoader(yaml.SafeLoader):
+    """The one loader of config files and --set values. YAML 1.1, as PyYAML reads it, takes 5e-4 (no dot) for a
+    string; settings read it as the number it is, as the flags do (`--lr 5e-4`). A key given twice is refused:
+    PyYAML would keep the last without a word."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: list[Any] = []
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"key {key!r} is given twice", key_node.start_mark)
+            seen.append(key)
+        return super().construct_mapping(node, deep)
+
+
+_SettingsLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
+
+
+def load_yaml(text: str) -> Any:
+    return yaml.load(text, Loader=_SettingsLoader)  # noqa: S506 (a SafeLoader)
+
+
 def read_config_file(path: str | Path) -> tuple[dict[str, Any], str]:
     """The mapping a config file holds (a file, or a bundled config by name) and the name it is known by.
 
@@ -148,6 +174,7 @@ def read_config_file(path: str | Path) -> tuple[dict[str, Any], str]:
     is `# settings: {...}`, or a JSON file with a `settings` object.
     """
     path = find_config(path)
+    note_input(path)  # no output of the command may replace it
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -161,7 +188,7 @@ def read_config_file(path: str | Path) -> tuple[dict[str, Any], str]:
                                  f"({RECORD_PREFIX.strip()} {{...}}, as `vinetrain control` writes)")
         text = first[len(RECORD_PREFIX):]
     try:
-        loaded = yaml.safe_load(text)
+        loaded = load_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
@@ -186,7 +213,7 @@ def parse_assignments(assignments: Sequence[str]) -> dict[str, Any]:
         if not sep or not key:
             raise VinetrainError(f"--set {text!r}: expected KEY=VALUE, a setting's name and its value")
         try:
-            values[key] = yaml.safe_load(raw) if raw.strip() else ""
+            values[key] = load_yaml(raw) if raw.strip() else ""
         except yaml.YAMLError as exc:
             raise VinetrainError(f"--set {text!r}: the value is not valid YAML") from exc
     return values
@@ -200,13 +227,31 @@ def load_config(cls: type[C], path: str | Path | None = None, overrides: Mapping
     source = "config"
     if path is not None:
         loaded, source = read_config_file(path)
+        if Path(source).suffix.lower() == ".csv":  # an output's record (read_config_file)
+            loaded = _own_settings(cls, loaded, source)
         values.update(loaded)
-    config = from_mapping(cls, values, source)
+    try:
+        config = from_mapping(cls, values, source)
+    except VinetrainError as exc:  # a range check names its settings, not the file they came from
+        if path is None or str(exc).startswith(source):
+            raise
+        raise VinetrainError(f"{source}: {exc}") from exc
     if overrides:
         given = {k: v for k, v in overrides.items() if v is not None}
         checked = from_mapping(cls, given, "command line")
         config = dataclasses.replace(config, **{k: getattr(checked, k) for k in given})
     return config
+
+
+def _own_settings(cls: type, recorded: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """The settings of `cls` among those a CSV output recorded: another command's (control's CSV given to
+    control-eval) holds some that this command has not, left out with a word, not refused as a typo would be."""
+    fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    other = sorted(set(recorded) - fields)
+    if other:
+        warnings.warn(f"{source}: recorded setting(s) {', '.join(other)} are not settings of this command; left out",
+                      VinetrainWarning, stacklevel=4)
+    return {key: value for key, value in recorded.items() if key in fields}
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import atomic_write_bytes
+from vinetrain.core.io import atomic_write_bytes, require_suffix
 
 VIDEO_SUFFIXES = (".mp4",)  # mp4v is the one encoder every OpenCV wheel carries
 
@@ -28,6 +28,15 @@ def pyplot():  # noqa: ANN201 (the matplotlib.pyplot module)
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def check_figure_path(flag: str, path: str | Path | None) -> None:
+    """Before the work a figure comes after: a PNG name, and matplotlib there to draw it (a runtime install
+    lacks it; the CLI names the extra)."""
+    if path is None:
+        return
+    require_suffix(flag, Path(path), ".png")
+    pyplot()
 
 
 def write_figure(path: str | Path, figure, dpi: int = 100) -> Path:  # noqa: ANN001 (a matplotlib Figure)

@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from vinetrain.core.errors import VinetrainError
+from vinetrain.core.scope import current_command, inputs_read
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
 
@@ -57,9 +58,11 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
             handle.write(data)
         os.chmod(tmp, 0o666 & ~UMASK)  # mkstemp makes it 0600, readable by its owner only
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.filename is None:  # a write to a full disk names no file
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
         raise
     return path
 
@@ -141,21 +144,74 @@ def read_rgb(path: str | Path) -> np.ndarray:
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
+def is_grayscale(rgb: np.ndarray) -> bool:
+    """Whether an image of `read_rgb` has three equal channels, as it gives a single-channel file (8 or 16 bits)."""
+    return bool(np.array_equal(rgb[..., 0], rgb[..., 1]) and np.array_equal(rgb[..., 1], rgb[..., 2]))
+
+
 def write_mask(path: str | Path, mask: np.ndarray) -> Path:
     """Write a boolean mask as a single-channel PNG of 0/255."""
     path = Path(path)
     return atomic_write_bytes(path, _encode(path, np.where(mask, 255, 0).astype(np.uint8)))
 
 
-def read_mask(path: str | Path) -> np.ndarray:
-    """Read a mask PNG (any non-zero pixel is canopy) as a boolean array."""
+# A label-index mask (the VOC and Cityscapes convention) marks pixels to leave out with this value.
+IGNORE_LABEL = 255
+
+
+def mask_values(values: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """(canopy, ignored or None) of a single-channel integer mask, by the one rule of every mask reader:
+
+    * values 0 and 1 only: 1 is canopy (a 0/1 mask, as label tools and many data sets store them);
+    * 255 beside other values all below 128 (0 background, 1... class indices): a label-index mask, whose 255
+      pixels are left out and whose other non-zero values are canopy;
+    * otherwise canopy is above half the range (0/255 masks, with the grey edges of anti-aliasing or JPEG).
+    """
+    if not np.issubdtype(values.dtype, np.integer):
+        raise VinetrainError(f"a {values.dtype} mask, not an 8- or 16-bit one")
+    top = int(values.max(initial=0))
+    if top <= 1:
+        return values == 1, None
+    if top == IGNORE_LABEL and values.dtype == np.uint8:
+        labels = values[(values != 0) & (values != IGNORE_LABEL)]
+        if labels.size and int(labels.max()) < 128:
+            ignored = values == IGNORE_LABEL
+            return (values != 0) & ~ignored, ignored
+    return values > np.iinfo(values.dtype).max // 2, None
+
+
+def read_mask_and_ignore(path: str | Path, single_channel: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """A mask file as (canopy, pixels to leave out or None) boolean arrays, by `mask_values`' rule.
+
+    A colour image is read as its grey level, unless `single_channel`, where it is refused: given as the masks
+    the network's output stands for, a photo would make canopy of whatever is bright.
+    """
     path = Path(path)
     if not path.is_file():
         raise VinetrainError(f"{path}: mask not found")
-    mask = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_GRAYSCALE)
-    if mask is None:
+    return decode_mask(np.fromfile(path, dtype=np.uint8), path, single_channel)
+
+
+def decode_mask(data: np.ndarray, path: str | Path,
+                single_channel: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """`read_mask_and_ignore` of a mask file's bytes (uint8 array), `path` naming it in messages."""
+    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if image is None:
         raise VinetrainError(f"{path}: not a readable mask image")
-    return mask > 127
+    if image.ndim == 3 and image.shape[2] > 1:
+        if single_channel:
+            raise VinetrainError(f"{path}: an image of {image.shape[2]} channels, not a mask; --masks takes "
+                                 "single-channel masks (0 = background, 255 or 1 = canopy)")
+        image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
+    try:
+        return mask_values(image.reshape(image.shape[:2]))
+    except VinetrainError as exc:
+        raise VinetrainError(f"{path}: {exc}") from None
+
+
+def read_mask(path: str | Path, single_channel: bool = False) -> np.ndarray:
+    """A mask file as a boolean canopy array (`read_mask_and_ignore`; pixels marked to leave out are not canopy)."""
+    return read_mask_and_ignore(path, single_channel)[0]
 
 
 def write_depth(path: str | Path, depth_m: np.ndarray) -> Path:
@@ -173,6 +229,9 @@ def read_depth(path: str | Path) -> np.ndarray:
     depth = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     if depth is None or depth.ndim != 2:
         raise VinetrainError(f"{path}: not a single-channel depth PNG")
+    if depth.dtype == np.uint8:  # read as millimetres it would put everything within 0.255 m
+        raise VinetrainError(f"{path}: an 8-bit image, not a depth PNG, which holds 16-bit millimetres (uint16, as "
+                             "a RealSense gives); a mask or a colour-mapped depth preview?")
     return depth.astype(np.float32) / 1000.0
 
 
@@ -249,11 +308,41 @@ def signals_raise() -> Iterator[None]:
             signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
 
 
+MARKER = ".vinetrain"  # in every output folder: the command that wrote it (JSON)
+
+
+def mark_output(folder: str | Path) -> Path:
+    """Mark `folder` as written by the running command, so that its --overwrite may replace it."""
+    return write_json(Path(folder) / MARKER, {"command": current_command()})
+
+
+def refuse_foreign(flag: str, folder: Path, marker: str = MARKER) -> None:
+    """Refuse to replace a non-empty `folder` that the running command did not write.
+
+    --overwrite replaces what the command writes, never a folder of the user's (a thesis beside the masks) or
+    another command's output: only a folder carrying the marker of this command (any command's, outside the CLI).
+    `marker`: a command's own marker file instead (the demo's stage.json), whose presence is enough.
+    """
+    if not is_nonempty_dir(folder):
+        return
+    try:
+        text = (folder / marker).read_text(encoding="utf-8")
+        owner = json.loads(text)["command"] if marker == MARKER else None
+    except (OSError, ValueError, TypeError, KeyError):
+        raise VinetrainError(f"{flag} {folder}: holds files vinetrain did not write (no {marker} marker), which "
+                             "replacing it would delete; move them, or choose another output") from None
+    command = current_command()
+    if owner is not None and command is not None and owner != command:
+        raise VinetrainError(f"{flag} {folder}: the output of `vinetrain {owner}`, which `vinetrain {command}` "
+                             "does not replace; choose another output")
+
+
 @contextlib.contextmanager
 def staged_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     """Build an output folder under a temporary name; move it to `out` only if the block succeeds.
 
-    An existing non-empty `out` is refused unless `overwrite`; then it is replaced whole, and only after the
+    An existing non-empty `out` is refused unless `overwrite` and it carries the running command's marker
+    (`refuse_foreign`); then it is replaced whole, and only after the
     new content is complete, so a failed re-run leaves the previous result intact. SIGTERM and SIGINT during
     the block remove the temporary folder; one left by a run killed otherwise is removed by the next run into
     the same `out` (remove_stale_staging).
@@ -263,11 +352,13 @@ def staged_dir(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
         raise VinetrainError(f"{out}: exists and is not a folder")
     if is_nonempty_dir(out) and not overwrite:
         raise VinetrainError(f"{out}: folder exists and is not empty (pass --overwrite to replace it)")
+    refuse_foreign(str(out), out)
     out.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_staging(out)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.{_PARTIAL}-{os.getpid()}-", dir=out.parent))
     try:
         with signals_raise():
+            mark_output(staging)
             yield staging
         os.chmod(staging, 0o777 & ~UMASK)  # mkdtemp makes it 0700, private to its owner
     except BaseException:
@@ -307,16 +398,18 @@ def require_suffix(flag: str, path: Path, suffix: str) -> None:
 
 
 def check_outputs(outputs: Mapping[str, str | Path | None], inputs: Iterable[str | Path | None],
-                  overwrite: bool, folders: Iterable[str] = ()) -> None:
+                  overwrite: bool, folders: Iterable[str] = (), marker: str = MARKER) -> None:
     """The one check of what a command will write, made before any work starts.
 
     `outputs` maps each output's option (e.g. "--json") to its path (None: not asked for); `folders` names those
-    that are folders, replaced whole. Refused: an output equal to, inside, or (a folder) holding an input; two
-    outputs at one path; an output that exists, unless `overwrite`; a file output that is a folder, and a folder
-    output that is a file. A flag may be any label that names the output for the user ("the report").
+    that are folders, replaced whole. The inputs are `inputs` and every setting file the command has read
+    (vinetrain.core.scope). Refused: an output equal to, inside, or (a folder) holding an input; two outputs at
+    one path; an output that exists, unless `overwrite`; a non-empty folder output without the command's marker
+    (`refuse_foreign`); a file output that is a folder, and a folder output that is a file. A flag may be any
+    label that names the output for the user ("the report").
     """
     given = {flag: Path(path) for flag, path in outputs.items() if path is not None}
-    sources = [Path(path) for path in inputs if path is not None]
+    sources = [Path(path) for path in inputs if path is not None] + inputs_read()
     folder_flags = set(folders)
     seen: dict[Path, str] = {}
     for flag, path in given.items():
@@ -332,6 +425,8 @@ def check_outputs(outputs: Mapping[str, str | Path | None], inputs: Iterable[str
             raise VinetrainError(f"{flag} {path}: exists and is not a folder")
         if not overwrite and is_folder and is_nonempty_dir(path):
             raise VinetrainError(f"{flag} {path}: folder exists and is not empty (pass --overwrite to replace it)")
+        if is_folder:
+            refuse_foreign(flag, path, marker)
         if not overwrite and not is_folder and path.exists():
             raise VinetrainError(f"{flag} {path}: exists (pass --overwrite to replace it)")
         _check_writable(flag, path)

@@ -9,6 +9,9 @@ prediction scores 0 however small it is, so their IoU is NaN here: they are left
 precision figures (every frame of the paper shows vines, so its figures mean the same), counted apart, and
 scored by their false-positive rate (the share of their pixels predicted as canopy). Pixel accuracy covers
 every image.
+
+Pixels left out (a site's ignore/ masks, a label-index mask's 255: a watermark, an unsure border) count in no
+figure: a target marks them IGNORED, and they are neither predicted canopy, nor truth, nor in the accuracy.
 """
 
 from __future__ import annotations
@@ -22,29 +25,43 @@ from vinetrain.core import paper
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_mask
 
+# The target value of a pixel left out of every figure and of the loss (an ignore mask's, or a label-index
+# mask's 255): below 0, so that `target > 0.5` never takes it for canopy.
+IGNORED = -1.0
+
+
+def as_target(mask: np.ndarray, ignore: np.ndarray | None = None) -> np.ndarray:
+    """The float32 target of a boolean mask: 1 canopy, 0 background, IGNORED where `ignore` is set."""
+    target = np.asarray(mask, dtype=np.float32)
+    return target if ignore is None else np.where(ignore, np.float32(IGNORED), target)
+
 
 def per_image_scores(probabilities: np.ndarray, target: np.ndarray,
                      threshold: float) -> tuple[np.ndarray, np.ndarray]:
-    """(IoU, pixel accuracy) of each image: probabilities and target N x 1 x H x W, target in {0, 1}.
+    """(IoU, pixel accuracy) of each image: probabilities and target N x 1 x H x W, target in {0, 1}, or IGNORED
+    for a pixel left out of both figures.
 
-    IoU is NaN for an image whose truth has no canopy (see the module doc).
+    IoU is NaN for an image whose truth has no canopy (see the module doc); pixel accuracy is NaN for one whose
+    every pixel is left out.
     """
     probabilities, target = np.asarray(probabilities), np.asarray(target)
-    predicted = (probabilities > threshold).reshape(len(probabilities), -1)
+    counted = (target >= 0).reshape(len(target), -1)
+    predicted = (probabilities > threshold).reshape(len(probabilities), -1) & counted
     truth = (target > 0.5).reshape(len(target), -1)
     intersection = (predicted & truth).sum(1)
     union = (predicted | truth).sum(1)
     with np.errstate(invalid="ignore", divide="ignore"):
         iou = np.where(truth.any(1), intersection / np.maximum(union, 1), np.nan)
-    accuracy = (predicted == truth).mean(1)
+        accuracy = ((predicted == truth) & counted).sum(1) / counted.sum(1)
     return iou, accuracy
 
 
-def mask_scores(predicted: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
-    """(IoU, pixel accuracy) of one boolean mask against the truth (IoU NaN when the truth is empty)."""
-    if predicted.shape != truth.shape:
+def mask_scores(predicted: np.ndarray, truth: np.ndarray, ignore: np.ndarray | None = None) -> tuple[float, float]:
+    """(IoU, pixel accuracy) of one boolean mask against the truth (IoU NaN when the truth is empty), leaving out
+    the pixels of `ignore`."""
+    if predicted.shape != truth.shape or (ignore is not None and ignore.shape != truth.shape):
         raise VinetrainError(f"masks of different sizes: {predicted.shape} and {truth.shape}")
-    iou, accuracy = per_image_scores(np.asarray(predicted, np.float32)[None], np.asarray(truth, np.float32)[None], 0.5)
+    iou, accuracy = per_image_scores(np.asarray(predicted, np.float32)[None], as_target(truth, ignore)[None], 0.5)
     return float(iou[0]), float(accuracy[0])
 
 
@@ -59,6 +76,9 @@ def summarize(iou: Sequence[float], accuracy: Sequence[float],
     accuracy_a = np.asarray(accuracy, dtype=np.float64)
     if iou_a.size == 0:
         raise VinetrainError("no images to summarize")
+    if np.isnan(accuracy_a).any():
+        raise VinetrainError(f"{int(np.isnan(accuracy_a).sum())} image(s) have every pixel left out (ignore masks "
+                             "that cover the whole frame); nothing of them can be scored")
     canopy = ~np.isnan(iou_a)
     scored = iou_a[canopy]
     return {

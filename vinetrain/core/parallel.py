@@ -52,6 +52,15 @@ def usable_cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
+def check_threads(source: str, threads: int | None, allow_oversubscribe: bool = False,
+                  hint: str = "fewer, or unset for the runtime's default") -> None:
+    """Refuse, before any work, more compute threads than this process has cores: they would take turns on the
+    cores and run several times slower than one per core, without a word (`allow_oversubscribe`: asked for)."""
+    if threads is not None and threads > usable_cores() and not allow_oversubscribe:
+        raise VinetrainError(f"{source}: threads = {threads} is more than the {usable_cores()} cores here, which "
+                             f"would share them and run slower; give {hint}")
+
+
 def free_cores(window_s: float = 0.5, stat: Path = Path("/proc/stat"),
                sleep: Callable[[float], None] = time.sleep) -> int:
     """The cores other processes leave idle, measured over `window_s` while this process sleeps; at least 1.

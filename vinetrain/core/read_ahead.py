@@ -21,6 +21,16 @@ from vinetrain.core.errors import VinetrainError
 T = TypeVar("T")
 
 DEFAULT_READ_AHEAD = 8  # frames: enough to ride out one slow frame, a few MB at camera resolution
+# Past a few slow frames more depth hides nothing, and each frame waiting holds its colour, depth and network
+# input (about 15 MB at 1920x1080): 64 are about a gigabyte there.
+MAX_READ_AHEAD = 64
+
+
+def check_read_ahead(depth: int) -> None:
+    """Refuse, before any work, a depth that is negative or would hold more frames than can help."""
+    if not 0 <= depth <= MAX_READ_AHEAD:
+        raise VinetrainError(f"--read-ahead {depth}: give 0 (off) to {MAX_READ_AHEAD} frames; each waiting frame "
+                             "holds its images in memory, and more than a few slow frames' worth hides nothing")
 _END = object()  # after the last item
 
 

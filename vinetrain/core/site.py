@@ -3,6 +3,8 @@
     SITE/images/<stem>.<jpg|png>   RGB frames
     SITE/depth/<stem>.png          optional: uint16 millimetres aligned to the frame of the same stem, 0 = no data
     SITE/masks/<stem>.png          optional: 0/255 canopy masks (annotations; what build-dataset needs besides)
+    SITE/ignore/<stem>.png         optional, and only for the frames that need it: 255 = a pixel left out of
+                                   training and every metric (a watermark, an unsure border)
     SITE/manifest.csv              optional: one row per frame, with at least `file` (the image's name),
                                    `orientation` (centre, left, right or unknown) and `sequence_index` (its place
                                    in the drive of its orientation)
@@ -49,6 +51,10 @@ class Site:
     @property
     def masks(self) -> Path:
         return self.root / "masks"
+
+    @property
+    def ignore(self) -> Path:
+        return self.root / "ignore"
 
     @property
     def manifest(self) -> Path:

@@ -1,12 +1,14 @@
 """`vinetrain build-dataset`: image and mask folders of one or more sites -> a square data set (see layout.py).
 
 Each source folder SRC is a site folder (core/site.py) with `images/` and `masks/` (same stems), optionally
-`depth/` and a `manifest.csv` with `file` and `orientation` columns (as `vinetrain synth` writes); the site is
-the folder's name. As in the paper, images are resized with area interpolation, and masks are resized the same
-way and re-thresholded at 0.5 (a pixel is canopy when at least half of the area it covers was). Depth is resized
-nearest-neighbour, since averaging across a depth edge invents distances. `test_site`'s samples form the test
-split; a seeded `val` share of the others forms the validation split. `sha256` in the manifest is the hash of
-the sample's output image, mask and depth files, in that order, so that a changed sample is detected.
+`depth/`, `ignore/` (pixels to leave out, for the frames that have some) and a `manifest.csv` with `file` and
+`orientation` columns (as `vinetrain synth` writes); the site is the folder's name. As in the paper, images are
+resized with area interpolation, and masks are resized the same way and re-thresholded at 0.5 (a pixel is canopy
+when at least half of the area it covers was). Depth is resized nearest-neighbour, since averaging across a depth
+edge invents distances. A pixel is left out (DS/ignore/) when any of the area it covers was, in the site's ignore/
+mask or as the 255 of a label-index mask. `test_site`'s samples form the test split; a seeded `val` share of the
+others forms the validation split. `sha256` in the manifest is the hash of the sample's output image, mask, ignore
+(if any) and depth files, in that order, so that a changed sample is detected.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from vinetrain.core.io import (
     check_outputs,
     read_depth,
     read_mask,
+    read_mask_and_ignore,
     read_rgb,
     staged_dir,
     write_csv,
@@ -65,6 +68,7 @@ class _Item:
     image: Path
     mask: Path
     depth: Path | None
+    ignore: Path | None
 
 
 def build_dataset(
@@ -131,9 +135,11 @@ def _items(source: Path) -> list[_Item]:
         if not folder.is_dir():
             raise VinetrainError(f"{source}: no {folder.name}/ folder (a source needs images/ and masks/)")
     images, masks, depths = by_stem(site.images), by_stem(site.masks), by_stem(site.depth)
-    orphans = sorted(set(masks) - set(images))
-    if orphans:
-        raise VinetrainError(f"{site.masks / masks[orphans[0]].name}: mask without an image in {site.images}")
+    ignores = by_stem(site.ignore)
+    for folder, files, what in ((site.masks, masks, "mask"), (site.ignore, ignores, "ignore mask")):
+        orphans = sorted(set(files) - set(images))
+        if orphans:
+            raise VinetrainError(f"{folder / files[orphans[0]].name}: {what} without an image in {site.images}")
     unmasked = sorted(set(images) - set(masks))
     if unmasked:
         warnings.warn(
@@ -155,16 +161,22 @@ def _items(source: Path) -> list[_Item]:
             image=images[stem],
             mask=masks[stem],
             depth=depths.get(stem),
+            ignore=ignores.get(stem),
         )
         for stem in sorted(masks)
     ]
+
+
+def validation_count(samples: int, val: float = paper.VAL_FRACTION) -> int:
+    """How many of `samples` (those outside the test site) the share `val` holds out for validation."""
+    return min(int(round(val * samples)), samples - 1)
 
 
 def _split(items: Sequence[_Item], test_site: str | None, val: float, seed: int) -> list[str]:
     rest = [i for i, item in enumerate(items) if item.site != test_site]
     if not rest:
         raise VinetrainError(f"every source is the test site {test_site!r}; nothing is left to train on")
-    n_val = min(int(round(val * len(rest))), len(rest) - 1)
+    n_val = validation_count(len(rest), val)
     if val > 0 and n_val == 0:
         # Training refuses a data set without validation images; better to learn it now than after the build.
         if len(rest) == 1:
@@ -183,12 +195,16 @@ def _split(items: Sequence[_Item], test_site: str | None, val: float, seed: int)
 def _convert(task: tuple[_Item, Path, int]) -> str:
     item, staging, size = task
     rgb = read_rgb(item.image)
-    mask = read_mask(item.mask)
-    if mask.shape != rgb.shape[:2]:
-        raise VinetrainError(
-            f"{item.mask}: mask is {mask.shape[1]}x{mask.shape[0]} but its image {item.image.name} is "
-            f"{rgb.shape[1]}x{rgb.shape[0]}"
-        )
+    mask, ignore = read_mask_and_ignore(item.mask)
+    given = read_mask(item.ignore) if item.ignore is not None else None
+    for path, array in ((item.mask, mask), (item.ignore, given)):
+        if array is not None and array.shape != rgb.shape[:2]:
+            raise VinetrainError(
+                f"{path}: mask is {array.shape[1]}x{array.shape[0]} but its image {item.image.name} is "
+                f"{rgb.shape[1]}x{rgb.shape[0]}"
+            )
+    if given is not None:
+        ignore = given if ignore is None else ignore | given
     square = (size, size)
     paths = [
         write_rgb(staging / "images" / f"{item.id}.png", cv2.resize(rgb, square, interpolation=cv2.INTER_AREA)),
@@ -197,6 +213,9 @@ def _convert(task: tuple[_Item, Path, int]) -> str:
             cv2.resize(mask.astype(np.float32), square, interpolation=cv2.INTER_AREA) >= 0.5,
         ),
     ]
+    if ignore is not None and ignore.any():
+        resized = cv2.resize(ignore.astype(np.float32), square, interpolation=cv2.INTER_AREA) > 0
+        paths.append(write_mask(staging / "ignore" / f"{item.id}.png", resized))
     if item.depth is not None:
         depth = read_depth(item.depth)
         if depth.shape != rgb.shape[:2]:

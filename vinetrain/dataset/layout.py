@@ -3,6 +3,7 @@
 DS/images/<id>.png     RGB, size x size
 DS/masks/<id>.png      0/255 canopy mask, size x size
 DS/depth/<id>.png      uint16 millimetres, only for sources that had depth
+DS/ignore/<id>.png     0/255, 255 = a pixel left out of the loss and of every metric; only for samples with some
 DS/manifest.csv        one row per sample, columns MANIFEST_COLUMNS
 DS/dataset.json        how it was built (size, test site, validation share, seed, counts)
 """
@@ -30,6 +31,12 @@ class Sample:
     mask: str
     depth: str  # "" when the source had no depth
     sha256: str
+
+
+def ignore_path(sample: Sample) -> str:
+    """Where a sample's pixels to leave out are, relative to the data set root (the file exists only for samples
+    that have some: data sets built before ignore masks existed read as they were)."""
+    return f"ignore/{Path(sample.mask).name}"
 
 
 def read_manifest(root: str | Path) -> list[Sample]:

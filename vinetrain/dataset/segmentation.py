@@ -12,18 +12,22 @@ from torch.utils.data import Dataset
 from vinetrain.dataset.split import SplitImages, as_network_pair
 
 
-def augment(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Flips, a small zoom and roll, and photometric changes as wide as those between vineyards.
+def augment(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator,
+            ignore: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Flips, a small zoom and roll, and photometric changes as wide as those between vineyards: (image, mask,
+    ignore).
 
-    `image` is float32 HxWx3 in [0, 1]; geometry changes apply to the mask as well (nearest neighbour, so it stays
-    binary). The photometric ranges follow what differs from site to site (vinetrain.world.appearance draws
-    foliage, grass and soil colours within +-25-30% per channel, exposure, haze, sensor noise and motion blur): a
-    network that saw only its own site's colours loses canopy on a site whose leaves are yellower or darker, and
-    takes for canopy grass as green as its leaves (scripts/site_pairs.py measures both).
+    `image` is float32 HxWx3 in [0, 1]; geometry changes apply to the mask and the pixels to leave out (`ignore`, if
+    any) as well (nearest neighbour, so they stay binary). The photometric ranges follow what differs from site to
+    site (vinetrain.world.appearance draws foliage, grass and soil colours within +-25-30% per channel, exposure,
+    haze, sensor noise and motion blur): a network that saw only its own site's colours loses canopy on a site whose
+    leaves are yellower or darker, and takes for canopy grass as green as its leaves (scripts/site_pairs.py measures
+    both).
     """
     if rng.random() < 0.5:
         image, mask = image[:, ::-1], mask[:, ::-1]
-    image, mask = _zoom_and_roll(image, mask, rng)
+        ignore = None if ignore is None else ignore[:, ::-1]
+    image, mask, ignore = _zoom_and_roll(image, mask, rng, ignore)
     if rng.random() < 0.5:
         image = _recolour_background(image, mask, rng)
     image = _shift_hue(image, rng.uniform(-12.0, 12.0))
@@ -35,14 +39,34 @@ def augment(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> tu
     if rng.random() < 0.3:
         image = image + (np.float32(rng.uniform(0.6, 0.9)) - image) * np.float32(rng.uniform(0.05, 0.3))  # haze
     if rng.random() < 0.3:
-        image = cv2.GaussianBlur(image, (0, 0), rng.uniform(0.4, 1.2))
+        image = _lower_resolution(image, rng.uniform(0.45, 0.8))
+    if rng.random() < 0.4:
+        image = cv2.GaussianBlur(image, (0, 0), rng.uniform(0.4, 1.6))
     if rng.random() < 0.5:
         image = image + rng.normal(0.0, rng.uniform(0.005, 0.03), image.shape).astype(np.float32)
-    return np.clip(image, 0.0, 1.0).astype(np.float32), mask
+    image = np.clip(image, 0.0, 1.0).astype(np.float32)
+    if rng.random() < 0.3:
+        image = _jpeg(image, int(rng.integers(30, 90)))
+    return image, mask, ignore
 
 
-def _zoom_and_roll(image: np.ndarray, mask: np.ndarray,
-                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def _lower_resolution(image: np.ndarray, scale: float) -> np.ndarray:
+    """Down and up again: footage from phones and action cameras is often compressed video of a few hundred
+    pixels, softer than any render, and real frames (the paper's data set among them) come at that resolution."""
+    height, width = image.shape[:2]
+    small = cv2.resize(image, (max(8, round(width * scale)), max(8, round(height * scale))),
+                       interpolation=cv2.INTER_AREA)
+    return cv2.resize(small, (width, height), interpolation=cv2.INTER_LINEAR)
+
+
+def _jpeg(image: np.ndarray, quality: int) -> np.ndarray:
+    """The blocks and ringing of a compressed frame, which renders never have."""
+    encoded = cv2.imencode(".jpg", (image * 255).round().astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, quality])[1]
+    return cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED).astype(np.float32) / np.float32(255)
+
+
+def _zoom_and_roll(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator,
+                   ignore: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Up to 20% closer and +-6 degrees of camera roll about a point near the centre: rows seen from another
     distance and a rover on uneven ground. Zooming in only, so no border has to be invented."""
     height, width = mask.shape
@@ -54,9 +78,12 @@ def _zoom_and_roll(image: np.ndarray, mask: np.ndarray,
     matrix = cv2.getRotationMatrix2D(centre, angle, scale)
     image = cv2.warpAffine(np.ascontiguousarray(image), matrix, (width, height), flags=cv2.INTER_LINEAR,
                            borderMode=cv2.BORDER_REFLECT)
-    mask = cv2.warpAffine(np.ascontiguousarray(mask.astype(np.uint8)), matrix, (width, height),
-                          flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REFLECT)
-    return image, mask > 0
+
+    def warp_nearest(binary: np.ndarray) -> np.ndarray:
+        return cv2.warpAffine(np.ascontiguousarray(binary.astype(np.uint8)), matrix, (width, height),
+                              flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REFLECT) > 0
+
+    return image, warp_nearest(mask), None if ignore is None else warp_nearest(ignore)
 
 
 def _recolour_background(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -82,7 +109,7 @@ def _shift_hue(image: np.ndarray, degrees: float) -> np.ndarray:
 
 class SegmentationDataset(SplitImages, Dataset):
     """(image, mask) pairs of one split as tensors for training: image float32 3xHxW in [0, 1], mask float32
-    1xHxW in {0, 1}, with optional augmentation.
+    1xHxW in {0, 1} (core.metrics.IGNORED on the pixels the data set leaves out), with optional augmentation.
 
     Augmentation randomness is a pure function of (seed, epoch, index), so it is the same in every DataLoader
     worker and after a resume.
@@ -100,6 +127,7 @@ class SegmentationDataset(SplitImages, Dataset):
 
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
         image, mask = self.load(index)
+        ignore = self.load_ignore(index)
         if self.augment:
-            image, mask = augment(image, mask, np.random.default_rng((self.seed, self.epoch, index)))
-        return tuple(torch.from_numpy(array) for array in as_network_pair(image, mask))
+            image, mask, ignore = augment(image, mask, np.random.default_rng((self.seed, self.epoch, index)), ignore)
+        return tuple(torch.from_numpy(array) for array in as_network_pair(image, mask, ignore))

@@ -20,7 +20,7 @@ from rich.console import Console
 
 from vinetrain import __version__
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import is_nonempty_dir, read_json, write_json
+from vinetrain.core.io import is_nonempty_dir, mark_output, read_json, write_json
 
 RECORD = "stage.json"
 
@@ -61,6 +61,7 @@ class Stages:
             self.console.rule(f"[bold]{name}")
             shutil.rmtree(folder, ignore_errors=True)  # the stage owns its folder: nothing stale survives a redo
             write_json(record_path, {"fingerprint": None})  # the demo's folder, from now on, even if the work fails
+            mark_output(folder)  # and the stage's own commands may replace it (core.io.refuse_foreign)
             start = time.perf_counter()
             try:
                 result = work(folder)

@@ -38,7 +38,7 @@ from vinetrain.core.config import at_least, find_config, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_outputs, read_json, write_json
 from vinetrain.core.progress import console as shared_console
-from vinetrain.demo.cache import Stages, refuse_foreign
+from vinetrain.demo.cache import RECORD, Stages, refuse_foreign
 from vinetrain.demo.report import REPORT_TITLE, summary_rows, write_report
 from vinetrain.experiments.few_shot import FewShotSettings
 from vinetrain.synth import SynthConfig
@@ -74,10 +74,11 @@ class DemoConfig:
     sim_row_length: float = setting(20.0, "Metres driven in each closed-loop trial.")
     layout_row_length: float = setting(10.0, "Metres driven in each trial of the layout table (every layout x "
                                        "controller x world, one trial each, with the network and true masks).")
-    realism: Literal["clean", "field"] = setting("field", "How the synthetic vineyard looks, for every stage: "
+    realism: Literal["clean", "field", "photo"] = setting("field", "How the synthetic vineyard looks, for every stage: "
                                                  "field (what footage has: leaves, sun and shadows, exposure, "
-                                                 "weeds, RealSense-like depth; docs/synthetic.md) or clean (the "
-                                                 "evenly lit world of the figures before 2026-12-16).")
+                                                 "weeds, RealSense-like depth; docs/synthetic.md), photo (field "
+                                                 "with real rows' camera, lens and growth stages; docs/real_rows.md) "
+                                                 "or clean (the evenly lit world of the figures before 2026-12-16).")
     controller: Literal["spc", "segmin", "segmind"] = setting("spc", "Steering law of the control and closed-loop "
                                                               "stages (docs/controller.md).")
     few_shot_counts: str = setting("5,10,20", "Annotated frames of the test site the trained network is "
@@ -171,8 +172,8 @@ def run_stages(out: Path, config: DemoConfig, overwrite: bool, console: Console,
     # overwrite=True: whether a stage folder of the demo's own is redone is the reuse check's to say (or
     # --overwrite's); here, an input inside one is refused, and refuse_foreign refuses one of the user's.
     folders = {f"the {name} stage": out / name for name in run}
-    check_outputs(folders, [train_config], overwrite=True, folders=folders)
     refuse_foreign(folders.values())
+    check_outputs(folders, [train_config], overwrite=True, folders=folders, marker=RECORD)
     stages = Stages(out, overwrite, console)
     for stage in _STAGES[: len(run)]:
         stage(stages, config, out, train_config)

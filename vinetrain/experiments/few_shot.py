@@ -60,7 +60,7 @@ class FewShotSettings:
     pretrained_lr: float = setting(5e-4, "Learning rate of a fine-tune from the pretrained network (a quarter of "
                                    "train_demo's from-scratch lr: it starts near its optimum); from scratch, the "
                                    "recipe's.")
-    threads: int = setting(1, "PyTorch CPU threads of each fine-tune (0: the cores free when it starts).")
+    threads: int = setting(1, "PyTorch CPU threads of each fine-tune (0: the cores free before each epoch).")
     recipe: str = setting("train_demo", "Training config (a YAML file or a bundled name) of every fine-tune; "
                           "epochs, threads, lr and pretrained are set per run.")
     goal: float = setting(0.95, "The issue's goal: `select` frames from the pretraining reach this share of the "
@@ -154,6 +154,9 @@ def run_data(folder: Path, site: Site, chosen: Sequence[Sample], epoch_images: i
     rows += [_row(s, site.refined_ds, "val") for s in chosen[:4]]
     rows += [_row(s, site.truth_ds, "test") for s in site.test]
     write_csv(folder / "manifest.csv", rows, MANIFEST_COLUMNS)
+    ignore = site.truth_ds / "ignore"
+    if site.refined_ds == site.truth_ds and ignore.is_dir() and not (folder / "ignore").exists():
+        (folder / "ignore").symlink_to(ignore.resolve())  # pixels to leave out, found by each mask's name
     write_json(folder / "dataset.json", {"size": 224, "test_site": site.name, "note": "vinetrain.experiments.few_shot"})
     return folder
 

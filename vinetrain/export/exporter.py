@@ -8,10 +8,12 @@
 from __future__ import annotations
 
 import importlib.util
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import onnx
 
 from vinetrain import __version__
@@ -46,7 +48,9 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
     _check_paths(checkpoint, out, data, settings, overwrite)
     state, model, input_size = load_network(checkpoint)
     threshold = checkpoint_threshold(state)
-    frames = parity.sample_frames(data, input_size, settings.frames)
+    # Training and validation frames only: the test site stays unseen by calibration, so that an INT8 file's
+    # test IoU means what it says.
+    frames = parity.sample_frames(data, input_size, settings.frames, splits=("train", "val"))
 
     exported = graph.to_onnx(inference_form(model), input_size, settings.opset, settings.dynamic_batch)
     if settings.optimize:
@@ -85,16 +89,34 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
                    "val_metrics": validation_metrics(state)},
     }
     candidate = set_metadata(exported, metadata).SerializeToString()
-    check = parity.check_parity(parity.torch_probabilities(model, frames),
-                                parity.onnx_probabilities(candidate, frames), settings.precision, threshold,
-                                str(data) if data is not None else "random")
-    metadata["parity"] = check.as_dict()
+    checks = _parity_checks(candidate, parity.torch_probabilities(model, frames), frames, settings, threshold,
+                            str(data) if data is not None else "random")
+    for runtime, check in checks.items():
+        metadata["parity" if runtime == "onnxruntime" else f"parity_{runtime}"] = check.as_dict()
     final = set_metadata(onnx.load_from_string(candidate), metadata).SerializeToString()
-    if not check.passed:
+    if failed := [check for check in checks.values() if not check.passed]:
         kept = atomic_write_bytes(rejected_path(out), final)
-        raise VinetrainError(f"{out}: {check.summary()}; the file is kept as {kept} for inspection")
+        raise VinetrainError(f"{out}: {failed[0].summary()}; the file is kept as {kept} for inspection")
     atomic_write_bytes(out, final)
-    return ExportResult(path=out, metadata=metadata, parity=check, size_mb=len(final) / 1e6)
+    return ExportResult(path=out, metadata=metadata, parity=checks["onnxruntime"], size_mb=len(final) / 1e6)
+
+
+def _parity_checks(candidate: bytes, reference: np.ndarray, frames: np.ndarray, settings: ExportSettings,
+                   threshold: float, frames_from: str) -> dict[str, parity.Parity]:
+    """Parity in ONNX Runtime and, for NNCF's INT8 (made to run in OpenVINO) where OpenVINO is installed, in
+    OpenVINO too: both run their own int8 kernels, which differ between CPU classes (vinetrain.core.cpu)."""
+    checks = {"onnxruntime": parity.check_parity(reference, parity.onnx_probabilities(candidate, frames),
+                                                 settings.precision, threshold, frames_from)}
+    if settings.int8 and settings.quantizer == "nncf" and importlib.util.find_spec("openvino") is not None:
+        from vinetrain.runtime.predictor import load_model
+
+        with tempfile.TemporaryDirectory(prefix="vinetrain-parity-") as folder:
+            path = Path(folder) / "candidate.onnx"
+            path.write_bytes(candidate)
+            probabilities = load_model(path, "cpu", "openvino").predict(frames)
+        checks["openvino"] = parity.check_parity(reference, probabilities, settings.precision, threshold,
+                                                 frames_from, runtime="openvino")
+    return checks
 
 
 def _check_paths(checkpoint: Path, out: Path, data: str | Path | None, settings: ExportSettings,

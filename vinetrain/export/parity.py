@@ -16,9 +16,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from vinetrain.core.cpu import cpu_flags, int8_class
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_rgb
-from vinetrain.dataset.layout import read_manifest
+from vinetrain.dataset.layout import SPLITS, read_manifest
 from vinetrain.model.registry import WithSigmoid
 from vinetrain.runtime.preprocess import to_chw
 from vinetrain.runtime.sessions import ort_session
@@ -44,26 +45,31 @@ class Parity:
     max_abs_diff_limit: float | None
     mask_iou_limit: float
     passed: bool
+    runtime: str = "onnxruntime"
+    cpu: str = ""  # the int8 class of the CPU it ran on (vinetrain.core.cpu): INT8 kernels differ between classes
 
     def as_dict(self) -> dict:
         return asdict(self)
 
     def summary(self) -> str:
-        limit = f" (limit {self.max_abs_diff_limit:g})" if self.max_abs_diff_limit is not None else ""
+        limit = (f" (limit {self.max_abs_diff_limit:g})" if self.max_abs_diff_limit is not None
+                 else f" (no limit at {self.precision}: the mask IoU decides)")
         verdict = "passed" if self.passed else "FAILED"
-        return (f"parity {verdict} on {self.frames} {self.frames_from} frames: max |p_onnx - p_torch| = "
+        where = f" in {self.runtime}" + (f" on {self.cpu}" if self.cpu else "")
+        return (f"parity {verdict}{where}, {self.frames} {self.frames_from} frames: max |p_onnx - p_torch| = "
                 f"{self.max_abs_diff:.2e}{limit}, mask IoU {self.mask_iou:.5f} (limit {self.mask_iou_limit})")
 
 
-def sample_frames(data: str | Path | None, input_size: tuple[int, int], count: int, seed: int = 0) -> np.ndarray:
-    """N x 3 x H x W float32 frames in [0, 1]: images of DS `data` (all splits, in manifest order, spread
+def sample_frames(data: str | Path | None, input_size: tuple[int, int], count: int, seed: int = 0,
+                  splits: tuple[str, ...] = SPLITS) -> np.ndarray:
+    """N x 3 x H x W float32 frames in [0, 1]: images of DS `data` in `splits` (in manifest order, spread
     evenly), or uniform noise when there is no data set."""
     height, width = input_size
     if data is None:
         return np.random.default_rng(seed).random((count, 3, height, width), dtype=np.float32)
-    samples = read_manifest(data)
+    samples = [sample for sample in read_manifest(data) if sample.split in splits]
     if not samples:
-        raise VinetrainError(f"{data}: the data set has no images")
+        raise VinetrainError(f"{data}: the data set has no images in its {' or '.join(splits)} split")
     picks = np.unique(np.linspace(0, len(samples) - 1, min(count, len(samples))).round().astype(int))
     frames = []
     for index in picks:
@@ -95,7 +101,7 @@ def pooled_mask_iou(a: np.ndarray, b: np.ndarray, threshold: float) -> float:
 
 
 def check_parity(reference: np.ndarray, exported: np.ndarray, precision: str, threshold: float,
-                 frames_from: str) -> Parity:
+                 frames_from: str, runtime: str = "onnxruntime") -> Parity:
     diff_limit, iou_limit = LIMITS[precision]
     if frames_from == "random":
         diff_limit, iou_limit = RANDOM_FRAME_LIMITS[precision], 0.0
@@ -103,4 +109,4 @@ def check_parity(reference: np.ndarray, exported: np.ndarray, precision: str, th
     iou = pooled_mask_iou(reference, exported, threshold)
     passed = iou >= iou_limit and (diff_limit is None or max_abs_diff <= diff_limit)
     return Parity(precision, len(reference), frames_from, max_abs_diff, iou, threshold, diff_limit, iou_limit,
-                  passed)
+                  passed, runtime, int8_class(cpu_flags()))

@@ -110,6 +110,11 @@ def quantize_int8(model: onnx.ModelProto, calibration: np.ndarray, per_channel: 
     costs a dequantize and a quantize, which eats what the int8 convolutions gain. QOperator format, U8U8
     weights and quantizing only the convolutions were measured too, and were slower still (`per_channel` and
     `op_types`, the op types quantized (None: all ONNX Runtime can), are there for scripts/bench_int8.py).
+
+    Weights keep 7 bits (`reduce_range`): on x86 CPUs without VNNI (AVX2, AVX-512 without VNNI) ONNX Runtime's
+    u8 x s8 kernels sum pairs of products in saturating 16-bit registers (VPMADDUBSW), so full 8-bit weights can
+    overflow there and the file computes other masks than on the CPU it was checked on (measured on an AMD Zen 3:
+    parity mask IoU 0.971 with 8 bits, 0.985 with 7). Per-channel scales make the lost bit cheap on every CPU.
     """
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
 
@@ -118,7 +123,7 @@ def quantize_int8(model: onnx.ModelProto, calibration: np.ndarray, per_channel: 
         onnx.save(model, str(source))
         quantize_static(str(source), str(target), _Frames(calibration), quant_format=QuantFormat.QDQ,
                         per_channel=per_channel, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                        calibrate_method=CalibrationMethod.MinMax,
+                        calibrate_method=CalibrationMethod.MinMax, reduce_range=True,
                         op_types_to_quantize=list(op_types) if op_types is not None else None)
         quantized = onnx.load(str(target))
     onnx.checker.check_model(quantized)
@@ -132,11 +137,18 @@ def quantize_int8_nncf(model: onnx.ModelProto, calibration: np.ndarray) -> onnx.
     OpenVINO's CPU plugin puts them (its performance preset: symmetric int8 activations and per-channel weights)
     and NNCF's bias correction. In OpenVINO, with the HSigmoid rewrite of vinetrain.runtime.openvino_model, it
     is the INT8 that beats FP32 (docs/benchmarks.md).
+
+    NNCF's overflow fix on every layer, not only the first (its default): weights in 7 bits, for the reason given
+    in `quantize_int8`. OpenVINO's int8 kernels on CPUs without VNNI saturate 16-bit sums the same way; with the
+    default the file passed its parity check on a Xeon with AMX and missed it on an AVX2-only AMD Zen 3 (mask IoU
+    0.954 < 0.97), with the fix on every layer it passes there (0.979).
     """
     import nncf
+    from nncf.quantization.advanced_parameters import AdvancedQuantizationParameters, OverflowFix
 
     frames = nncf.Dataset(list(calibration), lambda frame: {INPUT: frame[None].astype(np.float32)})
     with _quiet():
-        quantized = nncf.quantize(model, frames, subset_size=len(calibration))
+        quantized = nncf.quantize(model, frames, subset_size=len(calibration),
+                                  advanced_parameters=AdvancedQuantizationParameters(overflow_fix=OverflowFix.ENABLE))
     onnx.checker.check_model(quantized)
     return quantized

@@ -159,16 +159,16 @@ def _check_complete(bag: Path, jobs: list[Job], read: int) -> None:
 
 
 @contextlib.contextmanager
-def bag_frames(bag: str | Path, max_skew_ms: float = 50) -> Iterator[tuple[Iterator[tuple[str, np.ndarray,
-                                                                                              np.ndarray]], int]]:
-    """The bag's frames decoded straight from its messages (every colour frame with its nearest depth frame, the
-    default topics of `vinetrain extract-frames`): ((name, RGB, depth in metres) in stamp order, how many).
-    Nothing is written, so the frames are exactly the bag's, with no JPEG round trip, for `control`."""
+def bag_frames(bag: str | Path, max_skew_ms: float = 50,
+               every: int = 1) -> Iterator[tuple[Iterator[tuple[str, np.ndarray, np.ndarray]], int]]:
+    """The bag's frames decoded straight from its messages (one colour frame in `every` with its nearest depth
+    frame, the default topics of `vinetrain extract-frames`): ((name, RGB, depth in metres) in stamp order, how
+    many). Nothing is written, so the frames are exactly the bag's, with no JPEG round trip, for `control`."""
     bag = Path(bag)
-    _check_options(bag, 1, max_skew_ms, FORMATS[0])
+    _check_options(bag, every, max_skew_ms, FORMATS[0])
     with open_bag(bag) as reader:
         colour, depth = choose_topics(reader, None, None)
-        jobs, skipped, total = _plan(reader, colour, depth, 1, max_skew_ms)
+        jobs, skipped, total = _plan(reader, colour, depth, every, max_skew_ms)
         _warn_skipped(bag, skipped, total, max_skew_ms)
 
         def frames() -> Iterator[tuple[str, np.ndarray, np.ndarray]]:

@@ -79,6 +79,9 @@ def extract_frames(
         raise VinetrainError(f"--format must be one of {', '.join(FORMATS)}, got {image_format!r}")
     stems: dict[str, Path] = {}
     for video in videos:
+        if video.is_dir():
+            raise VinetrainError(f"{video}: a folder, not a video; give its video files (e.g. {video}/*.mp4), or a "
+                                 "ROS 2 bag folder (one with metadata.yaml)")
         if not video.is_file():
             raise VinetrainError(f"{video}: video not found")
         if video.stem in stems:

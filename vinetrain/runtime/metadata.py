@@ -7,11 +7,12 @@ guesses.
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
 from vinetrain.core import paper
-from vinetrain.core.errors import VinetrainError
+from vinetrain.core.errors import VinetrainError, VinetrainWarning
 
 KEY = "vinetrain"  # metadata_props key of the JSON that `vinetrain export` writes
 
@@ -33,6 +34,16 @@ def parse_metadata(text: str | None, source: str) -> dict[str, Any]:
 
 def session_metadata(session, source: str) -> dict[str, Any]:  # noqa: ANN001 (an onnxruntime.InferenceSession)
     return parse_metadata(session.get_modelmeta().custom_metadata_map.get(KEY), source)
+
+
+def warn_foreign(metadata: Mapping[str, Any], source: str, input_size: tuple[int, int]) -> None:
+    """A file of another tool runs on assumptions; said once, at load, since if they are wrong every frame is
+    silently wrong (all faults, in `control`)."""
+    if not metadata:
+        warnings.warn(f"{source}: no vinetrain metadata (not a file of `vinetrain export`), so it is assumed to take "
+                      f"{input_size[1]}x{input_size[0]} RGB in [0, 1] and give canopy probabilities, cut at the "
+                      f"paper's threshold {paper.SEG_THRESHOLD}; if its masks come out empty or full, it does not",
+                      VinetrainWarning, stacklevel=3)
 
 
 def onnx_threshold(metadata: Mapping[str, Any]) -> float:

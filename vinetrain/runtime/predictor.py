@@ -18,7 +18,7 @@ import numpy as np
 from vinetrain.core.device import check_device_name
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.model_files import describe_file, is_onnx_file
-from vinetrain.runtime.metadata import onnx_threshold, session_metadata
+from vinetrain.runtime.metadata import onnx_threshold, session_metadata, warn_foreign
 from vinetrain.runtime.model_checks import check_model
 from vinetrain.runtime.sessions import onnx_providers, ort_session
 
@@ -75,6 +75,7 @@ class OnnxPredictor:
         self.single_batch = fit.single_batch
         self.input_size = fit.input_size
         self.threshold = onnx_threshold(self.metadata)
+        warn_foreign(self.metadata, str(path), self.input_size)
         self.precision = self.metadata.get("precision", "fp32")
         self.name = f"onnx:{path.name}"
 

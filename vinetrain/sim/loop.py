@@ -53,9 +53,10 @@ class SimConfig(SPCSettings):
                                                            "corridor), pergola or orchard (the canopy closes "
                                                            "overhead: SPC finds no corridor, use --controller "
                                                            "segmin or segmind).")
-    realism: Literal["clean", "field"] = setting("clean", "How the world looks: clean, or field (what footage has: "
+    realism: Literal["clean", "field", "photo"] = setting("clean", "How the world looks: clean, field (what footage has: "
                                                  "leaves, sun and shadows, exposure, weeds, RealSense-like depth, "
-                                                 "motion blur; docs/synthetic.md).")
+                                                 "motion blur; docs/synthetic.md) or photo (field with real rows' "
+                                                 "camera, lens and growth stages; docs/real_rows.md).")
     trials: int = setting(5, "Trials, each from its own random start.")
     seed: int = setting(0, "Seed of the world, the starts, the noise and the terrain (the first, with seeds > 1).")
     seeds: int = setting(1, "Runs of `trials` each, on seeds seed, seed + 1, ...: the MAE is then their mean +- "
@@ -84,6 +85,7 @@ class SimConfig(SPCSettings):
         at_least(SOURCE, "trials", self.trials, 1)
         at_least(SOURCE, "seeds", self.seeds, 1)
         in_range(SOURCE, "row_length", self.row_length, 1.0, 100.0)
+        in_range(SOURCE, "v_max", self.v_max, 0.0, robot.JACKAL_MAX_SPEED_M_S, low_open=True)
         in_range(SOURCE, "rate_hz", self.rate_hz, 0.0, self.camera_fps, low_open=True)
         in_range(SOURCE, "image_size", self.image_size, 32, 1024)
         if abs(self.curve_radius) < 15.0:
@@ -100,6 +102,7 @@ class Trial:
     faults: int = 0
     completed: bool = False
     touched: bool = False
+    driven_m: float = 0.0  # along the row, from the start
 
     @property
     def mae(self) -> float:
@@ -138,6 +141,7 @@ class SimResult:
                 "mae_std_m": float(np.std(per_seed, ddof=1)) if len(per_seed) > 1 else None,
                 "fault_rate": sum(t.faults for t in trials) / frames if frames else 0.0,
                 "completed": sum(t.completed for t in trials), "trials": len(trials),
+                "driven_m": float(np.mean([t.driven_m for t in trials])),
                 "world": self.config.world, "layout": self.config.layout,
                 "controller": self.config.controller, "model": self.model,
                 "seeds": [run.seed for run in self.runs], "mae_per_seed_m": per_seed,
@@ -197,6 +201,7 @@ def _trial(world: World, predictor: Predictor | None, config: SimConfig, seed: i
     travelled = 0.0
     for step_index in range(steps):
         along, across = (float(v) for v in layout.to_rows(state.x, state.y))
+        trial.driven_m = along - START_A_M
         error = across - midline
         trial.path.append((state.x, state.y))
         trial.errors.append(error)

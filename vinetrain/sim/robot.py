@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 JACKAL_HALF_WIDTH_M = 0.215  # the Jackal is 0.43 m wide
+JACKAL_MAX_SPEED_M_S = 2.0  # Clearpath's figure: a faster command is no robot's
 
 
 @dataclass(frozen=True)

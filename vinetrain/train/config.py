@@ -13,6 +13,7 @@ from vinetrain.core.errors import VinetrainError
 from vinetrain.model import DEFAULT_MODEL, MODEL_NAMES
 
 SOURCE = "train config"
+PRETRAIN_SETTINGS_FILE = "pretrain.yaml"  # in the folder of a `vinetrain pretrain` job
 
 
 @dataclass(frozen=True)
@@ -40,9 +41,9 @@ class TrainConfig:
                                   "images.")
     seed: int = setting(0, "Seed of the initial weights, shuffling, dropout and augmentation.")
     workers: int = setting(0, "DataLoader worker processes (0: load in the training process).")
-    threads: int | None = setting(None, "PyTorch CPU threads; 0: the cores free when training starts (usable cores "
-                                  "minus those busy over half a second before training); unset: PyTorch's default, "
-                                  "one per core.")
+    threads: int | None = setting(None, "PyTorch CPU threads; 0: the cores free before each epoch (usable cores "
+                                  "minus those busy over half a second), decided again every epoch; unset: "
+                                  "PyTorch's default, one per core.")
     max_minutes: float | None = setting(None, "Wall-clock budget of one invocation: no epoch starts that would "
                                         "end past it.")
     amp: bool = setting(True, "Mixed precision on CUDA (ignored on the CPU).")
@@ -75,9 +76,16 @@ def resolve_config(config: str | Path | None, overrides: dict[str, Any] | None,
     # Here, not at the top: the settings are read where torch is not installed (the CLI builds its options).
     from vinetrain.model.checkpoint import load_checkpoint
 
+    if not (Path(resume) / "last.pt").is_file() and (Path(resume) / PRETRAIN_SETTINGS_FILE).is_file():
+        raise VinetrainError(f"--resume {resume}: a pretraining job's folder, not a run folder of `vinetrain "
+                             f"train`; continue it with `vinetrain pretrain --out {resume} --resume`")
     checkpoint = load_checkpoint(Path(resume) / "last.pt")
     given = {k: v for k, v in (overrides or {}).items() if v is not None}
     stored_model = checkpoint["config"].get("model")
     if given.get("model", stored_model) != stored_model:
         raise VinetrainError(f"--resume {resume}: the run trains {stored_model!r}; it cannot switch models")
+    stored_optimizer = checkpoint["config"].get("optimizer")
+    if given.get("optimizer", stored_optimizer) != stored_optimizer:
+        raise VinetrainError(f"--resume {resume}: the run's optimizer is {stored_optimizer!r}, whose state it "
+                             "continues; it cannot switch optimizers")
     return from_mapping(TrainConfig, {**checkpoint["config"], **given}, f"{resume}/last.pt + command line"), checkpoint

@@ -1,9 +1,8 @@
 """`vinetrain train`: one run folder per job, written as training goes (its files: vinetrain.train.run_folder).
 
 Randomness (shuffling, dropout, augmentation) is re-seeded from (seed, epoch) at the start of every epoch, so a
-run resumed from last.pt repeats exactly what the uninterrupted run would have done. Ctrl-C saves last.pt with
-the weights reached mid-epoch; resuming it restarts that epoch from them (close to, but not exactly, the
-uninterrupted run).
+run resumed from last.pt repeats exactly what the uninterrupted run would have done. last.pt is written at the end
+of every epoch only, so a run stopped by Ctrl-C or SIGTERM resumes from the last whole epoch, exactly.
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ from vinetrain.core.device import resolve_device
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_outputs, write_csv
 from vinetrain.core.metrics import per_image_scores
-from vinetrain.core.parallel import free_cores
+from vinetrain.core.parallel import free_cores, usable_cores
 from vinetrain.model.checkpoint import apply_channel_spec, load_checkpoint, restore_model, save_checkpoint
 from vinetrain.model.pretrained import init_weights
 from vinetrain.model.registry import build_model
@@ -85,7 +84,7 @@ def train(data: str | Path | None, out: str | Path | None = None, config: str | 
         data = data if data is not None else checkpoint["data"]
     if data is None or out is None:
         raise VinetrainError("train: --data and --out are required (unless resuming a run with --resume)")
-    _check_run_folder(Path(out), data, config, resume, overwrite)
+    _check_run_folder(Path(out), [data, config, resume, start_from, cfg.pretrained], resume, overwrite)
     torch_device = resolve_device(device)
     context = distributed.setup(torch_device.type)
     try:
@@ -97,16 +96,17 @@ def train(data: str | Path | None, out: str | Path | None = None, config: str | 
         distributed.cleanup(context)
 
 
-def _check_run_folder(out: Path, data: str | Path, config: str | Path | None, resume: str | Path | None,
+def _check_run_folder(out: Path, inputs: list[str | Path | None], resume: str | Path | None,
                       overwrite: bool) -> None:
     """The output check, made by every process before they meet (distributed.setup): once the first has started
-    the run folder, a later check would find it not empty."""
+    the run folder, a later check would find it not empty. `inputs`: the data set and every file the run reads
+    (its config, the run it resumes, the weights it starts from)."""
     if resume is not None and out.resolve() == Path(resume).resolve():
         return  # continued in place, not replaced
     # A run folder of a failed start is taken again without --overwrite (run_folder.start).
     replaceable = overwrite or (out.is_dir() and run_folder.is_unstarted(out))
-    config_file = config if config is not None and Path(config).is_file() else None  # not a bundled name
-    check_outputs({"--out": out}, [data, config_file, resume], replaceable, folders=("--out",))
+    files = [path for path in inputs if path is not None and Path(path).exists()]  # not a bundled or weights name
+    check_outputs({"--out": out}, files, replaceable, folders=("--out",))
 
 
 class Trainer:
@@ -141,11 +141,21 @@ class Trainer:
         self.amp = self.cfg.amp and self.cuda
         self.memory_format = torch.channels_last if self.cfg.channels_last else torch.contiguous_format
         self.loss_fn = LOSSES[self.cfg.loss]
-        if self.cfg.threads is not None:
-            threads = free_cores() if self.cfg.threads == 0 else self.cfg.threads
+        self.threads: int | None = None
+        if self.cfg.threads:
+            torch.set_num_threads(self.cfg.threads)
+
+    def _choose_threads(self) -> None:
+        """`threads: 0`: as many threads as the cores free now, decided again before every epoch. Decided once,
+        a few seconds of load from another process when training starts would halve the whole run."""
+        if self.cfg.threads != 0:
+            return
+        threads = free_cores()
+        if threads != self.threads:
+            self.threads = threads
             torch.set_num_threads(threads)
-            if self.cfg.threads == 0:
-                self.say(f"training on {threads} thread(s): the cores free now")
+            self.say(f"epoch {self.epoch + 1}: training on {threads} thread(s) of {usable_cores()}: the cores free "
+                     "now (decided again before every epoch)")
 
     def _initial_model(self, fresh: bool, initial: dict[str, Any] | None) -> nn.Module:
         """The network, seeded; for a new run with its pretrained backbone or the weights of `initial` (a resumed
@@ -198,9 +208,26 @@ class Trainer:
         self.rows = list(checkpoint["metrics"])
         self.early = dict(checkpoint["early_stopping"])
         self.epoch = checkpoint["epoch"]
+        self._follow_given_schedule(checkpoint["config"])
         if self.context.is_main:
             run_folder.write_config(self.out, self.cfg)
         self.say(f"resuming {self.out} after epoch {self.epoch}")
+
+    def _follow_given_schedule(self, stored: dict[str, Any]) -> None:
+        """The restored optimizer and scheduler states carry the stored run's lr, weight decay and schedule
+        length; a resumed run given others trains with those given, the schedule at the epoch reached."""
+        cfg = self.cfg
+        if all(stored.get(name) == getattr(cfg, name) for name in ("lr", "weight_decay", "epochs", "scheduler")):
+            return  # nothing changed: the states as saved, for a bit-exact continuation
+        lr = cfg.lr
+        if self.scheduler is not None:  # CosineAnnealingLR's closed form (eta_min 0), over the given epochs
+            lr = cfg.lr * (1 + math.cos(math.pi * self.epoch / cfg.epochs)) / 2
+        for group in self.optimizer.param_groups:
+            group.update(lr=lr, initial_lr=cfg.lr, weight_decay=cfg.weight_decay)
+        if self.scheduler is not None:
+            self.scheduler.base_lrs = [cfg.lr] * len(self.optimizer.param_groups)
+            self.scheduler.T_max, self.scheduler.last_epoch = cfg.epochs, self.epoch
+            self.scheduler._last_lr = [lr] * len(self.optimizer.param_groups)
 
     # --- one epoch -------------------------------------------------------------------------------------------
 
@@ -330,10 +357,12 @@ class Trainer:
                 else:
                     self._one_epoch()
         except KeyboardInterrupt:
+            # last.pt stays the end of the last whole epoch, as after SIGTERM: the weights reached mid-epoch would
+            # make the resumed run train part of that epoch twice and part from other weights.
             if self.context.is_main:
-                self.stopped = "interrupted"
-                save_checkpoint(self.out / "last.pt", self.checkpoint(full=True))
-                report.console.print(f"interrupted: saved {self.out / 'last.pt'} ({on_interrupt})")
+                kept = (f"{self.out / 'last.pt'} keeps epoch {self.epoch}; {on_interrupt}" if self.epoch else
+                        "no epoch was completed, so there is nothing to resume; run the command again")
+                report.console.print(f"interrupted: {kept}")
             raise
         except NonFiniteLoss as exc:
             kept = f"{self.out / 'last.pt'} keeps epoch {self.epoch}" if self.epoch else "no epoch completed"
@@ -346,6 +375,7 @@ class Trainer:
         cfg, epoch = self.cfg, self.epoch
         torch.manual_seed(cfg.seed * 100_003 + epoch)  # dropout: same draws in a resumed run
         self._set_frozen(epoch < cfg.freeze_backbone_epochs)
+        self._choose_threads()
         lr = self.optimizer.param_groups[0]["lr"]
         start = time.perf_counter()
         loss, seen = self.train_one_epoch(epoch)

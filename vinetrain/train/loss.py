@@ -11,16 +11,21 @@ SMOOTH = 1.0
 
 
 def soft_iou_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Mean over samples of 1 - |P*Y| / (|P| + |Y| - |P*Y|), P = sigmoid(logits), in float32."""
-    p = torch.sigmoid(logits.float()).flatten(1)
-    y = target.float().flatten(1)
+    """Mean over samples of 1 - |P*Y| / (|P| + |Y| - |P*Y|), P = sigmoid(logits), in float32; pixels whose
+    target is negative (core.metrics.IGNORED) count in neither P nor Y."""
+    counted = (target >= 0).flatten(1)
+    p = torch.sigmoid(logits.float()).flatten(1) * counted
+    y = target.float().clamp(min=0).flatten(1)
     intersection = (p * y).sum(1)
     union = p.sum(1) + y.sum(1) - intersection
     return (1.0 - (intersection + SMOOTH) / (union + SMOOTH)).mean()
 
 
 def bce_iou_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    return F.binary_cross_entropy_with_logits(logits.float(), target.float()) + soft_iou_loss(logits, target)
+    counted = (target >= 0).float()
+    bce = F.binary_cross_entropy_with_logits(logits.float(), target.float().clamp(min=0), weight=counted,
+                                             reduction="sum") / counted.sum().clamp(min=1)
+    return bce + soft_iou_loss(logits, target)
 
 
 LOSSES = {"iou": soft_iou_loss, "bce_iou": bce_iou_loss}

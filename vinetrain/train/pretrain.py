@@ -28,28 +28,39 @@ from typing import Any
 import yaml
 
 from vinetrain.core import paper
-from vinetrain.core.config import at_least, dump_yaml, from_mapping, in_range, load_config, setting, to_dict
+from vinetrain.core.config import (
+    at_least,
+    dump_yaml,
+    find_config,
+    from_mapping,
+    in_range,
+    load_config,
+    setting,
+    to_dict,
+)
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import atomic_write_bytes, atomic_write_text, check_outputs, write_json
+from vinetrain.core.io import atomic_write_bytes, atomic_write_text, check_outputs, mark_output, write_json
 from vinetrain.core.progress import console
-from vinetrain.dataset.build import build_dataset
+from vinetrain.dataset.build import build_dataset, validation_count
 from vinetrain.synth import SynthConfig, synth
-from vinetrain.train.config import TrainConfig
+from vinetrain.train.config import PRETRAIN_SETTINGS_FILE, TrainConfig
 from vinetrain.world.field import check_realism
 from vinetrain.world.overhead import check_layout
 
 SOURCE = "pretrain settings"
-SETTINGS_FILE = "pretrain.yaml"
+SETTINGS_FILE = PRETRAIN_SETTINGS_FILE
 
 
 @dataclass(frozen=True)
 class PretrainSettings:
-    sites: int = setting(24, "Random sites to render (named pretrain-NN, drawn from the name and the seed).")
-    frames: int = setting(12, "Frames per site and camera orientation (centre, left, right).")
-    realism: list[str] = setting(help="Looks the sites are spread over: clean, field.",
-                                 factory=lambda: ["clean", "field"])
+    sites: int = setting(48, "Random sites to render (named pretrain-NN, drawn from the name and the seed): each "
+                         "draws its own camera, lens, growth stage, colours and light.")
+    frames: int = setting(6, "Frames per site and camera orientation (centre, left, right).")
+    realism: list[str] = setting(help="Looks the sites are spread over: clean, field, photo (the look of real rows' "
+                                 "footage, the one that transfers to real frames: docs/real_rows.md).",
+                                 factory=lambda: ["photo"])
     layouts: list[str] = setting(help="Row layouts the sites are spread over: vsp, pergola, orchard.",
-                                 factory=lambda: ["vsp", "pergola", "orchard"])
+                                 factory=lambda: ["vsp"])
     width: int = setting(320, "Rendered frame width in pixels (the data set is 224x224, so 640x480 would cost 3x "
                          "the rendering for little).")
     height: int = setting(240, "Rendered frame height in pixels.")
@@ -57,14 +68,19 @@ class PretrainSettings:
     recipe: str = setting("train_demo", "Training config (a YAML file or a bundled name) the network is trained "
                           "with; epochs, threads and max_minutes below replace its own.")
     epochs: int = setting(30, "Epochs over all the sites' frames.")
-    threads: int | None = setting(None, "PyTorch CPU threads (0: the cores free when training starts; unset: the "
+    threads: int | None = setting(None, "PyTorch CPU threads (0: the cores free before each epoch; unset: the "
                                   "recipe's).")
     max_minutes: float | None = setting(None, "Wall-clock budget of the training (unset: none).")
+    threshold: float = setting(0.5, "Mask threshold the network is saved with. 0.5, the sigmoid's neutral point, "
+                               "rather than the recipe's (the paper's 0.9, for a network run on the domain it was "
+                               "trained on): the pretrained network is meant for rows it has not seen, where it "
+                               "is less sure.")
 
     def __post_init__(self) -> None:
         at_least(SOURCE, "sites", self.sites, 1)
         at_least(SOURCE, "frames", self.frames, 1)
         at_least(SOURCE, "epochs", self.epochs, 1)
+        in_range(SOURCE, "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
         in_range(SOURCE, "width", self.width, 16, 4096)
         in_range(SOURCE, "height", self.height, 16, 4096)
         for name, values, check in (("realism", self.realism, check_realism), ("layouts", self.layouts, check_layout)):
@@ -101,7 +117,7 @@ def training_config(settings: PretrainSettings) -> TrainConfig:
     recipe = load_config(TrainConfig, settings.recipe)
     threads = settings.threads if settings.threads is not None else recipe.threads
     return dataclasses.replace(recipe, epochs=settings.epochs, threads=threads, max_minutes=settings.max_minutes,
-                               seed=settings.seed, pretrained="none")
+                               seed=settings.seed, pretrained="none", threshold=settings.threshold)
 
 
 def stored_settings(out: Path) -> PretrainSettings:
@@ -124,29 +140,40 @@ def pretrain(out: str | Path, settings: PretrainSettings | None = None, device: 
     if resume:
         if settings is not None:
             raise VinetrainError("--resume: a resumed pretraining keeps the settings in its pretrain.yaml")
+        if overwrite:
+            raise VinetrainError("--resume with --overwrite: --resume continues the job in --out, --overwrite "
+                                 "would replace it; give one")
         settings = stored_settings(out)
     else:
         settings = settings if settings is not None else PretrainSettings()
-        check_outputs({"--out": out}, [], overwrite, folders=("--out",))
+        check_outputs({"--out": out}, [find_config(settings.recipe)], overwrite, folders=("--out",))
+    _check_before_rendering(settings)
     context = distributed.setup(resolve_device(device).type)
     try:
         minutes: dict[str, float] = {}
         if context.is_main and not resume:
             if out.exists():
-                shutil.rmtree(out)  # --overwrite: no file of the old job is left beside the new one's
+                shutil.rmtree(out)  # --overwrite of a pretraining job's folder (check_outputs): nothing old is left
+            mark_output(out)
             atomic_write_text(out / SETTINGS_FILE, dump_yaml(settings))
         distributed.barrier(context)
-        sources = _render(out, settings, context, minutes)
-        if context.is_main:
-            _build(out, sources, settings, minutes)
-            atomic_write_text(out / "train.yaml", dump_yaml(training_config(settings)))
+        hint = f"continue with `vinetrain pretrain --out {out} --resume`"
+        try:
+            sources = _render(out, settings, context, minutes)
+            if context.is_main:
+                _build(out, sources, settings, minutes)
+                atomic_write_text(out / "train.yaml", dump_yaml(training_config(settings)))
+        except KeyboardInterrupt:
+            if context.is_main:
+                console.print(f"interrupted: the sites rendered so far are kept; {hint}")
+            raise
         distributed.barrier(context)
         start = time.perf_counter()
         run = out / "run"
         resumed = (run / "last.pt").is_file()  # a resumed job whose training had started
         result = train(out / "dataset", run, None if resumed else out / "train.yaml", device=device,
                        resume=run if resumed else None,
-                       on_interrupt=f"continue with `vinetrain pretrain --out {out} --resume`")
+                       on_interrupt=hint)
         minutes["train"] = (time.perf_counter() - start) / 60
         if not context.is_main:
             return PretrainResult(out, out / "pretrained.pt", {})
@@ -163,6 +190,19 @@ def pretrain(out: str | Path, settings: PretrainSettings | None = None, device: 
         return PretrainResult(out, checkpoint, summary)
     finally:
         distributed.cleanup(context)
+
+
+def _check_before_rendering(settings: PretrainSettings) -> None:
+    """What would stop the job after its rendering, refused before it: a recipe that is not a valid training
+    config, and too few frames for a validation split (early stopping needs one)."""
+    training_config(settings)
+    frames = settings.sites * settings.frames * len(paper.ORIENTATIONS)
+    if validation_count(frames) == 0:
+        needed = next(n for n in range(frames + 1, 100 * frames) if validation_count(n) > 0)
+        raise VinetrainError(f"{SOURCE}: {settings.sites} site(s) x {settings.frames} frame(s) x "
+                             f"{len(paper.ORIENTATIONS)} orientations = {frames} frames leave none for validation "
+                             f"({paper.VAL_FRACTION:.0%} of them rounds to 0), which training needs; give more "
+                             f"sites or frames (at least {needed} frames in all)")
 
 
 def _render(out: Path, settings: PretrainSettings, context: Any, minutes: dict[str, float]) -> list[Path]:

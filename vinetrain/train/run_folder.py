@@ -14,7 +14,7 @@ from pathlib import Path
 
 from vinetrain.core.config import dump_yaml
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import atomic_write_text, is_nonempty_dir
+from vinetrain.core.io import MARKER, atomic_write_text, is_nonempty_dir, mark_output, refuse_foreign
 from vinetrain.train.config import TrainConfig
 
 RUN_FILES = ("config.yaml", "metrics.csv", "curves.png")  # what a run writes before its first checkpoint
@@ -23,7 +23,7 @@ RUN_FILES = ("config.yaml", "metrics.csv", "curves.png")  # what a run writes be
 def is_unstarted(folder: Path) -> bool:
     """A run folder holding only what a run writes before its first checkpoint (a failed start)."""
     names = {p.name for p in folder.iterdir()}
-    return "last.pt" not in names and names <= set(RUN_FILES)
+    return "last.pt" not in names and names <= {*RUN_FILES, MARKER}
 
 
 def start(out: Path, cfg: TrainConfig, overwrite: bool) -> None:
@@ -34,11 +34,13 @@ def start(out: Path, cfg: TrainConfig, overwrite: bool) -> None:
         if not overwrite:
             raise VinetrainError(f"{out}: run folder exists and is not empty "
                                  f"(pass --overwrite to replace it, or --resume {out} to continue it)")
+        refuse_foreign("--out", out)
         shutil.rmtree(out)
     elif out.exists():
         for name in RUN_FILES:  # a run that failed before its first epoch: nothing worth keeping
             (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
+    mark_output(out)
     write_config(out, cfg)
 
 

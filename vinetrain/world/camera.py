@@ -39,10 +39,13 @@ class Motion:
 
 @dataclass(frozen=True)
 class Camera:
-    """Field of view in degrees, height above the ground (m) and downward tilt (deg).
+    """Field of view in degrees, height above the ground (m) and downward tilt (deg), and its lens.
 
     The field of view is kept whatever the image size, as when a 16:9 frame is resized to 224 x 224 for the
-    network, so pixels are not square unless the size has the field of view's aspect ratio.
+    network, so pixels are not square unless the size has the field of view's aspect ratio. A pinhole by default;
+    `distortion` > 0 is the barrel distortion of a wide-angle lens (vinetrain.world.lens: the field of view is
+    then the one at the image centre's scale, and the lens sees more towards the borders) and `vignetting` the
+    share of light lost in the image corners.
     """
 
     hfov_deg: float = paper.CAMERA_HFOV_DEG
@@ -50,12 +53,17 @@ class Camera:
     height: float = paper.CAMERA_HEIGHT_M
     tilt_deg: float = paper.CAMERA_TILT_DEG
     max_range: float = paper.DEPTH_MAX_RANGE_M
+    distortion: float = 0.0
+    vignetting: float = 0.0
 
     def __post_init__(self) -> None:
         if not (1.0 < self.hfov_deg < 170.0 and 1.0 < self.vfov_deg < 170.0):
             raise VinetrainError(f"field of view {self.hfov_deg} x {self.vfov_deg} deg is out of range (1-170)")
         if self.height <= 0:
             raise VinetrainError(f"camera height must be positive, got {self.height}")
+        if not (0.0 <= self.distortion <= 1.0 and 0.0 <= self.vignetting < 1.0):
+            raise VinetrainError(f"lens distortion {self.distortion} (0-1) or vignetting {self.vignetting} (0-1) "
+                                 "is out of range")
 
     def intrinsics(self, width: int, height: int) -> np.ndarray:
         fx = (width / 2.0) / math.tan(math.radians(self.hfov_deg) / 2.0)

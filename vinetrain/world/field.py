@@ -16,7 +16,7 @@ import numpy as np
 from vinetrain.core.config import one_of
 from vinetrain.world.noise import leaf_cells, periodic_noise_1d, sample, tileable_noise
 
-REALISM = ("clean", "field")
+REALISM = ("clean", "field", "photo")  # photo: vinetrain.world.photo, field plus real rows' look
 
 LEAF_TEXTURE = 512
 LEAF_TEXEL_M = 0.01  # 40 leaves across 5.12 m: vine leaves about 13 cm wide

@@ -12,6 +12,7 @@ weeds) from `field`, is shaded by `lighting` and goes through the faults of a re
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -21,7 +22,7 @@ import numpy as np
 from vinetrain.core.errors import VinetrainError
 from vinetrain.world import field as fld
 from vinetrain.world import geometry as geo
-from vinetrain.world import lighting, overhead, sensor
+from vinetrain.world import lens, lighting, overhead, photo, sensor
 from vinetrain.world.camera import Motion, Pose, rotation_to_level
 from vinetrain.world.noise import sample
 from vinetrain.world.world import World
@@ -60,16 +61,38 @@ def render(
     width, height = size
     camera = world.camera
     k_out = camera.intrinsics(width, height)
+    k_cast, cast_w, cast_h = lens.pinhole_render(camera, width, height) if camera.distortion else (k_out, width,
+                                                                                                   height)
     pitch = math.radians(camera.tilt_deg) + pose.pitch
     if abs(pitch) < 1e-9 and abs(pose.roll) < 1e-9:
-        frame = _render_level(world, pose, k_out, width, height)
+        frame = _render_level(world, pose, k_cast, cast_w, cast_h)
     else:
-        frame = _render_rotated(world, pose, k_out, width, height, pitch, pose.roll)
+        frame = _render_rotated(world, pose, k_cast, cast_w, cast_h, pitch, pose.roll)
+    frame = _through_lens(world, pose, frame, k_out, k_cast, width, height)
     depth = np.where(frame.z_depth <= camera.max_range, frame.z_depth, 0.0).astype(np.float32)
     if world.field is None:
         return sensor.clean_image(frame.rgb, world, rng), depth, frame.mask
     rgb = sensor.field_image(frame.rgb, world, pose, k_out, motion, rng)
     return rgb, sensor.field_depth(depth, frame.fragile, world, k_out, rng), frame.mask
+
+
+def _through_lens(world: World, pose: Pose, frame: Frame, k_out: np.ndarray, k_cast: np.ndarray, width: int,
+                  height: int) -> Frame:
+    """The pinhole render through the camera's lens (distortion, then vignetting), with the photo level's carrier
+    shadow on the ground; a plain pinhole frame as it is."""
+    camera = world.camera
+    if camera.distortion:
+        maps = lens.lens_maps(camera, k_out, k_cast, width, height)
+        frame = Frame(rgb=lens.through_lens(frame.rgb, maps, nearest=False),
+                      z_depth=lens.through_lens(frame.z_depth, maps, nearest=True),
+                      mask=lens.through_lens(frame.mask, maps, nearest=True),
+                      fragile=None if frame.fragile is None else lens.through_lens(frame.fragile, maps, nearest=True))
+    rgb = frame.rgb
+    if world.photo is not None:
+        rgb = photo.carrier_shadow(rgb, frame.mask, world.photo, pose)
+    if camera.vignetting:
+        rgb = lens.vignette(rgb, camera.vignetting)
+    return dataclasses.replace(frame, rgb=rgb)
 
 
 def _render_rotated(

@@ -12,6 +12,7 @@ from vinetrain.world.field import FieldScene, check_realism, make_field
 from vinetrain.world.geometry import Layout, make_layout
 from vinetrain.world.noise import tileable_noise
 from vinetrain.world.overhead import DEFAULT_ROWS, layout_geometry
+from vinetrain.world.photo import PhotoScene, make_photo, photo_appearance, photo_camera, photo_skyline
 
 TEXTURE_SIZE = 256
 
@@ -33,10 +34,11 @@ class World:
     camera: Camera
     textures: Textures
     field: FieldScene | None = None  # the `field` realism level's extras; None renders the `clean` world
+    photo: PhotoScene | None = None  # the `photo` level's extras (on top of `field`'s)
 
     @property
     def realism(self) -> str:
-        return "clean" if self.field is None else "field"
+        return "clean" if self.field is None else "field" if self.photo is None else "photo"
 
 
 def make_world(
@@ -54,10 +56,16 @@ def make_world(
 
     `n_rows` rows (unset: the layout's default, 12 for vsp) of `length` metres; the robot's corridors lie between
     them. `realism` "clean" is the plain world; "field" adds what footage has (docs/synthetic.md): same rows,
-    same plants, harder to see. `layout` is vsp (open rows), pergola or orchard (the canopy closes overhead;
+    same plants, harder to see; "photo" adds to field the camera, lens and plants of real rows' footage
+    (vinetrain.world.photo): a camera drawn per site unless `camera` is given. `layout` is vsp (open rows), pergola or orchard (the canopy closes overhead;
     vinetrain.world.overhead): the site keeps its colours and light, the layout brings its row geometry.
     """
     check_realism("world", realism)
+    # The photo level draws its camera and plants from a stream of its own, so clean and field stay the same.
+    photo_rng = np.random.default_rng(site_seed(site, seed) ^ 0x9407)
+    if realism == "photo":
+        appearance = appearance or photo_appearance(photo_rng, site_appearance(site, seed))
+        camera = camera or photo_camera(photo_rng)
     appearance = appearance or site_appearance(site, seed)
     # The layout's geometry draws from its own stream, so the vsp world stays the same.
     appearance, style, over = layout_geometry(layout, appearance, np.random.default_rng(site_seed(site, seed) ^ 0xA1B0))
@@ -86,6 +94,9 @@ def make_world(
         clouds=tileable_noise(rng, TEXTURE_SIZE, (4, 8, 16, 32), (0.45, 0.3, 0.15, 0.1)),
     )
     # The field extras draw from their own stream, so the clean world stays the same.
-    scene = make_field(np.random.default_rng(site_seed(site, seed) ^ 0xF1E1D), site) if realism == "field" else None
+    scene = make_field(np.random.default_rng(site_seed(site, seed) ^ 0xF1E1D), site) if realism != "clean" else None
+    photo = None
+    if realism == "photo":
+        scene, photo = photo_skyline(photo_rng, scene), make_photo(photo_rng)
     return World(name=site, layout=layout, appearance=appearance, camera=camera or Camera(), textures=textures,
-                 field=scene)
+                 field=scene, photo=photo)

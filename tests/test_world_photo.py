@@ -1,0 +1,99 @@
+"""The `photo` realism level (vinetrain.world.photo) and the wide-angle lens (vinetrain.world.lens): the lens model
+against hand-worked values and the ground plane, the carrier's shadow, and frames whose canopy sits where real
+rows' canopy does."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vinetrain.world import Camera, make_world, render
+from vinetrain.world import lens, photo
+from vinetrain.world.camera import Pose
+
+SIZE = (160, 120)
+
+
+def test_the_pinhole_render_covers_the_corner_rays_of_the_lens():
+    camera = Camera(hfov_deg=90.0, vfov_deg=math.degrees(2 * math.atan(0.75)), distortion=0.2)
+    # tan 45 = 1 and tan = 0.75; the corner's r^2 = 1 + 0.5625 stretches both by 1 + 0.2 * 1.5625 = 1.3125.
+    assert lens.pinhole_extent(camera) == pytest.approx((1.3125, 0.984375))
+    k_out = camera.intrinsics(*SIZE)
+    k_cast, cast_w, cast_h = lens.pinhole_render(camera, *SIZE)
+    map_x, map_y = lens.lens_maps(camera, k_out, k_cast, *SIZE)
+    # The corner pixel's ray, worked by hand from its normalised coordinates, lands where the map says.
+    x, y = (0.5 - 80) / k_out[0, 0], (0.5 - 60) / k_out[1, 1]
+    stretch = 1 + 0.2 * (x * x + y * y)
+    assert map_x[0, 0] == pytest.approx(x * stretch * k_cast[0, 0] + k_cast[0, 2] - 0.5, abs=1e-3)
+    assert map_y[0, 0] == pytest.approx(y * stretch * k_cast[1, 1] + k_cast[1, 2] - 0.5, abs=1e-3)
+    assert -0.5 <= map_x.min() and map_x.max() <= cast_w - 0.5 and -0.5 <= map_y.min() and map_y.max() <= cast_h - 0.5
+    # Near the centre the lens is a pinhole: one output pixel steps one pixel's angle.
+    centre_step = (map_x[60, 81] - map_x[60, 80]) / k_cast[0, 0]
+    assert centre_step == pytest.approx(1 / k_out[0, 0], rel=1e-3)
+
+
+def test_through_the_lens_the_ground_keeps_its_exact_depth():
+    """A level camera at height h sees flat ground at z-depth h / y_pinhole; through the lens the pixel at image
+    height y_image looks along y_pinhole = y_image * (1 + k r^2)."""
+    camera = Camera(hfov_deg=100.0, vfov_deg=80.0, height=1.0, tilt_deg=0.0, distortion=0.3)
+    world = make_world("grugliasco", seed=3, camera=camera)
+    pose = world.layout.pose_on_midline(30.0)
+    _, depth, mask = render(world, pose, SIZE)
+    k = camera.intrinsics(*SIZE)
+    v, u = np.arange(100, 120), 80
+    x, y = (u + 0.5 - k[0, 2]) / k[0, 0], (v + 0.5 - k[1, 2]) / k[1, 1]
+    expected = camera.height / (y * (1 + 0.3 * (x * x + y * y)))
+    assert not mask[100:, u].any()
+    np.testing.assert_allclose(depth[100:, u], expected, rtol=0.02)  # nearest-pixel remap: within a pixel's ray
+
+
+def test_vignetting_darkens_the_corners_by_its_share():
+    out = lens.vignette(np.ones((101, 201, 3), np.float32), 0.4)
+    assert out[50, 100] == pytest.approx(1.0, abs=1e-3)
+    assert out[0, 0, 0] == pytest.approx(0.6, abs=0.02) and out[100, 200, 1] == pytest.approx(0.6, abs=0.02)
+
+
+def test_the_carrier_shadow_darkens_ground_only_where_the_body_is():
+    scene = photo.PhotoScene(shadow_strength=0.5, shadow_centre=0.0, shadow_width=0.1, shadow_reach=0.3)
+    rgb = np.ones((120, 160, 3), np.float32)
+    mask = np.zeros((120, 160), bool)
+    mask[110:, 75:85] = True  # canopy in the shadow's way stays lit
+    out = photo.carrier_shadow(rgb, mask, scene, Pose(0.0, 0.0, 0.0))
+    assert out[118, 70, 0] == pytest.approx(0.5, abs=0.05)  # the body, beside the canopy patch
+    assert np.all(out[mask] == 1.0) and np.all(out[:40] == 1.0)  # above the reach, and the canopy: untouched
+    assert np.all(out[:, :40] == 1.0)
+    none = photo.PhotoScene(0.0, 0.0, 0.1, 0.3)
+    assert photo.carrier_shadow(rgb, mask, none, Pose(0.0, 0.0, 0.0)) is rgb
+
+
+def test_photo_sites_draw_camera_and_plants_from_the_ranges_of_real_rows():
+    for index in range(6):
+        world = make_world(f"photo-{index}", seed=1, realism="photo")
+        camera, look = world.camera, world.appearance
+        assert world.realism == "photo" and world.field is not None
+        assert photo.HFOV_DEG[0] <= camera.hfov_deg <= photo.HFOV_DEG[1]
+        assert photo.HEIGHT_M[0] <= camera.height <= photo.HEIGHT_M[1]
+        assert photo.DISTORTION[0] <= camera.distortion <= photo.DISTORTION[1]
+        assert photo.CORDON_M[0] <= look.canopy_bottom[0] <= photo.CORDON_M[1]
+        assert look.canopy_top[0] - look.canopy_bottom[0] <= photo.CANOPY_HEIGHT_M[1] * 1.15 + 1e-9
+    # The same site and seed, the same world; a field world is not touched by the photo level's draws.
+    assert make_world("photo-1", seed=1, realism="photo").camera == make_world("photo-1", seed=1,
+                                                                                 realism="photo").camera
+    assert make_world("photo-1", seed=1, realism="field").camera == Camera()
+
+
+def test_photo_frames_put_less_canopy_higher_in_the_frame_than_field_frames():
+    """What the level is for: the field world's canopy fills the top half like an alley of trees; in real rows'
+    footage it is a band from the cordon up, a tenth to a quarter of the frame (../shared/real-frames: 9-22%)."""
+    shares, middles = {}, {}
+    for realism in ("field", "photo"):
+        masks = []
+        for index in range(8):
+            world = make_world(f"band-{index}", seed=2, realism=realism, length=60.0)
+            masks.append(render(world, world.layout.pose_on_midline(20.0), SIZE)[2])
+        shares[realism] = np.mean([m.mean() for m in masks])
+        middles[realism] = np.mean([np.median(np.nonzero(m)[0]) / SIZE[1] for m in masks if m.any()])
+    assert shares["photo"] < 0.75 * shares["field"] and 0.05 < shares["photo"] < 0.3
+    assert middles["photo"] > middles["field"]  # nearer the horizon: the band, not the top of the frame
