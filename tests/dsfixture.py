@@ -27,6 +27,17 @@ def blob_frame(rng: np.random.Generator, size: int) -> tuple[np.ndarray, np.ndar
     return (np.clip(image, 0, 1) * 255).astype(np.uint8), mask
 
 
+def real_folder(root: Path, count: int = 5, seed: int = 4) -> Path:
+    """A folder of labelled frames as real footage comes (images/ and masks/ by name, 4:3 frames), for the
+    real-frame experiments: green blobs standing in for rows."""
+    rng = np.random.default_rng(seed)
+    for index in range(count):
+        image, mask = blob_frame(rng, 96)
+        write_rgb(root / "images" / f"row_{index:02d}.png", image[:72])
+        write_mask(root / "masks" / f"row_{index:02d}.png", mask[:72])
+    return root
+
+
 def make_dataset(root: Path, per_split: dict[str, int] | None = None, size: int = 64, seed: int = 0) -> Path:
     """DS at `root`: site 'vineyard_a' for train/val, site 'vineyard_b' for test; orientations cycle."""
     per_split = per_split if per_split is not None else {"train": 8, "val": 4, "test": 6}

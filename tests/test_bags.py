@@ -301,3 +301,19 @@ def test_control_and_control_eval_take_a_bag_directly(tmp_path, monkeypatch):
     assert list(results) == ["left"] and results["left"]["frames"] == 5
     with pytest.raises(VinetrainError, match="name the bag after it"):
         table2.control_eval("green", realsense_bag(tmp_path, name="row_8.bag"))
+
+
+def test_predict_takes_a_bag_and_its_depth_as_control_does(tmp_path, monkeypatch):
+    from test_control import GreenPredictor
+
+    from vinetrain import predict as predict_module
+    from vinetrain.control import sequence
+
+    monkeypatch.setattr(sequence, "load_model", lambda *_: GreenPredictor())
+    monkeypatch.setattr(predict_module, "load_model", lambda *_: GreenPredictor())
+    bag = realsense_bag(tmp_path, name="row_7_left.bag")
+    commands = sequence.control(tmp_path / "c.csv", model="green", rgb=bag).rows
+    rows = predict_module.predict("green", bag, tmp_path / "p").rows
+    assert [r["frame"] for r in rows] == [r["frame"] for r in commands] and len(rows) == 5
+    assert [(r["abscissa"], r["fault"]) for r in rows] == [(r["abscissa"], r["fault"]) for r in commands]
+    assert len(list((tmp_path / "p" / "masks").glob("*.png"))) == 5

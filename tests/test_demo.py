@@ -10,6 +10,7 @@ import subprocess
 
 import pytest
 import yaml
+from dsfixture import real_folder
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
@@ -24,8 +25,8 @@ from vinetrain.model.checkpoint import load_checkpoint
 
 pytestmark = pytest.mark.slow
 
-STAGES = ("synth", "annotate", "dataset", "train", "evaluate", "few_shot", "prune", "export", "bench", "control",
-          "simulate", "layouts", "vegindex")
+STAGES = ("synth", "annotate", "dataset", "train", "evaluate", "few_shot", "real_rows", "prune", "export", "bench",
+          "control", "simulate", "layouts", "vegindex")
 
 
 # The quick demo with one companion site rather than three: every stage still runs on more than one training
@@ -36,7 +37,8 @@ COMPANIONS = 1
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("demo")
-    config = DemoConfig.quick(companion_sites=COMPANIONS)
+    # With real labelled frames the real_rows stage runs too (4 frames here: fine-tuned on 2, scored on 2).
+    config = DemoConfig.quick(companion_sites=COMPANIONS, real=str(real_folder(root / "real", 4)), real_frames=2)
     return root / "out", demo(root / "out", config), config
 
 
@@ -94,6 +96,10 @@ def test_results_hold_every_stages_figures(demo_run):
     assert {r["model"] for r in results["bench"]["rows"]} >= set(EXPORTS)
     assert set(results["control"]) == {"centre", "left", "right"}
     assert results["simulate"]["straight_oracle"]["trials"] == 1
+    real = results["real_rows"]
+    assert real["frames"] == 4 and real["fine_tuned"]["2"]["frames"] == ["real__row_01", "real__row_03"]
+    assert real["fine_tuned"]["2"]["scored_on"] == ["real__row_00", "real__row_02"]
+    assert 0.0 <= real["zero_shot"]["iou"] <= 1.0
     # Every layout x controller x world, on the network's masks and on the true ones, one trial each.
     layouts = results["layouts"]["rows"]
     assert len(layouts) == 3 * 3 * 2 * 2 and {r["trials"] for r in layouts} == {1}
@@ -138,7 +144,8 @@ def test_few_shot_fine_tunes_the_trained_network_on_pool_frames_and_scores_the_t
 
 def test_a_second_run_reuses_every_stage_and_a_change_redoes_what_depends_on_it(demo_run):
     out, _, config = demo_run
-    quick = ["demo", "--out", str(out), "--quick", "--companion-sites", str(COMPANIONS)]
+    quick = ["demo", "--out", str(out), "--quick", "--companion-sites", str(COMPANIONS), "--real", config.real,
+             "--real-frames", "2"]
     result = CliRunner().invoke(app, quick)
     assert result.exit_code == 0, result.output
     assert result.output.count("reused (inputs and settings unchanged)") == len(STAGES)
@@ -159,6 +166,7 @@ def test_the_report_is_self_contained(demo_run):
     images = re.findall(r'<img src="data:image/png;base64,', page)
     assert len(images) >= 6
     assert "Table II" in page and "0.0767" in page
+    assert "<h2>Real rows</h2>" in page and "fine-tuned on 2 real frames" in page
 
 
 def _chromium() -> str | None:

@@ -339,3 +339,35 @@ def test_the_refinement_fits_its_mixture_without_the_ignored_pixels(tmp_path):
         masks[name] = read_mask(folder / "masks" / "f.png")
     np.testing.assert_array_equal(masks["base"][~ignore], masks["painted"][~ignore])
     assert not np.array_equal(masks["unignored"][~ignore], masks["painted"][~ignore])
+
+
+def test_training_targets_carry_the_ignored_pixels_through_augmentation(tmp_path):
+    pytest.importorskip("torch")
+    from vinetrain.core.metrics import IGNORED
+    from vinetrain.dataset.segmentation import SegmentationDataset
+
+    site = tmp_path / "s"
+    labelled_frames(site)
+    build_dataset([site], tmp_path / "ds", size=SIDE, val=0.0)
+    plain, augmented = SegmentationDataset(tmp_path / "ds", "train"), SegmentationDataset(tmp_path / "ds", "train",
+                                                                                          augment=True)
+    for index in range(len(plain)):
+        ignore = plain.load_ignore(index)
+        _, target = plain[index]
+        expected = np.zeros((SIDE, SIDE), bool) if ignore is None else ignore
+        np.testing.assert_array_equal(target[0].numpy() == IGNORED, expected)
+        _, moved = augmented[index]
+        values = set(np.unique(moved.numpy()).tolist())
+        assert values <= {IGNORED, 0.0, 1.0}
+        # Flips, zoom and roll move the left-out pixels with the frame: about as many stay left out.
+        share = (moved.numpy() == IGNORED).mean()
+        assert (share == 0) == (ignore is None) and abs(share - expected.mean()) < 0.5 * expected.mean() + 1e-9
+
+
+def test_grey_edges_of_a_0_255_mask_are_no_label_indices():
+    """An anti-aliased 0/255 mask whose edge levels happen to stay below 128 is still a 0/255 mask."""
+    values = np.zeros((4, 40), np.uint8)
+    values[:, 20:] = 255
+    values[:, 2:19] = np.arange(10, 120, 110 // 17)[:17]  # many grey levels, all faint
+    canopy, ignore = mask_values(values)
+    assert ignore is None and canopy[:, 20:].all() and not canopy[:, :20].any()

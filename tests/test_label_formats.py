@@ -215,6 +215,18 @@ def rle_pack(values: np.ndarray) -> list[int]:
     return [int(bits[k : k + 8], 2) for k in range(0, len(bits), 8)]
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 9), st.integers(1, 9), st.data())
+def test_labelstudio_brush_rle_decodes_what_rle_pack_writes(height, width, data):
+    from vinetrain.annotations.rle import labelstudio_decode
+
+    mask = np.array(data.draw(st.lists(st.booleans(), min_size=height * width, max_size=height * width)))
+    rgba = np.zeros((height, width, 4), np.uint8)
+    rgba[mask.reshape(height, width)] = data.draw(st.sampled_from([[255, 0, 0, 255], [0, 0, 0, 1]]))
+    np.testing.assert_array_equal(labelstudio_decode(rle_pack(rgba.reshape(-1)), height, width),
+                                  mask.reshape(height, width))
+
+
 def test_labelstudio_polygons_rectangles_and_brushes(tmp_path, images):
     brush = blob()
     rgba = np.zeros((HEIGHT, WIDTH, 4), np.uint8)

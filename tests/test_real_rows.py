@@ -10,24 +10,15 @@ import sys
 import numpy as np
 import pytest
 from conftest import ROOT
-from dsfixture import blob_frame, untrained_checkpoint
+from dsfixture import real_folder, untrained_checkpoint
 
-from vinetrain.core.io import read_mask, read_rgb, write_mask, write_rgb
+from vinetrain.core.io import read_mask, read_rgb
 from vinetrain.experiments.few_shot import FewShotSettings
 from vinetrain.experiments.real_rows import corridor_columns, real_rows
 from vinetrain.runtime.predictor import load_model
 from vinetrain.runtime.preprocess import to_network_input
 
 FAST = dataclasses.replace(FewShotSettings(), steps=2, epoch_images=16, threads=1)
-
-
-def real_folder(root, count=5):
-    rng = np.random.default_rng(4)
-    for index in range(count):
-        image, mask = blob_frame(rng, 96)
-        write_rgb(root / "images" / f"row_{index:02d}.png", image[:72])  # 4:3 frames, as footage
-        write_mask(root / "masks" / f"row_{index:02d}.png", mask[:72])
-    return root
 
 
 def test_corridor_of_one_mask_is_the_free_run_between_the_rows():

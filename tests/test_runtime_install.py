@@ -1,5 +1,5 @@
 """The runtime as a robot installs it: `pip install vinetrain` without extras brings no torch, and the commands
-that run an ONNX model work there (control, control-eval, bench, evaluate, vegindex, ros-node), on Python 3.11
+that run an ONNX model work there (predict, control, control-eval, bench, evaluate, vegindex, ros-node), on Python 3.11
 and on Python 3.10 (ROS 2 Humble's), giving the same figures as the full install; a command of the training side
 names the extra to install.
 

@@ -9,8 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from vinetrain.world import Camera, make_world, render
-from vinetrain.world import lens, photo
+from vinetrain.world import Camera, lens, make_world, photo, render
 from vinetrain.world.camera import Pose
 
 SIZE = (160, 120)

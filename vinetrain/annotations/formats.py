@@ -37,11 +37,9 @@ def read_labels(path: str | Path, images: str | Path, label_format: str | None =
     path = Path(path)
     if label_format is not None and label_format not in FORMATS:
         raise VinetrainError(f"--format {label_format!r}: choose one of {', '.join(FORMATS)}")
-    if not path.exists():
-        raise VinetrainError(f"{path}: labels not found")
     if path.is_dir():
         return _folder(path, Path(images), label_format)
-    if label_format == "cvat" or (label_format is None and _is_xml(path)):
+    if label_format == "cvat" or (label_format is None and path.is_file() and _is_xml(path)):
         return read_cvat(path)
     if label_format in ("supervisely", "masks"):
         raise VinetrainError(f"--format {label_format}: give the folder, not the file {path}")
@@ -68,7 +66,8 @@ def _json_format(data: object, source: str) -> str:
     for name, test in (("coco", is_coco), ("labelstudio", is_labelstudio), ("labelme", is_labelme), ("via", is_via)):
         if test(data):
             return name
-    raise VinetrainError(f"{source}: none of the label formats vinetrain reads: {_found(data)}; expected {EXPECTED}")
+    raise VinetrainError(f"{source}: not a VIA file, nor any other label format vinetrain reads: {_found(data)}; "
+                         f"expected {EXPECTED}")
 
 
 def _found(data: object) -> str:

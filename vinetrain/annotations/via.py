@@ -114,9 +114,10 @@ def read_via(path: str | Path) -> ViaFile:
 
 
 def is_via(data: object) -> bool:
-    """Whether decoded JSON has the structure of one of the VIA flavours (its regions unchecked)."""
+    """Whether decoded JSON has the structure of one of the VIA flavours (its regions unchecked; an empty object
+    too, which parse_via refuses as listing no images)."""
     return isinstance(data, dict) and ("_via_img_metadata" in data or {"file", "view", "metadata"} <= data.keys()
-                                       or (bool(data) and all(_looks_like_image_entry(v) for v in data.values())))
+                                       or all(_looks_like_image_entry(v) for v in data.values()))
 
 
 def parse_via(data: object, source: str = "<VIA>") -> ViaFile:

@@ -42,8 +42,8 @@ def simulate_command(
     config = settings.build()
     if video is not None:
         check_video_path(video)  # before the drive, not after it
-    check_figure_path("--plot", plot)
     check_outputs({"--json": json_path, "--plot": plot, "--video": video}, [model], overwrite)
+    check_figure_path("--plot", plot)
     frames: list | None = [] if video is not None else None
     predictor = load_model(model, device, config.runtime, config.threads) if model is not None else None
     result = simulate(predictor, config, frames)

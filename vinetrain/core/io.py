@@ -157,14 +157,15 @@ def write_mask(path: str | Path, mask: np.ndarray) -> Path:
 
 # A label-index mask (the VOC and Cityscapes convention) marks pixels to leave out with this value.
 IGNORE_LABEL = 255
+MAX_LABEL_INDICES = 16
 
 
 def mask_values(values: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """(canopy, ignored or None) of a single-channel integer mask, by the one rule of every mask reader:
 
     * values 0 and 1 only: 1 is canopy (a 0/1 mask, as label tools and many data sets store them);
-    * 255 beside other values all below 128 (0 background, 1... class indices): a label-index mask, whose 255
-      pixels are left out and whose other non-zero values are canopy;
+    * 255 beside other values all below 128 and few (0 background, 1... class indices): a label-index mask,
+      whose 255 pixels are left out and whose other non-zero values are canopy;
     * otherwise canopy is above half the range (0/255 masks, with the grey edges of anti-aliasing or JPEG).
     """
     if not np.issubdtype(values.dtype, np.integer):
@@ -174,7 +175,8 @@ def mask_values(values: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         return values == 1, None
     if top == IGNORE_LABEL and values.dtype == np.uint8:
         labels = values[(values != 0) & (values != IGNORE_LABEL)]
-        if labels.size and int(labels.max()) < 128:
+        # Few distinct indices: the grey edges of an anti-aliased 0/255 mask take many levels, high ones too.
+        if labels.size and int(labels.max()) < 128 and np.unique(labels).size <= MAX_LABEL_INDICES:
             ignored = values == IGNORE_LABEL
             return (values != 0) & ~ignored, ignored
     return values > np.iinfo(values.dtype).max // 2, None
@@ -330,7 +332,8 @@ def refuse_foreign(flag: str, folder: Path, marker: str = MARKER) -> None:
         owner = json.loads(text)["command"] if marker == MARKER else None
     except (OSError, ValueError, TypeError, KeyError):
         raise VinetrainError(f"{flag} {folder}: holds files vinetrain did not write (no {marker} marker), which "
-                             "replacing it would delete; move them, or choose another output") from None
+                             "replacing it would delete; move them, or choose another output (an output of a "
+                             "vinetrain older than the marker has none either: remove it yourself)") from None
     command = current_command()
     if owner is not None and command is not None and owner != command:
         raise VinetrainError(f"{flag} {folder}: the output of `vinetrain {owner}`, which `vinetrain {command}` "

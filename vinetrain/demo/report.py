@@ -114,6 +114,25 @@ def _few_shot(out: Path, results: dict) -> str:
     ])
 
 
+def _real_rows(results: dict) -> str:
+    """The real-frame variant of the curve, when the demo was given real frames (`real`)."""
+    if "real_rows" not in results:
+        return ""
+    real = results["real_rows"]
+    rows = [["as trained (synthetic only)", f"all {real['frames']}", f"{real['zero_shot']['iou']:.3f}"]]
+    for n, run in real["fine_tuned"].items():
+        others = f"the other {len(run['scored_on'])}"
+        rows += [["as trained (synthetic only)", others, f"{run['pretrained_on_these']['iou']:.3f}"],
+                 [f"fine-tuned on {n} real frames", others, f"{run['fine_tuned']['iou']:.3f}"]]
+    return "".join([
+        "<h2>Real rows</h2>",
+        f"<p>The network on the real labelled frames of {html.escape(real['folder'])}: as trained on synthetic "
+        "sites only, and fine-tuned on a few of them (spread over their name order), scored on the others "
+        "(docs/real_rows.md).</p>",
+        table(["network", "real frames scored", "IoU"], rows),
+    ])
+
+
 def summary_rows(results: dict) -> list[tuple[str, str, str]]:
     """(figure, ours, the paper's) for the terminal table and the report."""
     test, reference = results["evaluate"], results["paper"]
@@ -183,6 +202,7 @@ def write_report(out: Path, results: dict) -> Path:
         "<p>The paper reports IoU 0.62 and pixel accuracy 92.7% at threshold 0.9 on its unseen vineyard.</p>",
         "<h2>Annotate less</h2>",
         _few_shot(out, results),
+        _real_rows(results),
         "<h2>Export and device benchmark (Table I)</h2>",
         _exports(results),
         figure(out / "bench" / "plot.png", "Latency and file size per benchmark row on this machine; grey: the "

@@ -8,6 +8,8 @@ OUT/train/            run/ (vinetrain train with configs/train_demo.yaml)
 OUT/evaluate/         vinetrain evaluate on the held-out site (metrics.json, best and worst overlays)
 OUT/few_shot/         the few-shot curve on the held-out site, from the trained network and from scratch
                       (few_shot.json, few_shot.md, few_shot.png; vinetrain.experiments.few_shot)
+OUT/real_rows/        with `real`: the network on real labelled frames, as it is and fine-tuned on a few of them
+                      (real_rows.json, real_rows.md; vinetrain.experiments.real_rows)
 OUT/prune/            vinetrain prune (structured, ratio 0.3, fine-tuned)
 OUT/export/           vinetrain export: fp32, fp16 (weights mode), int8, pruned fp32 and fp16
 OUT/bench/            vinetrain bench of the exports (rows.json, table.md, plot.png)
@@ -74,11 +76,11 @@ class DemoConfig:
     sim_row_length: float = setting(20.0, "Metres driven in each closed-loop trial.")
     layout_row_length: float = setting(10.0, "Metres driven in each trial of the layout table (every layout x "
                                        "controller x world, one trial each, with the network and true masks).")
-    realism: Literal["clean", "field", "photo"] = setting("field", "How the synthetic vineyard looks, for every stage: "
-                                                 "field (what footage has: leaves, sun and shadows, exposure, "
-                                                 "weeds, RealSense-like depth; docs/synthetic.md), photo (field "
-                                                 "with real rows' camera, lens and growth stages; docs/real_rows.md) "
-                                                 "or clean (the evenly lit world of the figures before 2026-12-16).")
+    realism: Literal["clean", "field", "photo"] = setting(
+        "field", "How the synthetic vineyard looks, for every stage: field (what footage has: leaves, sun and "
+        "shadows, exposure, weeds, RealSense-like depth; docs/synthetic.md), photo (field with real rows' camera, "
+        "lens and growth stages; docs/real_rows.md) or clean (the evenly lit world of the figures before "
+        "2026-12-16).")
     controller: Literal["spc", "segmin", "segmind"] = setting("spc", "Steering law of the control and closed-loop "
                                                               "stages (docs/controller.md).")
     few_shot_counts: str = setting("5,10,20", "Annotated frames of the test site the trained network is "
@@ -87,6 +89,13 @@ class DemoConfig:
     few_shot_steps: int = setting(50, "Optimizer steps of each few-shot fine-tune (whole epochs of 200 images, so "
                                   "a multiple of 25 in batches of 8); the baseline, from scratch on all the test "
                                   "site's pool frames, runs 3x as many.")
+
+    real: str | None = setting(None, "A folder of real labelled frames (images/, masks/, ignore/ where needed): "
+                               "the trained network is scored on them and fine-tuned on real_frames of them, "
+                               "scored on the others (the real_rows stage, docs/real_rows.md); unset: no such "
+                               "stage.")
+    real_frames: int = setting(5, "Real frames the real_rows stage fine-tunes on (spread over the folder's name "
+                               "order); the others are scored.")
 
     def __post_init__(self) -> None:
         if not all(self.train_sites) or not self.test_site:
@@ -98,6 +107,10 @@ class DemoConfig:
         if len(set(self.train_sites)) != len(self.train_sites):
             raise VinetrainError(f"demo: train_site {self.train_site!r} names a site twice")
         # The sizes and the seed are checked by SynthConfig when the demo builds it.
+        at_least("demo", "real_frames", self.real_frames, 1)
+        if self.real is not None and not (Path(self.real) / "masks").is_dir():
+            raise VinetrainError(f"demo: real = {self.real!r}: no masks/ folder there (a folder of real labelled "
+                                 "frames holds images/ and masks/)")
         for name in ("workers", "finetune_epochs", "companion_sites"):
             at_least("demo", name, getattr(self, name), 0)
         at_least("demo", "sim_trials", self.sim_trials, 1)
@@ -298,6 +311,24 @@ def _few_shot(stages: Stages, config: DemoConfig, out: Path, train_config: Path)
     stages.run("few_shot", fingerprint, ("synth", "train"), work)
 
 
+def _real_rows(stages: Stages, config: DemoConfig, out: Path, train_config: Path) -> None:
+    """The few-shot curve's real-frame variant, when real frames are given: the demo's network (synthetic sites
+    only) on them as it is, and fine-tuned on a few of them as the few_shot stage fine-tunes."""
+    if config.real is None:
+        return
+    from vinetrain.core.config import load_config
+    from vinetrain.experiments.real_rows import real_rows
+    from vinetrain.train.config import TrainConfig
+
+    settings = config.few_shot_settings(load_config(TrainConfig, train_config).batch_size)
+
+    def work(folder: Path) -> dict[str, Any]:
+        return real_rows(config.real, folder, out / "train" / "run" / "best.pt", [config.real_frames], settings)
+
+    stages.run("real_rows", {"settings": asdict(settings), "real": str(Path(config.real).resolve()),
+                             "frames": config.real_frames}, ("train",), work)
+
+
 def _prune(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.evaluate import evaluate
     from vinetrain.prune.pruner import PruneSettings, prune
@@ -427,8 +458,8 @@ def _vegindex(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     stages.run("vegindex", {}, ("export",), work)
 
 
-_STAGES = (_synth, _annotate, _dataset, _train, _evaluate, _few_shot, _prune, _export, _bench, _control, _simulate,
-           _layouts, _vegindex)
+_STAGES = (_synth, _annotate, _dataset, _train, _evaluate, _few_shot, _real_rows, _prune, _export, _bench, _control,
+           _simulate, _layouts, _vegindex)
 
 
 def _link_source(source: Path, synth_site: Path, masks: Path) -> Path:

@@ -53,10 +53,10 @@ class SimConfig(SPCSettings):
                                                            "corridor), pergola or orchard (the canopy closes "
                                                            "overhead: SPC finds no corridor, use --controller "
                                                            "segmin or segmind).")
-    realism: Literal["clean", "field", "photo"] = setting("clean", "How the world looks: clean, field (what footage has: "
-                                                 "leaves, sun and shadows, exposure, weeds, RealSense-like depth, "
-                                                 "motion blur; docs/synthetic.md) or photo (field with real rows' "
-                                                 "camera, lens and growth stages; docs/real_rows.md).")
+    realism: Literal["clean", "field", "photo"] = setting(
+        "clean", "How the world looks: clean, field (what footage has: leaves, sun and shadows, exposure, weeds, "
+        "RealSense-like depth, motion blur; docs/synthetic.md) or photo (field with real rows' camera, lens and "
+        "growth stages; docs/real_rows.md).")
     trials: int = setting(5, "Trials, each from its own random start.")
     seed: int = setting(0, "Seed of the world, the starts, the noise and the terrain (the first, with seeds > 1).")
     seeds: int = setting(1, "Runs of `trials` each, on seeds seed, seed + 1, ...: the MAE is then their mean +- "

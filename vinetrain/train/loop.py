@@ -90,8 +90,8 @@ def train(data: str | Path | None, out: str | Path | None = None, config: str | 
     try:
         if context.distributed and torch_device.type == "cuda":
             torch_device = torch.device("cuda", context.local_rank)
-        hint = on_interrupt if on_interrupt is not None else f"resume with --resume {out}"
-        return Trainer(Path(data), Path(out), cfg, torch_device, context, checkpoint, overwrite, initial).run(hint)
+        return Trainer(Path(data), Path(out), cfg, torch_device, context, checkpoint, overwrite,
+                       initial).run(on_interrupt)
     finally:
         distributed.cleanup(context)
 
@@ -344,7 +344,8 @@ class Trainer:
         last_epoch_s = self.rows[-1]["seconds"]
         return self.elapsed + last_epoch_s > self.cfg.max_minutes * 60
 
-    def run(self, on_interrupt: str) -> TrainResult:
+    def run(self, on_interrupt: str | None = None) -> TrainResult:
+        """Train to the end; `on_interrupt`: what to do after Ctrl-C (None: `train --resume`'s advice)."""
         cfg = self.cfg
         try:
             while not self.stopped:
@@ -360,9 +361,12 @@ class Trainer:
             # last.pt stays the end of the last whole epoch, as after SIGTERM: the weights reached mid-epoch would
             # make the resumed run train part of that epoch twice and part from other weights.
             if self.context.is_main:
-                kept = (f"{self.out / 'last.pt'} keeps epoch {self.epoch}; {on_interrupt}" if self.epoch else
-                        "no epoch was completed, so there is nothing to resume; run the command again")
-                report.console.print(f"interrupted: {kept}")
+                if self.epoch:
+                    hint = on_interrupt or f"resume with --resume {self.out}"
+                    report.console.print(f"interrupted: {self.out / 'last.pt'} keeps epoch {self.epoch}; {hint}")
+                else:
+                    hint = on_interrupt or "run the command again"
+                    report.console.print(f"interrupted before the first epoch ended, with nothing to resume; {hint}")
             raise
         except NonFiniteLoss as exc:
             kept = f"{self.out / 'last.pt'} keeps epoch {self.epoch}" if self.epoch else "no epoch completed"

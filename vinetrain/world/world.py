@@ -57,8 +57,9 @@ def make_world(
     `n_rows` rows (unset: the layout's default, 12 for vsp) of `length` metres; the robot's corridors lie between
     them. `realism` "clean" is the plain world; "field" adds what footage has (docs/synthetic.md): same rows,
     same plants, harder to see; "photo" adds to field the camera, lens and plants of real rows' footage
-    (vinetrain.world.photo): a camera drawn per site unless `camera` is given. `layout` is vsp (open rows), pergola or orchard (the canopy closes overhead;
-    vinetrain.world.overhead): the site keeps its colours and light, the layout brings its row geometry.
+    (vinetrain.world.photo): a camera drawn per site unless `camera` is given. `layout` is vsp (open rows),
+    pergola or orchard (the canopy closes overhead; vinetrain.world.overhead): the site keeps its colours and
+    light, the layout brings its row geometry.
     """
     check_realism("world", realism)
     # The photo level draws its camera and plants from a stream of its own, so clean and field stay the same.
