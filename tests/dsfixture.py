@@ -59,7 +59,7 @@ def make_dataset(root: Path, per_split: dict[str, int] | None = None, size: int 
     return root
 
 
-def train_small(ds: Path, run: Path, model: str = "paper") -> Path:
+def train_small(ds: Path, run: Path, model: str = "paper", epochs: int = 8) -> Path:
     """best.pt of a briefly trained network (the paper's by default) whose masks at its threshold (0.5) are not empty.
 
     Fast BatchNorm statistics (momentum 0.5): with a few steps, the default's running statistics lag behind the
@@ -67,9 +67,9 @@ def train_small(ds: Path, run: Path, model: str = "paper") -> Path:
     """
     from vinetrain.train.loop import train
 
-    train(ds, run, overrides={"model": model, "pretrained": "none", "epochs": 8, "batch_size": 4,
+    train(ds, run, overrides={"model": model, "pretrained": "none", "epochs": epochs, "batch_size": 4,
                               "freeze_backbone_epochs": 0, "optimizer": "adam", "lr": 0.005, "threshold": 0.5,
-                              "bn_momentum": 0.5, "patience": 8}, device="cpu", overwrite=True)
+                              "bn_momentum": 0.5, "patience": epochs}, device="cpu", overwrite=True)
     return run / "best.pt"
 
 

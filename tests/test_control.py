@@ -281,7 +281,7 @@ def test_replays_across_commands_and_what_given_masks_do_not_use(site, tmp_path)
     assert "--masks: no network runs, so runtime, threshold go unused" in result.output
     recorded = json.loads(out.read_text().splitlines()[0].removeprefix("# settings: "))
     assert (recorded["threshold"], recorded["runtime"], recorded["on_fault"], recorded["v_max"]) == (
-        None, "onnxruntime", "hold", 0.5)
+        None, "auto", "hold", 0.5)  # the defaults, not the unused values given
     result = runner.invoke(app, ["control-eval", "--oracle", "--data", str(site), "--config", str(out), "--json",
                                  str(tmp_path / "t.json")])
     assert result.exit_code == 0, result.output

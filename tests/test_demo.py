@@ -148,7 +148,7 @@ def test_a_second_run_reuses_every_stage_and_a_change_redoes_what_depends_on_it(
              "--real-frames", "2"]
     result = CliRunner().invoke(app, quick)
     assert result.exit_code == 0, result.output
-    assert result.output.count("reused (inputs and settings unchanged)") == len(STAGES)
+    assert result.output.count("reused (inputs, settings and code unchanged)") == len(STAGES)
     stamps = {stage: (out / stage / "stage.json").stat().st_mtime_ns for stage in STAGES}
     # Two trials of half the length: a changed setting at the cost of the one trial before.
     changed = CliRunner().invoke(app, [*quick, "--sim-trials", "2", "--sim-row-length", "1.5"])

@@ -17,7 +17,8 @@ import numpy as np
 import onnx
 import pytest
 import tomllib
-from conftest import ROOT
+from conftest import ROOT, Trained
+from dsfixture import train_small
 from test_bad_input import check_clean_failure
 from test_export import int8_weight_range
 from typer.testing import CliRunner
@@ -51,9 +52,9 @@ runner = CliRunner()
     (["ros-node", "--model", "{onnx}", "--runtime", "openvino", "--device", "cuda"], "--runtime openvino runs on "
                                                                                      "the CPU"),
 ])
-def test_bad_runtime_options_fail_cleanly(args, fragment, exported, trained, tmp_path):
+def test_bad_runtime_options_fail_cleanly(args, fragment, exported, confident, tmp_path):
     out = tmp_path / "out.onnx"
-    line = check_clean_failure([a.format(onnx=exported["fp32"], ckpt=trained.checkpoint, ds=trained.ds, out=out)
+    line = check_clean_failure([a.format(onnx=exported["fp32"], ckpt=confident.checkpoint, ds=confident.ds, out=out)
                                 for a in args], out)
     assert fragment in line, line
 
@@ -76,14 +77,23 @@ def openvino_extra():
 
 
 @pytest.fixture(scope="module")
-def exported(trained, tmp_path_factory):
-    root = tmp_path_factory.mktemp("ov")
-    return {"fp32": export(trained.checkpoint, root / "fp32.onnx", trained.ds).path, "root": root}
+def confident(trained, tmp_path_factory) -> Trained:
+    """The shared data set with a network trained 3x longer than the shared one (seconds): the INT8 parity
+    limit is about files of networks sure of their masks, and the shared network's probabilities crowd around
+    its threshold, where the smallest int8 difference flips pixels of frames calibration never saw."""
+    run = tmp_path_factory.mktemp("confident") / "run"
+    return Trained(trained.ds, train_small(trained.ds, run, epochs=24))
 
 
 @pytest.fixture(scope="module")
-def nncf_int8(openvino_extra, trained, exported):
-    return export(trained.checkpoint, exported["root"] / "int8_nncf.onnx", trained.ds,
+def exported(confident, tmp_path_factory):
+    root = tmp_path_factory.mktemp("ov")
+    return {"fp32": export(confident.checkpoint, root / "fp32.onnx", confident.ds).path, "root": root}
+
+
+@pytest.fixture(scope="module")
+def nncf_int8(openvino_extra, confident, exported):
+    return export(confident.checkpoint, exported["root"] / "int8_nncf.onnx", confident.ds,
                   ExportSettings(int8=True, quantizer="nncf"))
 
 
@@ -94,9 +104,9 @@ def bf16_here() -> bool:
 
 
 @pytest.mark.slow
-def test_openvino_computes_what_pytorch_does_within_the_export_limits(openvino_extra, trained, exported):
-    _, network, size = load_network(trained.checkpoint)
-    frames = sample_frames(trained.ds, size, 8)
+def test_openvino_computes_what_pytorch_does_within_the_export_limits(openvino_extra, confident, exported):
+    _, network, size = load_network(confident.checkpoint)
+    frames = sample_frames(confident.ds, size, 8)
     reference = torch_probabilities(network, frames)
     fp32 = load_model(exported["fp32"], "cpu", "openvino")
     assert (fp32.input_size, fp32.threshold, fp32.compute) == (size, 0.5, "fp32")
@@ -114,7 +124,7 @@ def test_openvino_computes_what_pytorch_does_within_the_export_limits(openvino_e
 
 
 @pytest.mark.slow
-def test_every_hard_sigmoid_of_the_network_becomes_an_exact_hsigmoid(openvino_extra, trained, exported):
+def test_every_hard_sigmoid_of_the_network_becomes_an_exact_hsigmoid(openvino_extra, confident, exported):
     import openvino
 
     from vinetrain.runtime.openvino_model import compile_openvino, hard_sigmoids_as_hsigmoid
@@ -125,37 +135,37 @@ def test_every_hard_sigmoid_of_the_network_becomes_an_exact_hsigmoid(openvino_ex
     model = openvino.Core().read_model(str(exported["fp32"]))
     assert hard_sigmoids_as_hsigmoid(model) == hard_sigmoids
     assert not any(op.get_type_name() == "HardSigmoid" for op in model.get_ops())
-    frames = sample_frames(trained.ds, (64, 64), 4)
+    frames = sample_frames(confident.ds, (64, 64), 4)
     outputs = [np.concatenate([compile_openvino(exported["fp32"], rewrite=rewrite).create_infer_request()
                                .infer({0: frame[None]})[0] for frame in frames]) for rewrite in (True, False)]
     np.testing.assert_allclose(outputs[0], outputs[1], atol=1e-5)
 
 
 @pytest.mark.slow
-def test_nncf_int8_export_records_its_quantizer_and_passes_parity(trained, nncf_int8):
+def test_nncf_int8_export_records_its_quantizer_and_passes_parity(confident, nncf_int8):
     metadata = read_metadata(nncf_int8.path)
     assert (metadata["precision"], metadata["quantizer"]) == ("int8", "nncf")
-    _, network, size = load_network(trained.checkpoint)
+    _, network, size = load_network(confident.checkpoint)
     assert metadata["macs"] == count_macs(network, *size) > 0
     assert nncf_int8.parity.passed and nncf_int8.parity.mask_iou >= LIMITS["int8"][1]
     # Checked in OpenVINO too, whose int8 kernels it is made for, on this CPU's class; and its weights in 7 bits,
     # which is what holds that parity on CPUs without VNNI (an AVX2-only AMD Zen 3 missed it with 8 bits).
     in_openvino = metadata["parity_openvino"]
     assert in_openvino["passed"] and in_openvino["runtime"] == "openvino"
-    assert in_openvino["cpu"] == int8_class(cpu_flags()) and in_openvino["frames_from"] == str(trained.ds)
+    assert in_openvino["cpu"] == int8_class(cpu_flags()) and in_openvino["frames_from"] == str(confident.ds)
     assert int8_weight_range(nncf_int8.path) <= 64
     graph = onnx.load(str(nncf_int8.path))
     assert sum(node.op_type == "QuantizeLinear" for node in graph.graph.node) > 10
 
 
 @pytest.mark.slow
-def test_bench_runtime_openvino_rows_fp32_bf16_int8_with_parity_and_test_iou(trained, exported, nncf_int8):
+def test_bench_runtime_openvino_rows_fp32_bf16_int8_with_parity_and_test_iou(confident, exported, nncf_int8):
     settings = BenchSettings(runtime="openvino", runs=3, warmup=1, min_seconds=0.0, energy="none", threads=1)
-    rows = bench([exported["fp32"], nncf_int8.path], settings, trained.checkpoint, "cpu", data=trained.ds)
+    rows = bench([exported["fp32"], nncf_int8.path], settings, confident.checkpoint, "cpu", data=confident.ds)
     by_kind = {(row.provider, row.precision): row for row in rows}
     assert list(by_kind) == [("pytorch", "fp32"), ("openvino-cpu", "fp32"), ("openvino-cpu", "bf16"),
                              ("openvino-cpu", "int8")]  # --runtime openvino: no ONNX Runtime rows
-    onnxruntime_iou = evaluate(exported["fp32"], trained.ds, json_path=exported["root"] / "eval" / "m.json",
+    onnxruntime_iou = evaluate(exported["fp32"], confident.ds, json_path=exported["root"] / "eval" / "m.json",
                                device="cpu").metrics["iou"]
     fp32, bf16, int8 = (by_kind["openvino-cpu", kind] for kind in ("fp32", "bf16", "int8"))
     assert fp32.test_iou == pytest.approx(onnxruntime_iou, abs=1e-3)
@@ -198,3 +208,27 @@ def test_control_eval_and_the_commands_run_their_model_in_openvino(openvino_extr
         drives[runtime] = read_json(tmp_path / f"{runtime}.json")
     assert drives["openvino"]["settings"]["runtime"] == "openvino"
     assert drives["openvino"]["mae_m"] == pytest.approx(drives["onnxruntime"]["mae_m"], abs=1e-6)
+
+
+def test_runtime_auto_takes_openvino_for_onnx_files_on_the_cpu_where_it_is_installed(monkeypatch, tmp_path):
+    from vinetrain.runtime import predictor
+
+    onnx_file, checkpoint = tmp_path / "m.onnx", tmp_path / "m.pt"
+    monkeypatch.setattr(predictor, "available_providers", lambda: ["CPUExecutionProvider"])
+    monkeypatch.setattr(predictor, "find_spec", lambda name: object() if name == "openvino" else None)
+    assert predictor.resolve_runtime("auto", "cpu", onnx_file) == "openvino"
+    assert predictor.resolve_runtime("auto", "auto", onnx_file) == "openvino"  # no CUDA in this ONNX Runtime
+    assert predictor.resolve_runtime("auto", "cpu", checkpoint) == "onnxruntime"  # PyTorch's, in load_model
+    assert predictor.resolve_runtime("auto", "cuda", onnx_file) == "onnxruntime"  # a GPU is ONNX Runtime's
+    assert predictor.resolve_runtime("onnxruntime", "cpu", onnx_file) == "onnxruntime"  # asked for: kept
+    monkeypatch.setattr(predictor, "available_providers", lambda: ["CUDAExecutionProvider", "CPUExecutionProvider"])
+    assert predictor.resolve_runtime("auto", "auto", onnx_file) == "onnxruntime"
+    monkeypatch.setattr(predictor, "find_spec", lambda name: None)  # the runtime install, without the extra
+    monkeypatch.setattr(predictor, "available_providers", lambda: ["CPUExecutionProvider"])
+    assert predictor.resolve_runtime("auto", "cpu", onnx_file) == "onnxruntime"
+
+
+@pytest.mark.slow
+def test_the_default_runtime_of_the_robot_commands_is_the_openvino_one_here(openvino_extra, exported):
+    default = load_model(exported["fp32"], "cpu", SPCSettings().runtime)
+    assert SPCSettings().runtime == "auto" and default.name == "openvino-fp32:fp32.onnx"

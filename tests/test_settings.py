@@ -97,7 +97,8 @@ def test_set_reads_values_as_yaml_scalars(values):
 
 def test_every_command_with_settings_takes_config_and_set():
     click_app = typer.main.get_command(app)
-    without = {"info", "bench-table"}  # nothing to set beyond their inputs and outputs
+    # nothing to set beyond their inputs and outputs; `data` is a group (`data get NAME --out DIR`)
+    without = {"info", "bench-table", "data"}
     assert set(common.COMMAND_SETTINGS) == set(click_app.commands) - without
     for name, cls in common.COMMAND_SETTINGS.items():
         options = {opt for param in click_app.commands[name].params for opt in param.opts}

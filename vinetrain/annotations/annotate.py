@@ -155,7 +155,9 @@ def _plan(annotations: ViaFile, images: Path, wanted: dict[str, frozenset[str]])
         )
     if wanted and not any(region_matches(r, wanted) for image in annotated for r in image.regions):
         raise VinetrainError(f"{source}: no region matches {_describe(wanted)}; attributes found: {_seen(annotated)}")
-    jobs, outputs, missing = [], {}, []
+    jobs: list[_Job] = []
+    outputs: dict[PurePosixPath, str] = {}
+    missing: list[str] = []
     for image in annotated:
         path = resolve_image(images, image.filename, source)
         if not path.is_file():
@@ -238,11 +240,13 @@ def _rng(settings: RefineSettings, job: _Job) -> np.random.Generator:
 def _sample(task: tuple[_Job, _Options, int]) -> tuple[np.ndarray, np.ndarray]:
     job, options, count = task
     settings = options.settings
+    assert settings is not None  # the pixels are sampled for refinement only
     rgb, rough, _ = _rough(job, options)
     return pixel_sample(rgb, features(rgb, settings.color_space), _fitted(job, rough), count, _rng(settings, job))
 
 
 def _shared_model(jobs: Sequence[_Job], options: _Options, workers: int) -> CanopyModel | None:
+    assert options.settings is not None  # a model is shared only when refining
     per_image = -(-options.settings.sample // len(jobs))
     samples = map_ordered(_sample, [(job, options, per_image) for job in jobs], workers, "sampling pixels")
     feats = np.concatenate([s[0] for s in samples])
@@ -264,7 +268,8 @@ def _process(task: tuple[_Job, _Options, Path, CanopyModel | None]) -> tuple[dic
         refined = apply_model(rgb, feats, rough, model, settings)
         drawn = [region for region in job.regions if region_matches(region, MODEL_DRAWN)]
         if drawn:
-            refined = refined | rasterise(drawn, *rough.shape[::-1], options.line_width, options.point_radius)
+            height, width = rough.shape
+            refined = refined | rasterise(drawn, width, height, options.line_width, options.point_radius)
     write_mask(staging / job.mask, refined)
     if options.preview:
         preview = paint(rgb, [(refined, MAGENTA)], 0.5, outlines=[(rough, YELLOW)])

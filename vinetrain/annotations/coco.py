@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Mapping
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -19,11 +20,11 @@ from vinetrain.annotations.via import Bitmap, ImageAnnotation, Polygon, Region, 
 from vinetrain.core.errors import VinetrainError
 
 
-def is_coco(data: object) -> bool:
+def is_coco(data: object) -> TypeGuard[dict[str, Any]]:
     return isinstance(data, dict) and {"images", "annotations", "categories"} <= data.keys()
 
 
-def parse_coco(data: Mapping[str, object], source: str) -> ViaFile:
+def parse_coco(data: Mapping[str, Any], source: str) -> ViaFile:
     try:
         categories = {c["id"]: str(c.get("name", c["id"])) for c in data["categories"]}
         images = {image["id"]: str(image["file_name"]) for image in data["images"]}
@@ -40,7 +41,7 @@ def parse_coco(data: Mapping[str, object], source: str) -> ViaFile:
         if category not in categories:
             raise VinetrainError(f"{where}: category_id {category!r} is none of the file's categories")
         filename = images[annotation["image_id"]]
-        extra = annotation.get("attributes") if isinstance(annotation.get("attributes"), dict) else {}
+        extra = found if isinstance(found := annotation.get("attributes"), dict) else {}
         attributes = {**extra, "category": categories[category], "category_id": str(category)}
         for index, shape in enumerate(_shapes(annotation, where)):
             regions[annotation["image_id"]].append(
@@ -49,7 +50,7 @@ def parse_coco(data: Mapping[str, object], source: str) -> ViaFile:
     return ViaFile(source, "coco", tuple(ImageAnnotation(name, tuple(regions[key])) for key, name in images.items()))
 
 
-def _shapes(annotation: Mapping[str, object], where: str) -> list[Shape]:
+def _shapes(annotation: Mapping[str, Any], where: str) -> list[Shape]:
     segmentation = annotation.get("segmentation")
     try:
         if isinstance(segmentation, list) and segmentation:
@@ -62,8 +63,8 @@ def _shapes(annotation: Mapping[str, object], where: str) -> list[Shape]:
             counts = segmentation["counts"]
             counts = coco_string_decode(counts) if isinstance(counts, str) else [int(c) for c in counts]
             return [Bitmap(coco_decode(counts, height, width))]
-        x, y, width, height = (float(v) for v in annotation["bbox"])
-        return [Polygon(np.array([[x, y], [x + width, y], [x + width, y + height], [x, y + height]]))]
+        x, y, w, h = (float(v) for v in annotation["bbox"])
+        return [Polygon(np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]]))]
     except VinetrainError as exc:
         raise VinetrainError(f"{where}: {exc}") from None
     except (KeyError, TypeError, ValueError) as exc:

@@ -12,6 +12,7 @@ import base64
 import binascii
 from collections.abc import Mapping
 from pathlib import Path, PurePosixPath
+from typing import Any, TypeGuard
 
 import cv2
 import numpy as np
@@ -21,7 +22,7 @@ from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_json
 
 
-def is_labelme(data: object) -> bool:
+def is_labelme(data: object) -> TypeGuard[dict[str, Any]]:
     return isinstance(data, dict) and "shapes" in data and "imagePath" in data
 
 
@@ -44,7 +45,7 @@ def read_labelme(path: Path) -> ViaFile:
     return ViaFile(str(path), "labelme", tuple(parse_labelme(read_json(file), str(file)) for file in files))
 
 
-def parse_labelme(data: Mapping[str, object], source: str) -> ImageAnnotation:
+def parse_labelme(data: object, source: str) -> ImageAnnotation:
     if not is_labelme(data) or not isinstance(data["shapes"], list):
         raise VinetrainError(f"{source}: not a LabelMe file (needs shapes, a list, and imagePath)")
     filename = PurePosixPath(str(data["imagePath"]).replace("\\", "/")).name
@@ -59,7 +60,7 @@ def parse_labelme(data: Mapping[str, object], source: str) -> ImageAnnotation:
     return ImageAnnotation(filename, tuple(regions))
 
 
-def _shape(shape: Mapping[str, object], kind: str, where: str) -> Shape:
+def _shape(shape: Mapping[str, Any], kind: str, where: str) -> Shape:
     try:
         points = np.asarray(shape.get("points"), dtype=np.float64).reshape(-1, 2)
     except (TypeError, ValueError):

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import PurePosixPath
+from typing import Any, TypeGuard
 from urllib.parse import unquote, urlparse
 
 import numpy as np
@@ -26,7 +27,7 @@ from vinetrain.core.errors import VinetrainError
 KINDS = ("polygonlabels", "rectanglelabels", "keypointlabels", "brushlabels")
 
 
-def is_labelstudio(data: object) -> bool:
+def is_labelstudio(data: object) -> TypeGuard[list[Any]]:
     return isinstance(data, list) and bool(data) and all(
         isinstance(task, dict) and "data" in task and ({"annotations", "completions", "predictions"} & task.keys())
         for task in data)
@@ -55,7 +56,7 @@ def parse_labelstudio(data: list, source: str) -> ViaFile:
     return ViaFile(source, "labelstudio", tuple(images))
 
 
-def _shape(result: Mapping[str, object], where: str) -> Shape:
+def _shape(result: Mapping[str, Any], where: str) -> Shape:
     value = result.get("value")
     try:
         width, height = float(result["original_width"]), float(result["original_height"])

@@ -26,13 +26,13 @@ from vinetrain.core.errors import VinetrainError
 
 
 def _runs_to_flat(counts: Sequence[int], total: int, what: str) -> np.ndarray:
-    counts = np.asarray(counts, dtype=np.int64)
-    if counts.ndim != 1 or (counts < 0).any():
+    runs = np.asarray(counts, dtype=np.int64)
+    if runs.ndim != 1 or (runs < 0).any():
         raise VinetrainError(f"{what}: run lengths must be whole numbers of 0 or more")
-    if int(counts.sum()) != total:
-        raise VinetrainError(f"{what}: the runs cover {int(counts.sum())} pixels, the mask has {total}")
-    values = np.arange(len(counts)) % 2 == 1
-    return np.repeat(values, counts)
+    if int(runs.sum()) != total:
+        raise VinetrainError(f"{what}: the runs cover {int(runs.sum())} pixels, the mask has {total}")
+    values = np.arange(len(runs)) % 2 == 1
+    return np.repeat(values, runs)
 
 
 def coco_decode(counts: Sequence[int], height: int, width: int) -> np.ndarray:

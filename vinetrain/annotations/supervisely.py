@@ -14,6 +14,7 @@ import binascii
 import zlib
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -63,8 +64,8 @@ def _points(values: object, where: str, least: int) -> np.ndarray:
     return points
 
 
-def _shape(item: Mapping[str, object], kind: str, where: str) -> Shape:
-    points = item.get("points") if isinstance(item.get("points"), dict) else {}
+def _shape(item: Mapping[str, Any], kind: str, where: str) -> Shape:
+    points = found if isinstance(found := item.get("points"), dict) else {}
     if kind == "polygon":
         exterior = _points(points.get("exterior"), where, 3)
         holes = [_points(hole, where, 3) for hole in points.get("interior") or []]
@@ -77,7 +78,7 @@ def _shape(item: Mapping[str, object], kind: str, where: str) -> Shape:
     if kind == "point":
         return Point(*_points(points.get("exterior"), where, 1)[0])
     if kind == "bitmap":
-        bitmap = item.get("bitmap") if isinstance(item.get("bitmap"), dict) else {}
+        bitmap = found if isinstance(found := item.get("bitmap"), dict) else {}
         try:
             png = zlib.decompress(base64.b64decode(str(bitmap.get("data", "")), validate=True))
             x, y = (int(v) for v in bitmap["origin"])

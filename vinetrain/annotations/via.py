@@ -21,6 +21,7 @@ from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath, PureWindowsPath
+from typing import Any
 
 import numpy as np
 
@@ -89,7 +90,7 @@ class ViaFile:
 
 FLAVOURS = ("via1-json", "via2-json", "via2-project", "via3-project")
 SHAPE_NAMES = ("polygon", "rect", "circle", "ellipse", "polyline", "point")
-VIA3_SHAPES = {
+VIA3_SHAPES: dict[float, str] = {
     1: "point",
     2: "rect",
     3: "circle",
@@ -219,7 +220,7 @@ def _point_lists(attrs: Mapping[str, object]) -> np.ndarray:
 # --- VIA 3 -------------------------------------------------------------------------------------------------
 
 
-def _parse_via3(data: Mapping[str, object], source: str) -> list[ImageAnnotation]:
+def _parse_via3(data: Mapping[str, Any], source: str) -> list[ImageAnnotation]:
     files, views, metadata = data["file"], data["view"], data["metadata"]
     attributes = data.get("attribute", {})
     for name, part in (("file", files), ("view", views), ("metadata", metadata), ("attribute", attributes)):
@@ -300,7 +301,7 @@ def _via3_attributes(av: object, attributes: Mapping[str, object]) -> dict[str, 
         if not isinstance(spec, dict):
             values[str(aid)] = value
             continue
-        options = spec.get("options") if isinstance(spec.get("options"), dict) else {}
+        options = found if isinstance(found := spec.get("options"), dict) else {}
         name = str(spec.get("aname", aid))
         if spec.get("type") == _VIA3_CHECKBOX:
             ids = value.keys() if isinstance(value, dict) else str(value).split(",")

@@ -95,7 +95,7 @@ def coco_json(images: Sequence[AnnotatedImage], source: str) -> dict:
     attribute `source` (CVAT's COCO import reads `attributes`)."""
     labels = sorted({image.label for image in images})
     category = {label: index + 1 for index, label in enumerate(labels)}
-    annotations = []
+    annotations: list[dict[str, object]] = []
     for image_id, image in enumerate(images, 1):
         for polygon in image.polygons:
             (x0, y0), (x1, y1) = polygon.min(axis=0), polygon.max(axis=0)

@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from vinetrain.core.errors import VinetrainError
+from vinetrain.runtime.batch import frame_by_frame
 from vinetrain.runtime.metadata import session_metadata
 from vinetrain.runtime.model_checks import check_model
-from vinetrain.runtime.predictor import frame_by_frame, load_model
+from vinetrain.runtime.predictor import load_model
 from vinetrain.runtime.sessions import ORT_PROVIDERS, available_providers, ort_session
 
 PROVIDERS = ("cpu", "cuda", "tensorrt")  # ONNX Runtime's execution providers

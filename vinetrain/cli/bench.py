@@ -73,7 +73,7 @@ def bench_command(
     plot: Path = typer.Option(None, "--plot", help="Write a bar chart (PNG) of latency and size per row."),
     compare_paper: bool = typer.Option(False, help="Add the paper's Table I rows to the table and the plot."),
     overwrite: bool = typer.Option(False, help="Replace --json, --markdown and --plot files that exist."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Latency (mean +- std, p50, p90), throughput, energy per inference (measured, never estimated), size,
     peak memory, and achieved GFLOP/s against the CPU's peak, of each model on this device: one row per runtime,

@@ -159,6 +159,11 @@ def _option_type(annotation: Any) -> tuple[Any, str, bool]:
     return annotation, "", False
 
 
+# The default of a command's `settings` parameter, never used: settings_options always passes the SettingsInput
+# (and hides the parameter from Typer). A command declares `settings: SettingsInput = common.SETTINGS`.
+SETTINGS = typing.cast(SettingsInput, None)
+
+
 def settings_options(cls: type, *, exclude: tuple[str, ...] = (), rename: dict[str, str] | None = None,
                      panel: str = "Settings") -> Callable[[F], F]:
     """Give a command its settings object: `--config FILE`, `--set KEY=VALUE` and one `--option` per field of
@@ -179,7 +184,7 @@ def settings_options(cls: type, *, exclude: tuple[str, ...] = (), rename: dict[s
             kind, hint, is_list = _option_type(hints[field.name])
             if is_list:
                 list_fields.add(field.name)
-            default = field.default if field.default is not dataclasses.MISSING else field.default_factory()
+            default = field.default_factory() if callable(field.default_factory) else field.default
             shown = ",".join(map(str, default)) if isinstance(default, list | tuple) else \
                 ("unset" if default is None else default)
             flag = rename.get(field.name, "--" + field.name.replace("_", "-"))

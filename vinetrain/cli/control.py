@@ -35,7 +35,7 @@ def control_command(
                                    "by a thread ahead of the network, so decoding overlaps inference (0: in the "
                                    "loop, one after the other)."),
     overwrite: bool = typer.Option(False, help="Replace --out and --json if they exist."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Run the per-frame pipeline (network, threshold, temporal fusion, depth cut, SPC, EMA) over a sequence."""
     from vinetrain.control.loop_times import describe
@@ -60,7 +60,7 @@ def control_eval_command(
     markdown: Path = typer.Option(None, "--markdown", help="Write our Table II beside the paper's as Markdown."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
     overwrite: bool = typer.Option(False, help="Replace --json and --markdown if they exist."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """The paper's Table II: per camera orientation, mean and std of the corridor abscissa, v_x and w_z, and the
     fault rate, beside the paper's figures."""

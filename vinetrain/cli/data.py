@@ -57,7 +57,7 @@ def extract_frames_command(
     ),
     out: Path = typer.Option(..., "--out", help="Output folder for the frames."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Extract one frame in EVERY from each video as VIDEOSTEM_FRAMEINDEX.FORMAT, or the frames of a bag.
 
@@ -108,7 +108,7 @@ def preannotate_command(
                                      "predictions), for the team's own labelling tool."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Let a trained model draw the canopy polygons of each frame, as a VIA 2 project to correct by hand.
 
@@ -156,7 +156,7 @@ def annotate_refine_command(
     ignore: Path = typer.Option(None, "--ignore", help="Folder of masks of pixels to leave out of the mixture "
                                 "fit (255), named as the masks are (a site's ignore/)."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Rasterise VIA regions into one 0/255 canopy mask per annotated image, refined by a Gaussian mixture.
 
@@ -185,7 +185,7 @@ def build_dataset_command(
     ),
     out: Path = typer.Option(..., "--out", help="Output data set folder (layout in data/README.md)."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Resize images and masks of each site to SIZE x SIZE and split them into train, val and test."""
     from vinetrain.dataset.build import build_dataset

@@ -21,7 +21,7 @@ def demo_command(
     quick: bool = typer.Option(False, help="Tiny sizes (2 frames per drive at 160x120, 1 epoch): every stage in "
                                "about half a minute on 2 cores; options given here still apply."),
     overwrite: bool = typer.Option(False, help="Replace the outputs of an earlier demo in OUT."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """The whole pipeline on the built-in synthetic vineyard: synthesise the training sites and the unseen test
     site, refine rough annotations, build the data set, train, evaluate, prune, export (FP32, FP16, INT8),

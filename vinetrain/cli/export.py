@@ -25,7 +25,7 @@ def prune_command(
     data: Path = typer.Option(None, "--data", help="Data set for fine-tuning and the validation IoU."),
     device: str = typer.Option("auto", help="Device for fine-tuning: auto, cpu, cuda or cuda:N."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Prune a trained network (channels with torch-pruning, or weights to zero), optionally fine-tune it, and
     report parameters, MACs, size, sparsity, validation IoU and ONNX Runtime latency before and after.
@@ -44,7 +44,7 @@ def export_command(
     data: Path = typer.Option(None, "--data", help="Data set (from `vinetrain build-dataset`) whose frames check "
                               "parity and calibrate INT8 (required by --int8; random frames otherwise)."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Export to ONNX (sigmoid output, RGB in [0, 1] in, ImageNet normalisation inside), optionally in FP16 or
     INT8, and check that the file computes what PyTorch computes.

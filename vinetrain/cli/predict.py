@@ -25,7 +25,7 @@ def predict_command(
     video: Path = typer.Option(None, "--video", help="Also write the overlays as this MP4 video."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
     overwrite: bool = typer.Option(False, help="Replace a non-empty --out folder and an existing --video."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Run the network on real footage and write what it sees: one mask per frame at the frame's own size,
     overlays with the canopy tinted and the controller's corridor drawn, and a CSV of the canopy share and the

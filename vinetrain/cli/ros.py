@@ -23,7 +23,7 @@ def ros_node_command(
     model: Path = typer.Option(..., "--model", help="Checkpoint or ONNX file that segments the colour frames."),
     ros: str = typer.Option("auto", help="ROS version: 1 (rospy), 2 (rclpy) or auto (whichever imports)."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Subscribe to the colour and aligned depth topics, publish geometry_msgs/Twist at --rate Hz from the same
     pipeline as `vinetrain control`; zero velocity on a fault, when the camera stops (--watchdog) and when the node

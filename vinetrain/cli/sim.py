@@ -26,7 +26,7 @@ def simulate_command(
                                "the first seed's)."),
     overwrite: bool = typer.Option(False, help="Replace --json, --plot and --video files that exist."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Drive the robot along synthetic rows with the SPC controller in the loop and report the mean absolute
     error of its path to the row midline (the paper, in Gazebo: about 8 cm on straight rows, 19 cm on curved)."""

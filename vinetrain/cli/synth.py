@@ -20,7 +20,7 @@ def synth_command(
     out: Path = typer.Argument(..., help="Output folder (one sub-folder per site)."),
     size: str = typer.Option(None, help="Frame size WIDTHxHEIGHT. (default: 640x480)", show_default=False),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Render synthetic RGB-D drives along vineyard rows, with true masks and rough VIA polygons (settings: e.g.
     --config synth, the bundled configs/synth.yaml)."""

@@ -43,7 +43,7 @@ def train_command(
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
     resume: Path = typer.Option(None, "--resume", help="Continue the run in this folder from its last.pt."),
     overwrite: bool = typer.Option(False, help="Replace a non-empty --out folder."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Train the segmenter with the paper's soft-IoU loss and early stopping on the validation split.
 
@@ -64,7 +64,7 @@ def pretrain_command(
     resume: bool = typer.Option(False, help="Continue the job in --out with its own settings: finished stages are "
                                 "reused, training continues from run/last.pt."),
     overwrite: bool = typer.Option(False, help="Replace a non-empty --out folder."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Train a network on many random synthetic sites (every realism, row layout and camera orientation, true
     masks as labels) and write OUT/pretrained.pt, for `vinetrain train --pretrained OUT/pretrained.pt` to
@@ -97,7 +97,7 @@ def evaluate_command(
                              "accuracy) and the overlays (default: MODEL's folder/eval-SPLIT, or eval-FOLDER)."),
     device: str = typer.Option("auto", help="auto, cpu or cuda."),
     overwrite: bool = typer.Option(False, help="Replace an existing --json, --out and the overlays."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """The paper's metrics on a split of a data set, or on a folder of images and masks: IoU, pixel accuracy,
     precision at IoU > 0.4...0.7 (per site and orientation on a data set), each frame's scores, and overlays of

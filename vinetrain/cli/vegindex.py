@@ -22,7 +22,7 @@ def vegindex_command(
     out: Path = typer.Option(..., "--out", help="Folder to write: STEM.png per image and stats.csv."),
     overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
     device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
-    settings: SettingsInput | None = None,
+    settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Map a vegetation index on the canopy pixels of each image (outliers clipped to the 2nd-98th percentile,
     min-max scaled, the rest dimmed grey) and write the raw index's statistics per image to stats.csv."""

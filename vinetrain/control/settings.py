@@ -17,10 +17,11 @@ from vinetrain.runtime.predictor import RUNTIMES
 
 @dataclass(frozen=True)
 class SPCSettings:
-    runtime: Literal["onnxruntime", "openvino", "openvino-bf16"] = setting(
-        "onnxruntime", "Where an ONNX --model runs: onnxruntime, openvino (OpenVINO on the CPU, float ops in fp32; "
-        "an INT8 file of `export --int8 --quantizer nncf` runs faster than FP32 there) or openvino-bf16 (float ops "
-        "in bf16, on CPUs with AMX or AVX512-BF16); OpenVINO: pip install 'vinetrain[openvino]'.")
+    runtime: Literal["auto", "onnxruntime", "openvino", "openvino-bf16"] = setting(
+        "auto", "Where an ONNX --model runs: auto (OpenVINO on the CPU where it is installed, the faster one; "
+        "else ONNX Runtime), onnxruntime, openvino (OpenVINO on the CPU, float ops in fp32; an INT8 file of "
+        "`export --int8 --quantizer nncf` runs faster than FP32 there) or openvino-bf16 (float ops in bf16, on "
+        "CPUs with AMX or AVX512-BF16); OpenVINO: pip install 'vinetrain[openvino]'.")
     threads: int | None = setting(None, "CPU threads of the network's runtime (unset: the runtime's default, one "
                                   "per core). Fewer leave cores to decoding: 640x480 frames on 2 cores run faster "
                                   "under `control` with 1 (docs/benchmarks.md).")

@@ -152,7 +152,7 @@ class Command:
 # Pure steps of the pipeline
 
 
-def fuse(masks: Sequence[np.ndarray]) -> np.ndarray:
+def fuse(masks: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
     """Union of the given boolean masks (pass the last S), i.e. their sum > 0; a stacked S x h x w array works too."""
     if len(masks) == 0:
         raise VinetrainError("spc: fuse needs at least one mask")

@@ -239,7 +239,9 @@ def load_config(cls: type[C], path: str | Path | None = None, overrides: Mapping
     if overrides:
         given = {k: v for k, v in overrides.items() if v is not None}
         checked = from_mapping(cls, given, "command line")
-        config = dataclasses.replace(config, **{k: getattr(checked, k) for k in given})
+        # C is always a settings dataclass (dataclasses.fields in from_mapping raises for others); an unbound
+        # TypeVar cannot say so.
+        config = dataclasses.replace(config, **{k: getattr(checked, k) for k in given})  # type: ignore[type-var]
     return config
 
 
@@ -271,7 +273,7 @@ class SettingsInput:
 
 
 def to_dict(config: object) -> dict[str, Any]:
-    return dataclasses.asdict(config)  # type: ignore[arg-type]
+    return dataclasses.asdict(config)  # type: ignore[call-overload]  # any settings dataclass
 
 
 def dump_yaml(config: object) -> str:

@@ -70,7 +70,7 @@ def write_video(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> P
         for rgb in frames:
             if writer is None:
                 size = rgb.shape[:2]
-                writer = cv2.VideoWriter(str(temporary), cv2.VideoWriter_fourcc(*"mp4v"), fps, size[::-1])
+                writer = cv2.VideoWriter(str(temporary), cv2.VideoWriter.fourcc(*"mp4v"), fps, size[::-1])
                 if not writer.isOpened():
                     raise VinetrainError(f"{path}: OpenCV cannot write MP4 video on this machine (no mp4v encoder)")
             if rgb.shape[:2] != size:  # OpenCV would drop the frame without a word

@@ -205,6 +205,8 @@ def decode_mask(data: np.ndarray, path: str | Path,
             raise VinetrainError(f"{path}: an image of {image.shape[2]} channels, not a mask; --masks takes "
                                  "single-channel masks (0 = background, 255 or 1 = canopy)")
         image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise VinetrainError(f"{path}: not a readable mask image")
     try:
         return mask_values(image.reshape(image.shape[:2]))
     except VinetrainError as exc:
@@ -305,9 +307,9 @@ def signals_raise() -> Iterator[None]:
                 previous[signum] = signal.signal(signum, _raise_on_signal)
         yield
     finally:
-        for signum, handler in previous.items():
+        for number, handler in previous.items():
             # None: set from outside Python; the default is the closest handler that can be put back.
-            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
+            signal.signal(number, handler if handler is not None else signal.SIG_DFL)
 
 
 MARKER = ".vinetrain"  # in every output folder: the command that wrote it (JSON)

@@ -3,6 +3,8 @@
 Every default that comes from the paper refers to a name here, so a reader can see where a number is from.
 """
 
+from typing import TypedDict
+
 INPUT_SIZE = 224  # network input, pixels (square)
 SEG_THRESHOLD = 0.9  # threshold on the sigmoid output used for evaluation
 
@@ -23,7 +25,14 @@ FRAME_STRIDE = 25
 ORIENTATIONS = ("centre", "left", "right")
 # Table II: per camera orientation, (mean, std) of the corridor abscissa (of 224 pixels), v_x and w_z, and the
 # fault rate in percent. The corridor is left of centre in `left` frames, right in `right` frames.
-TABLE2 = {
+class Table2Row(TypedDict):
+    abscissa: tuple[float, float]
+    v_x: tuple[float, float]
+    w_z: tuple[float, float]
+    fault_rate: float
+
+
+TABLE2: dict[str, Table2Row] = {
     "centre": {"abscissa": (111.15, 5.05), "v_x": (0.9926, 0.0005), "w_z": (0.0052, 0.0005), "fault_rate": 0.0},
     "left": {"abscissa": (44.42, 7.67), "v_x": (0.6434, 0.0084), "w_z": (0.3566, 0.0083), "fault_rate": 0.04},
     "right": {"abscissa": (184.93, 12.98), "v_x": (0.5971, 0.0114), "w_z": (-0.4026, 0.0129), "fault_rate": 0.26},
@@ -63,7 +72,17 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 # Table I (device table): latency mean and std in ms, E_net in mJ per inference, file size in MB.
 # GO: graph optimisation; WP: weight precision.
-TABLE1 = (
+class Table1Row(TypedDict):
+    device: str
+    go: str
+    wp: str
+    latency_ms: float
+    latency_std_ms: float
+    energy_mj: float
+    size_mb: float
+
+
+TABLE1: tuple[Table1Row, ...] = (
     {"device": "RTX 2080", "go": "N", "wp": "FP32", "latency_ms": 28.0, "latency_std_ms": 109.0, "energy_mj": 819.0,
      "size_mb": 9.3},
     {"device": "RTX 2080", "go": "Y", "wp": "FP32", "latency_ms": 0.1, "latency_std_ms": 0.3, "energy_mj": 52.0,

@@ -14,6 +14,7 @@ member name cannot write outside OUT. An archive where nothing pairs is refused 
 
 from __future__ import annotations
 
+import functools
 import re
 import tarfile
 import zipfile
@@ -61,14 +62,20 @@ def members(archive: Path) -> Iterator[Member]:
         with zipfile.ZipFile(archive) as bundle:
             for info in bundle.infolist():
                 if not info.is_dir():
-                    yield Member(info.filename, lambda info=info: bundle.read(info))
+                    yield Member(info.filename, functools.partial(bundle.read, info))
     elif tarfile.is_tarfile(archive):
-        with tarfile.open(archive) as bundle:
-            for info in bundle.getmembers():
-                if info.isfile():
-                    yield Member(info.name, lambda info=info: bundle.extractfile(info).read())
+        with tarfile.open(archive) as tar:
+            for member in tar.getmembers():
+                if member.isfile():
+                    yield Member(member.name, functools.partial(_tar_read, tar, member))
     else:
         raise VinetrainError(f"{archive}: neither a zip, a tar nor a folder")
+
+
+def _tar_read(tar: tarfile.TarFile, member: tarfile.TarInfo) -> bytes:
+    handle = tar.extractfile(member)
+    assert handle is not None  # a regular file's member always has contents
+    return handle.read()
 
 
 @dataclass(frozen=True)

@@ -82,19 +82,19 @@ def build_dataset(
     overwrite: bool = False,
 ) -> list[Sample]:
     """Build the data set in `out` from `sources`; returns its samples (the manifest rows)."""
-    sources = [Path(s) for s in sources]
-    if not sources:
+    paths = [Path(s) for s in sources]
+    if not paths:
         raise VinetrainError("no source folder given")
     DatasetSettings(size, test_site, val, seed, workers)  # the same checks as on the command line
-    sites = {}
-    for source in sources:
+    sites: dict[str, Path] = {}
+    for source in paths:
         if source.name in sites:
             raise VinetrainError(f"{source} and {sites[source.name]} are both site {source.name!r}; rename one")
         sites[source.name] = source
     if test_site is not None and test_site not in sites:
         raise VinetrainError(f"--test-site {test_site!r} is none of the sources' sites: {', '.join(sites)}")
-    check_outputs({"--out": out}, sources, overwrite, folders=("--out",))
-    items = [item for source in sources for item in _items(source)]
+    check_outputs({"--out": out}, paths, overwrite, folders=("--out",))
+    items = [item for source in paths for item in _items(source)]
     splits = _split(items, test_site, val, seed)
     with staged_dir(out, overwrite) as staging:
         tasks = [(item, staging, size) for item in items]
@@ -122,7 +122,7 @@ def build_dataset(
                 "val": val,
                 "seed": seed,
                 "sites": list(sites),
-                "sources": [str(s) for s in sources],
+                "sources": [str(s) for s in paths],
                 "counts": {split: splits.count(split) for split in SPLITS},
             },
         )
@@ -223,8 +223,8 @@ def _convert(task: tuple[_Item, Path, int]) -> str:
                 f"{item.depth}: depth is {depth.shape[1]}x{depth.shape[0]} but its image {item.image.name} is "
                 f"{rgb.shape[1]}x{rgb.shape[0]}"
             )
-        resized = cv2.resize(depth, square, interpolation=cv2.INTER_NEAREST)
-        paths.append(write_depth(staging / "depth" / f"{item.id}.png", resized))
+        paths.append(write_depth(staging / "depth" / f"{item.id}.png",
+                                 cv2.resize(depth, square, interpolation=cv2.INTER_NEAREST)))
     digest = hashlib.sha256()
     for path in paths:
         digest.update(path.read_bytes())

@@ -11,6 +11,7 @@ import urllib.error
 import urllib.request
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.progress import track
@@ -18,7 +19,7 @@ from vinetrain.core.progress import track
 CHUNK = 1 << 20
 TIMEOUT_S = 60
 
-Opener = Callable[[urllib.request.Request], object]  # urlopen, or a stand-in in tests
+Opener = Callable[[urllib.request.Request], Any]  # urlopen, or a stand-in in tests; Any: a response of either
 
 
 def fetch_json(url: str, opener: Opener = urllib.request.urlopen) -> object:
@@ -76,6 +77,6 @@ def download(url: str, target: Path, size: int | None, md5: str | None,
     return target
 
 
-def _blocks(response: object) -> Iterator[bytes]:
+def _blocks(response: Any) -> Iterator[bytes]:
     while block := response.read(CHUNK):
         yield block

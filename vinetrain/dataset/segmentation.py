@@ -62,7 +62,9 @@ def _lower_resolution(image: np.ndarray, scale: float) -> np.ndarray:
 def _jpeg(image: np.ndarray, quality: int) -> np.ndarray:
     """The blocks and ringing of a compressed frame, which renders never have."""
     encoded = cv2.imencode(".jpg", (image * 255).round().astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, quality])[1]
-    return cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED).astype(np.float32) / np.float32(255)
+    decoded = cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED)
+    assert decoded is not None  # the JPEG encoded just above
+    return decoded.astype(np.float32) / np.float32(255)
 
 
 def _zoom_and_roll(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator,
@@ -130,4 +132,5 @@ class SegmentationDataset(SplitImages, Dataset):
         ignore = self.load_ignore(index)
         if self.augment:
             image, mask, ignore = augment(image, mask, np.random.default_rng((self.seed, self.epoch, index)), ignore)
-        return tuple(torch.from_numpy(array) for array in as_network_pair(image, mask, ignore))
+        network_image, target = as_network_pair(image, mask, ignore)
+        return torch.from_numpy(network_image), torch.from_numpy(target)

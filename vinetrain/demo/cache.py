@@ -1,5 +1,6 @@
-"""Which demo stages can be reused: each records in OUT/<stage>/stage.json a fingerprint of its settings and of
-the stages it reads, with its result; a re-run reuses the stages whose fingerprint is unchanged.
+"""Which demo stages can be reused: each records in OUT/<stage>/stage.json a fingerprint of its settings, of the
+stages it reads, of the vinetrain installed and of the code it runs (vinetrain.demo.fingerprint says which), with its
+result; a re-run reuses the stages whose fingerprint is unchanged.
 
 stage.json is also how the demo knows a folder is its own: it is written before the stage's work starts (without
 a fingerprint until the work is done), so a stage that failed or was killed is still the demo's to redo, and a
@@ -18,9 +19,9 @@ from typing import Any
 
 from rich.console import Console
 
-from vinetrain import __version__
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import is_nonempty_dir, mark_output, read_json, write_json
+from vinetrain.demo.fingerprint import code_hash, installed_version
 
 RECORD = "stage.json"
 
@@ -50,12 +51,12 @@ class Stages:
             work: Callable[[Path], dict[str, Any]]) -> dict[str, Any]:
         folder = self.out / name
         record_path = folder / RECORD
-        text = json.dumps({"vinetrain": __version__, "settings": settings,
+        text = json.dumps({"vinetrain": installed_version(), "code": code_hash(work), "settings": settings,
                            "inputs": [self.fingerprints[i] for i in inputs]}, sort_keys=True, default=str)
         fingerprint = hashlib.sha256(text.encode()).hexdigest()
         record = read_json(record_path) if record_path.is_file() and not self.overwrite else None
         if isinstance(record, dict) and record.get("fingerprint") == fingerprint:
-            self.console.print(f"[bold]{name}[/]: reused (inputs and settings unchanged)")
+            self.console.print(f"[bold]{name}[/]: reused (inputs, settings and code unchanged)")
             result, seconds = record["result"], record["seconds"]  # the time it took when it ran
         else:
             self.console.rule(f"[bold]{name}")

@@ -186,7 +186,8 @@ def run_stages(out: Path, config: DemoConfig, overwrite: bool, console: Console,
     # --overwrite's); here, an input inside one is refused, and refuse_foreign refuses one of the user's.
     folders = {f"the {name} stage": out / name for name in run}
     refuse_foreign(folders.values())
-    check_outputs(folders, [train_config], overwrite=True, folders=folders, marker=RECORD)
+    inputs = [train_config, *([Path(config.real)] if config.real is not None else [])]
+    check_outputs(folders, inputs, overwrite=True, folders=folders, marker=RECORD)
     stages = Stages(out, overwrite, console)
     for stage in _STAGES[: len(run)]:
         stage(stages, config, out, train_config)
@@ -284,9 +285,10 @@ def _train(stages: Stages, config: DemoConfig, out: Path, train_config: Path) ->
 
 
 def _evaluate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
-    from vinetrain.evaluate import evaluate
+    from vinetrain.evaluate import EvaluateSettings, evaluate
 
-    stages.run("evaluate", {}, ("train",),
+    # The stage runs with the command's defaults (the test split); its code is in the fingerprint too (Stages.run).
+    stages.run("evaluate", asdict(EvaluateSettings()), ("train",),
                lambda folder: evaluate(out / "train" / "run" / "best.pt", out / "dataset" / "data", "test",
                                        out=folder, overwrite=True).metrics)  # the stage's own folder
 
@@ -447,7 +449,7 @@ def _layouts(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 
 def _vegindex(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
-    from vinetrain.vegindex import vegindex
+    from vinetrain.vegindex import VegindexSettings, vegindex
 
     def work(folder: Path) -> dict[str, Any]:
         images = out / "synth" / config.test_site / "images"
@@ -455,7 +457,7 @@ def _vegindex(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
         return {"rows": vegindex(out / "export" / "fp32.onnx", images, folder, overwrite=True, device="cpu",
                                  only=picks)}
 
-    stages.run("vegindex", {}, ("export",), work)
+    stages.run("vegindex", asdict(VegindexSettings()), ("export",), work)  # the command's default index
 
 
 _STAGES = (_synth, _annotate, _dataset, _train, _evaluate, _few_shot, _real_rows, _prune, _export, _bench, _control,

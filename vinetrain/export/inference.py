@@ -20,6 +20,8 @@ from vinetrain.model.upsample import Bilinear, MatrixBilinear
 
 
 class SubtractMean(nn.Module):
+    mean: torch.Tensor  # a buffer
+
     def __init__(self, mean: torch.Tensor) -> None:
         super().__init__()
         self.register_buffer("mean", mean.clone(), persistent=False)
@@ -35,10 +37,11 @@ def inference_form(model: nn.Module) -> nn.Module:
         for name, child in module.named_children():
             if isinstance(child, Bilinear):
                 setattr(module, name, MatrixBilinear())
-    if isinstance(getattr(form, "normalize", None), ImageNetNormalize):
-        first = next((m for m in form.backbone.modules() if isinstance(m, nn.Conv2d)), None)
+    normalize = getattr(form, "normalize", None)
+    if isinstance(normalize, ImageNetNormalize):
+        first = next((m for m in form.get_submodule("backbone").modules() if isinstance(m, nn.Conv2d)), None)
         if first is not None and first.in_channels == 3 and first.groups == 1:
             with torch.no_grad():
-                first.weight /= form.normalize.std.view(1, 3, 1, 1)
-            form.normalize = SubtractMean(form.normalize.mean)
+                first.weight /= normalize.std.view(1, 3, 1, 1)
+            form.normalize = SubtractMean(normalize.mean)
     return form

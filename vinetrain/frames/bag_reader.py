@@ -11,7 +11,7 @@ import contextlib
 import fnmatch
 import math
 import struct
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
@@ -86,7 +86,7 @@ class BagReader:
         with self._reading():
             return {name: (info.msgtype, info.msgcount) for name, info in self.reader.topics.items()}
 
-    def messages(self, topics: Sequence[str]) -> Iterator[tuple[str, int, Any]]:
+    def messages(self, topics: Sequence[str]) -> Generator[tuple[str, int, Any], None, None]:
         """(topic, receive time ns, message) in the bag's order; the same order on every call."""
         with self._reading():
             connections = [c for c in self.reader.connections if c.topic in topics]

@@ -21,6 +21,7 @@ import tempfile
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -131,7 +132,7 @@ def _write(out: Path, reader: BagReader, colour: Topic, depth: Topic, jobs: list
            overwrite: bool) -> list[dict]:
     bag, stem = reader.bag, bag_stem(reader.bag)
     sequence = {job.colour: i for i, job in enumerate(jobs)}
-    rows = []
+    rows: list[dict[str, Any]] = []
     with staged_dir(out, overwrite) as staging:
         site = Site(staging)
         for job, name, rgb, metres in track(_decoded(reader, colour, depth, jobs), f"frames of {bag.name}",

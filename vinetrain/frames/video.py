@@ -70,15 +70,15 @@ def extract_frames(
     overwrite: bool = False,
 ) -> list[Path]:
     """Write frames 0, every, 2 * every, ... of each video into `out`; returns the written paths."""
-    videos = [Path(v) for v in videos]
-    if not videos:
+    files = [Path(v) for v in videos]
+    if not files:
         raise VinetrainError("no video given")
     if every < 1:
         raise VinetrainError(f"--every must be at least 1, got {every}")
     if image_format not in FORMATS:
         raise VinetrainError(f"--format must be one of {', '.join(FORMATS)}, got {image_format!r}")
     stems: dict[str, Path] = {}
-    for video in videos:
+    for video in files:
         if video.is_dir():
             raise VinetrainError(f"{video}: a folder, not a video; give its video files (e.g. {video}/*.mp4), or a "
                                  "ROS 2 bag folder (one with metadata.yaml)")
@@ -88,10 +88,10 @@ def extract_frames(
             raise VinetrainError(f"{video} and {stems[video.stem]} have the same name; frame names would collide")
         stems[video.stem] = video
     out = Path(out)
-    refuse_overlap(out, videos)
+    refuse_overlap(out, files)
     written: list[Path] = []
     with staged_dir(out, overwrite) as staging:
-        for video in videos:
+        for video in files:
             frames = track(read_video(video, every), f"frames of {video.name}", kept_count(video, every))
             for index, rgb in frames:
                 name = f"{frame_stem(video, index)}.{image_format}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import torch
 from torch.utils.flop_counter import FlopCounterMode
@@ -40,5 +41,5 @@ def model_info(name: str, input_size: int = paper.INPUT_SIZE) -> ModelInfo:
         parameters=count_parameters(model),
         macs=count_macs(model, input_size, input_size),
         input_size=input_size,
-        taps=tuple(model.taps),
+        taps=tuple(cast(tuple[str, ...], model.taps)),  # every registered model names its taps (vinetrain.model)
     )

@@ -9,6 +9,9 @@ from vinetrain.core import paper
 
 
 class ImageNetNormalize(nn.Module):
+    mean: torch.Tensor  # buffers, declared for the type checker (nn.Module's attributes are otherwise untyped)
+    std: torch.Tensor
+
     def __init__(self) -> None:
         super().__init__()
         # Not persistent: constants, not weights, so checkpoints and pretrained state dicts are unaffected.

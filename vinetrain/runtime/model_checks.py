@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeGuard
 
 from vinetrain.core.errors import VinetrainError
 
@@ -23,11 +23,14 @@ Dim = int | str | None  # as ONNX Runtime declares a dimension: fixed, named (sy
 
 
 class Declared(Protocol):
-    """An input or output as ONNX Runtime declares it (onnxruntime.NodeArg)."""
+    """An input or output as ONNX Runtime declares it (onnxruntime.NodeArg): read-only."""
 
-    name: str
-    type: str
-    shape: Sequence[Dim]
+    @property
+    def name(self) -> str: ...
+    @property
+    def type(self) -> str: ...
+    @property
+    def shape(self) -> Sequence[Dim]: ...
 
 
 @dataclass(frozen=True)
@@ -37,7 +40,7 @@ class ModelFit:
     single_batch: bool  # the batch dimension is fixed at 1, so a batch goes in frame by frame
 
 
-def _fixed(dim: Dim) -> bool:
+def _fixed(dim: Dim) -> TypeGuard[int]:
     return isinstance(dim, int) and dim > 0
 
 
@@ -75,7 +78,8 @@ def _recorded_size(metadata: Mapping[str, Any], source: str) -> tuple[int, int] 
 
 
 def _input_size(shape: Sequence[Dim], metadata: Mapping[str, Any], what: str, source: str) -> tuple[int, int]:
-    declared = (shape[2], shape[3]) if _fixed(shape[2]) and _fixed(shape[3]) else None
+    height, width = shape[2], shape[3]
+    declared = (height, width) if _fixed(height) and _fixed(width) else None
     recorded = _recorded_size(metadata, source)
     if recorded is not None and declared is not None and recorded != declared:
         raise VinetrainError(f"{what}, but its vinetrain metadata records the input size {recorded[0]} x "

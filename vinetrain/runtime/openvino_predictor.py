@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from vinetrain.runtime.metadata import onnx_threshold, session_metadata
+from vinetrain.runtime.batch import as_batch, frame_by_frame
+from vinetrain.runtime.metadata import onnx_threshold, session_metadata, warn_foreign
 from vinetrain.runtime.model_checks import check_model
 from vinetrain.runtime.openvino_model import compile_openvino
-from vinetrain.runtime.predictor import as_batch, frame_by_frame
 from vinetrain.runtime.sessions import ort_session
 
 # OpenVINO's element types -> ONNX Runtime's type names, which model_checks speaks
@@ -47,6 +47,7 @@ class OpenVinoPredictor:
         self.single_batch = fit.single_batch
         self.input_size = fit.input_size
         self.threshold = onnx_threshold(self.metadata)
+        warn_foreign(self.metadata, str(path), self.input_size)
         self.precision = self.metadata.get("precision", "fp32")
         self.compute = precision
         self.name = f"openvino-{precision}:{path.name}"

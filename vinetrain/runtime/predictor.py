@@ -9,7 +9,7 @@ run without torch (the runtime install, `pip install vinetrain`); checkpoints ne
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from importlib.util import find_spec
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -18,19 +18,21 @@ import numpy as np
 from vinetrain.core.device import check_device_name
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.model_files import describe_file, is_onnx_file
+from vinetrain.runtime.batch import as_batch, frame_by_frame
 from vinetrain.runtime.metadata import onnx_threshold, session_metadata, warn_foreign
 from vinetrain.runtime.model_checks import check_model
-from vinetrain.runtime.sessions import onnx_providers, ort_session
+from vinetrain.runtime.sessions import available_providers, onnx_providers, ort_session
 
-# --runtime: where an ONNX file runs (checkpoints run in PyTorch), and for OpenVINO the precision of its float ops
-RUNTIMES = ("onnxruntime", "openvino", "openvino-bf16")
+# --runtime: where an ONNX file runs (checkpoints run in PyTorch), and for OpenVINO the precision of its float ops;
+# auto: the fastest installed one that computes what the file was checked to compute (resolve_runtime)
+RUNTIMES = ("auto", "onnxruntime", "openvino", "openvino-bf16")
 OPENVINO_PRECISIONS = {"openvino": "fp32", "openvino-bf16": "bf16"}
 
 
 def check_runtime(runtime: str, device: str, path: Path | None = None) -> None:
     if runtime not in RUNTIMES:
         raise VinetrainError(f"--runtime {runtime!r}: choose one of {', '.join(RUNTIMES)}")
-    if runtime == "onnxruntime":
+    if runtime in ("onnxruntime", "auto"):
         return
     if device.startswith("cuda"):
         raise VinetrainError(f"--runtime {runtime} runs on the CPU; --device {device} is ONNX Runtime's or "
@@ -45,21 +47,6 @@ class Predictor(Protocol):
     threshold: float  # on the probabilities, from training (or the file's metadata)
 
     def predict(self, images: Any) -> np.ndarray: ...
-
-
-def as_batch(images: Any) -> np.ndarray:
-    """N x 3 x H x W float32 from a numpy array (or anything numpy reads: a CPU tensor)."""
-    array = np.asarray(images)
-    if array.ndim != 4 or array.shape[1] != 3:
-        raise VinetrainError(f"predict: expected images N x 3 x H x W, got shape {array.shape}")
-    return np.ascontiguousarray(array, dtype=np.float32)
-
-
-def frame_by_frame(run: Callable[[np.ndarray], np.ndarray], batch: np.ndarray, single_batch: bool) -> np.ndarray:
-    """`run` on the whole batch, or on one frame at a time for a model exported at batch 1 (no --dynamic-batch)."""
-    if single_batch and len(batch) != 1:
-        return np.concatenate([run(frame[None]) for frame in batch])
-    return run(batch)
 
 
 class OnnxPredictor:
@@ -85,6 +72,24 @@ class OnnxPredictor:
                               self.single_batch)
 
 
+def resolve_runtime(runtime: str, device: str, path: Path) -> str:
+    """`auto` made concrete: OpenVINO for an ONNX file on the CPU when it is installed, else ONNX Runtime.
+
+    On both CPU families measured (docs/benchmarks.md), OpenVINO's CPU plugin runs this network's FP32 graph
+    faster than ONNX Runtime's (an AVX2 AMD Zen 3: 3.9 against 5.0 ms) and is the only runtime in which an INT8
+    file is faster than FP32; its FP32 output agrees with PyTorch to 1e-5, INT8 files keep 7-bit weights so that
+    their parity holds on every CPU class (vinetrain.core.cpu), and an FP16 file's float16 ops run in float32
+    there (nearer PyTorch, not farther). A GPU stays ONNX Runtime's.
+    """
+    if runtime != "auto":
+        return runtime
+    if path.suffix.lower() != ".onnx" or device.startswith("cuda") or find_spec("openvino") is None:
+        return "onnxruntime"
+    if device == "auto" and "CUDAExecutionProvider" in available_providers():
+        return "onnxruntime"
+    return "openvino"
+
+
 def load_model(path: str | Path, device: str = "auto", runtime: str = "onnxruntime",
                threads: int | None = None) -> Predictor:
     """A Predictor for a vinetrain checkpoint (.pt) or an ONNX file (.onnx), refused with VinetrainError
@@ -94,6 +99,7 @@ def load_model(path: str | Path, device: str = "auto", runtime: str = "onnxrunti
     path = Path(path)
     check_device_name(device)
     check_runtime(runtime, device, path)
+    runtime = resolve_runtime(runtime, device, path)
     if threads is not None and threads < 1:
         raise VinetrainError(f"--threads {threads}: give 1 or more CPU threads, or leave it unset (the runtime's "
                              "default)")

@@ -27,7 +27,7 @@ class Latency:
 def time_until(call: Callable[[], object], runs: int, min_seconds: float = 0.0,
                clock: Callable[[], float] = time.perf_counter) -> Latency:
     """Time every call of `call` until it ran at least `runs` times and for at least `min_seconds`."""
-    durations = []
+    durations: list[float] = []
     start = clock()
     while len(durations) < runs or clock() - start < min_seconds:
         before = clock()

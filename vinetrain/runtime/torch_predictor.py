@@ -11,15 +11,15 @@ from vinetrain.core import paper
 from vinetrain.core.device import resolve_device
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
 from vinetrain.model.registry import WithSigmoid
+from vinetrain.runtime.batch import as_batch
 from vinetrain.runtime.metadata import checkpoint_threshold
-from vinetrain.runtime.predictor import as_batch
 
 
 class TorchPredictor:
     def __init__(self, model: torch.nn.Module, name: str, input_size: tuple[int, int], device: torch.device,
                  threshold: float = paper.SEG_THRESHOLD) -> None:
         # NHWC runs this network's depthwise convs about twice as fast on CPU as well as on CUDA.
-        self.model = WithSigmoid(model).to(device, memory_format=torch.channels_last).eval()
+        self.model = WithSigmoid(model).to(device).to(memory_format=torch.channels_last).eval()
         self.name = name
         self.input_size = input_size
         self.device = device

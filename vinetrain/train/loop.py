@@ -124,7 +124,7 @@ class Trainer:
             # After the weights loaded: a run that cannot start leaves no folder that blocks the retry.
             self._start_run_folder(overwrite)
         # On the device before the optimizer exists, so that restored optimizer state lands there too.
-        self.model.to(self.device, memory_format=self.memory_format)
+        self.model.to(self.device).to(memory_format=self.memory_format)
         self._set_up_optimisation()
         self.rows: list[dict[str, Any]] = []
         self.early = {"best_loss": math.inf, "best_epoch": 0, "bad_epochs": 0}

@@ -83,7 +83,8 @@ PRESETS: dict[str, Appearance] = {
 
 
 def _jitter_rgb(rng: np.random.Generator, base: RGB, spread: float) -> RGB:
-    return tuple(float(np.clip(c * rng.uniform(1 - spread, 1 + spread), 0.0, 1.0)) for c in base)
+    red, green, blue = (float(np.clip(c * rng.uniform(1 - spread, 1 + spread), 0.0, 1.0)) for c in base)
+    return red, green, blue
 
 
 def random_appearance(rng: np.random.Generator) -> Appearance:

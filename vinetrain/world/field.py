@@ -78,12 +78,12 @@ def make_field(rng: np.random.Generator, site: str) -> FieldScene:
     underside = ((value * 7.0) % 1.0 < 0.14).astype(np.float32)  # leaves turned over by wind or growth
     glint = (((value * 13.0) % 1.0 > 0.9) * np.clip(1.0 - centre / 0.35, 0.0, 1.0)).astype(np.float32)
     leaf = np.stack([light, underside, glint], axis=2).astype(np.float32)
-    mips = [leaf]
+    mips: list[np.ndarray] = [leaf]
     for _ in range(LEAF_MIPS - 1):
         mips.append(cv2.resize(mips[-1], None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA))
     tan, kind, distance = _skyline(rng)
     return FieldScene(
-        overcast=params["overcast"],
+        overcast=bool(params["overcast"]),
         weed_height=params["weed_height"],
         cover_green=params["cover_green"],
         puddle_share=params["puddle_share"],

@@ -8,14 +8,11 @@ neighbours."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vinetrain.core.errors import VinetrainError
-
-if TYPE_CHECKING:
-    from vinetrain.world.overhead import Overhead
+from vinetrain.world.camera import Pose
 
 # Sub-metre plant features, in metres.
 TRUNK_HALF_WIDTH = 0.035
@@ -59,6 +56,16 @@ class RowStyle:
 
 
 @dataclass(frozen=True)
+class Overhead:
+    """The canopy spanning the corridors of a pergola or an orchard (vinetrain.world.overhead draws and paints it)."""
+
+    low: float  # underside height under a row line, metres
+    high: float  # underside height over a corridor's midline
+    density: float  # share of the underside covered by leaves (the rest shows sky)
+    texel: float  # metres per texel of the hole texture: the size of the gaps between leaves
+
+
+@dataclass(frozen=True)
 class Layout:
     """Rows side by side, `n_rows` of them, `spacing` apart, optionally curved with radius `curve_radius`.
 
@@ -82,9 +89,9 @@ class Layout:
     def to_world(self, a: np.ndarray | float, across: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """(a, l) -> world (x, y)."""
         a, across = np.asarray(a, np.float64), np.asarray(across, np.float64)
-        if not self.curved:
-            return a, across
         radius = self.curve_radius
+        if radius is None:
+            return a, across
         sign = np.sign(radius)
         theta = a / abs(radius)
         r = abs(radius) - sign * across
@@ -93,9 +100,9 @@ class Layout:
     def to_rows(self, x: np.ndarray | float, y: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """World (x, y) -> (a, l)."""
         x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
-        if not self.curved:
-            return x, y
         radius = self.curve_radius
+        if radius is None:
+            return x, y
         sign = np.sign(radius)
         r = np.hypot(x, y - radius)
         theta = np.arctan2(x, sign * (radius - y))
@@ -119,13 +126,13 @@ class Layout:
         """
         ox, oy = origin
         dx, dy = direction[:, 0:1], direction[:, 1:2]
-        if not self.curved:
+        radius = self.curve_radius
+        if radius is None:
             with np.errstate(divide="ignore", invalid="ignore"):
                 t = (self.row_offsets[None, :] - oy) / dy
             rows = np.broadcast_to(np.arange(self.n_rows), t.shape)
             sin_incidence = np.broadcast_to(np.abs(dy), t.shape)
         else:
-            radius = self.curve_radius
             cx, cy = 0.0, radius
             radii = abs(radius) - np.sign(radius) * self.row_offsets  # (rows,)
             px, py = ox - cx, oy - cy
@@ -150,19 +157,13 @@ class Layout:
         hit_x = ox + np.where(np.isfinite(t), t, 0.0) * dx
         hit_y = oy + np.where(np.isfinite(t), t, 0.0) * dy
         a, _ = self.to_rows(hit_x, hit_y)
-        if self.curved:
+        if radius is not None:
             # Arc length along each row itself, so plant spacing is true on inner and outer rows alike.
-            a = (
-                a
-                * (abs(self.curve_radius) - np.sign(self.curve_radius) * self.row_offsets[rows])
-                / abs(self.curve_radius)
-            )
+            a = a * (abs(radius) - np.sign(radius) * self.row_offsets[rows]) / abs(radius)
         return Hits(distance=t, row=rows, a=a, sin_incidence=np.maximum(sin_incidence, 1e-3))
 
     def pose_on_midline(self, a: float, corridor: int | None = None, offset: float = 0.0, yaw_offset: float = 0.0):
         """A robot pose at `a` along a corridor (default the central one), `offset` metres left of its midline."""
-        from vinetrain.world.camera import Pose
-
         mids = self.corridor_midlines()
         across = mids[len(mids) // 2 if corridor is None else corridor] + offset
         x, y = self.to_world(a, across)

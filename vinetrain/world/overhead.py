@@ -17,7 +17,7 @@ rows behind it, and the rows in front of it hide it, by the same z-depth test as
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from vinetrain.core.config import one_of
 from vinetrain.world import lighting
 from vinetrain.world.appearance import Appearance
 from vinetrain.world.field import MAX_HEIGHT_M
-from vinetrain.world.geometry import RowStyle
+from vinetrain.world.geometry import Overhead, RowStyle
 from vinetrain.world.noise import sample
 
 LAYOUTS = ("vsp", "pergola", "orchard")
@@ -37,14 +37,6 @@ FAR_M = 80.0  # as the row layers: beyond, the overhead is below a pixel
 MARCH_STEPS = 6
 BISECTIONS = 5
 UNDERSIDE_LIGHT = 0.35  # share of the sunlight that reaches the canopy's underside through the leaves
-
-
-@dataclass(frozen=True)
-class Overhead:
-    low: float  # underside height under a row line, metres
-    high: float  # underside height over a corridor's midline
-    density: float  # share of the underside covered by leaves (the rest shows sky)
-    texel: float  # metres per texel of the hole texture: the size of the gaps between leaves
 
 
 def check_layout(source: str, layout: str) -> None:
@@ -64,6 +56,7 @@ def layout_geometry(layout: str, appearance: Appearance,
     def u(low: float, high: float) -> float:
         return float(rng.uniform(low, high))
 
+    rows: dict[str, Any]  # the Appearance fields of the layout's rows
     if layout == "pergola":
         bottom, top = u(1.15, 1.4), u(1.95, 2.05)
         rows = dict(row_spacing=u(2.8, 3.4), plant_spacing=(1.0, 1.5), canopy_bottom=(bottom, bottom + 0.2),

@@ -73,15 +73,15 @@ def photo_appearance(rng: np.random.Generator, site: Appearance) -> Appearance:
     height = _between(CANOPY_HEIGHT_M, stage) * float(rng.uniform(0.85, 1.15))
     density = _between(DENSITY, stage) * float(rng.uniform(0.85, 1.1))
     thickness = _between(THICKNESS_M, stage)
-    green = np.asarray(SPRING_GREEN) * (1 - stage) + np.asarray(SUMMER_GREEN) * stage
-    foliage = tuple(float(np.clip(c * rng.uniform(0.8, 1.2), 0.0, 1.0)) for c in green)
+    season = np.asarray(SPRING_GREEN) * (1 - stage) + np.asarray(SUMMER_GREEN) * stage
+    red, green, blue = (float(np.clip(c * rng.uniform(0.8, 1.2), 0.0, 1.0)) for c in season)
     return dataclasses.replace(
         site,
         canopy_bottom=(cordon, cordon + 0.08),
         canopy_top=(cordon + height, cordon + height + 0.15),
         canopy_density=(density, min(0.95, density + 0.15)),
         canopy_thickness=(thickness, thickness + 0.15),
-        foliage=foliage,
+        foliage=(red, green, blue),
         grass_cover=float(rng.uniform(0.3, 1.0)),
     )
 
@@ -118,6 +118,6 @@ def carrier_shadow(rgb: np.ndarray, mask: np.ndarray, scene: PhotoScene, pose: P
     cv2.ellipse(shape, (round(centre_x), height), (max(1, round(half_w)), max(1, round(reach))), 0, 0, 360, 1.0, -1)
     head = max(1, round(half_w * 0.45))
     cv2.circle(shape, (round(centre_x), round(height - reach - head * 0.6)), head, 1.0, -1)
-    shape = cv2.GaussianBlur(shape, (0, 0), max(0.5, width / 160))
-    shade = 1.0 - np.float32(scene.shadow_strength) * shape * ~mask
+    soft = cv2.GaussianBlur(shape, (0, 0), max(0.5, width / 160))
+    shade = 1.0 - np.float32(scene.shadow_strength) * soft * ~mask
     return (rgb * shade[..., None]).astype(np.float32)

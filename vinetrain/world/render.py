@@ -73,6 +73,7 @@ def render(
     if world.field is None:
         return sensor.clean_image(frame.rgb, world, rng), depth, frame.mask
     rgb = sensor.field_image(frame.rgb, world, pose, k_out, motion, rng)
+    assert frame.fragile is not None  # a field world's frames mark where stereo fails
     return rgb, sensor.field_depth(depth, frame.fragile, world, k_out, rng), frame.mask
 
 
@@ -285,6 +286,7 @@ def _fill_ground_and_sky(world: World, pose: Pose, rays: _Rays, covered: np.ndar
     if world.field is None:
         rgb[ground_pixel] = _shade_ground(world, ga, gl, ground_t)
     else:
+        assert fragile is not None  # kept for a field world
         rgb[ground_pixel], fragile[ground_pixel] = lighting.shade_ground(world, ga, gl, ground_t)
     z_depth[ground_pixel] = ground_t / rays.n_u[gu]
     sv, su = np.nonzero(open_sky & ~below_horizon)

@@ -74,7 +74,9 @@ def field_image(rgb: np.ndarray, world, pose, k: np.ndarray, motion: Motion | No
         sigma = np.float32(look.noise_sigma) * (0.6 + 0.8 * np.sqrt(np.clip(image, 0.0, 1.0)))
         image = image + sigma * rng.standard_normal(image.shape, dtype=np.float32)
     encoded = cv2.imencode(".jpg", gamma(image)[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1]
-    return np.ascontiguousarray(cv2.imdecode(encoded, cv2.IMREAD_COLOR)[..., ::-1])
+    decoded = cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+    assert decoded is not None  # the JPEG encoded just above
+    return np.ascontiguousarray(decoded[..., ::-1])
 
 
 def _glare(world, pose, k: np.ndarray, width: int, height: int) -> np.ndarray | float:

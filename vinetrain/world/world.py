@@ -71,7 +71,7 @@ def make_world(
     # The layout's geometry draws from its own stream, so the vsp world stays the same.
     appearance, style, over = layout_geometry(layout, appearance, np.random.default_rng(site_seed(site, seed) ^ 0xA1B0))
     rng = np.random.default_rng(site_seed(site, seed) ^ 0x5EED)
-    layout = make_layout(
+    rows = make_layout(
         rng,
         spacing=appearance.row_spacing,
         plant_spacing=appearance.plant_spacing,
@@ -98,6 +98,7 @@ def make_world(
     scene = make_field(np.random.default_rng(site_seed(site, seed) ^ 0xF1E1D), site) if realism != "clean" else None
     photo = None
     if realism == "photo":
+        assert scene is not None  # the photo level is the field level and more
         scene, photo = photo_skyline(photo_rng, scene), make_photo(photo_rng)
-    return World(name=site, layout=layout, appearance=appearance, camera=camera or Camera(), textures=textures,
+    return World(name=site, layout=rows, appearance=appearance, camera=camera or Camera(), textures=textures,
                  field=scene, photo=photo)
