@@ -196,3 +196,16 @@ def test_recolouring_turns_and_lightens_the_background_and_may_pale_the_canopy_b
     assert 0.6 - 1e-6 <= min(saturation_ratios) and max(saturation_ratios) <= 1.1 + 1e-6
     assert min(saturation_ratios) < 0.75  # the canopy does pale on some draws
     assert max(np.abs(hue_shifts)) <= 60.0 + 1e-3 and min(hue_shifts) < -30.0 and max(hue_shifts) > 30.0
+
+
+def test_footage_augmentations_soften_and_compress_but_keep_the_picture():
+    from vinetrain.dataset.segmentation import _jpeg, _lower_resolution
+
+    checker = (np.indices((64, 64)).sum(0) % 2).astype(np.float32)[..., None].repeat(3, 2)
+    soft = _lower_resolution(checker, 0.5)
+    assert soft.shape == checker.shape and soft.std() < 0.1 * checker.std()  # pixel-level detail is gone
+    assert soft.mean() == pytest.approx(checker.mean(), abs=0.02)  # the picture's brightness is not
+    noisy = np.random.default_rng(0).random((64, 64, 3), dtype=np.float32)
+    compressed = _jpeg(noisy, 30)
+    assert compressed.dtype == np.float32 and 0.0 <= compressed.min() and compressed.max() <= 1.0
+    assert np.abs(compressed - noisy).mean() > 0.05 and compressed.mean() == pytest.approx(noisy.mean(), abs=0.02)

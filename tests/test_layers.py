@@ -1,7 +1,9 @@
-"""The layering contract of pyproject.toml ([tool.importlinter]) holds, and it does fail on a back-import."""
+"""The layering contract of pyproject.toml ([tool.importlinter]) holds, and it does fail on a back-import; no modules
+import each other round a circle, not even by a deferred import."""
 
 from __future__ import annotations
 
+import ast
 import os
 import shutil
 import subprocess
@@ -32,3 +34,48 @@ def test_a_back_import_breaks_the_contract(tmp_path):
     result = lint_imports(tmp_path)
     assert result.returncode != 0
     assert "vinetrain.model is not allowed to import vinetrain.train" in result.stdout
+
+
+def import_circles(package: Path) -> list[list[str]]:
+    """The circles of imports among the modules of `package`. Every import statement counts, deferred ones and those
+    under TYPE_CHECKING too; `from P import M` of a module M counts as an import of M alone."""
+    files = {".".join(p.relative_to(package.parent).with_suffix("").parts).removesuffix(".__init__"): p
+             for p in package.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in files.items():
+        imported = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name for alias in node.names if alias.name in files}
+            elif isinstance(node, ast.ImportFrom) and node.module in files:
+                modules = {f"{node.module}.{alias.name}" for alias in node.names} & files.keys()
+                imported |= modules if len(modules) == len(node.names) else modules | {node.module}
+        graph[name] = imported - {name}
+    circles, done, path_now = [], set(), []
+
+    def visit(name: str) -> None:
+        path_now.append(name)
+        for other in sorted(graph[name]):
+            if other in path_now:
+                circles.append(path_now[path_now.index(other):] + [other])
+            elif other not in done:
+                visit(other)
+        path_now.pop()
+        done.add(name)
+
+    for name in sorted(graph):
+        if name not in done:
+            visit(name)
+    return circles
+
+
+def test_no_modules_import_each_other_round_a_circle():
+    assert import_circles(ROOT / "vinetrain") == []
+
+
+def test_a_deferred_import_back_makes_a_circle(tmp_path):
+    shutil.copytree(ROOT / "vinetrain", tmp_path / "vinetrain", ignore=shutil.ignore_patterns("__pycache__"))
+    with (tmp_path / "vinetrain" / "core" / "errors.py").open("a") as handle:
+        handle.write("\n\ndef _back() -> None:\n    from vinetrain.core.io import read_json  # noqa: F401\n")
+    circles = import_circles(tmp_path / "vinetrain")
+    assert [set(circle) for circle in circles] == [{"vinetrain.core.errors", "vinetrain.core.io"}], circles

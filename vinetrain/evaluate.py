@@ -174,7 +174,7 @@ def evaluate(model: str | Path, data: str | Path | None = None, split: str = "te
         raise VinetrainError("evaluate: --masks and --ignore go with --images, not with --data (a data set "
                              "carries its own)")
     inputs = [path for path in (model, data, images, masks, ignore) if path is not None]
-    label = split if data is not None else _folder_label(Path(images))
+    label = split if images is None else _folder_label(Path(images))
     outputs = _Outputs.of(json_path, out, Path(model).parent / f"eval-{label}")
     check_outputs(outputs.checks, inputs, overwrite, folders=("--out", "the overlays"))
     if data is not None:
@@ -183,6 +183,7 @@ def evaluate(model: str | Path, data: str | Path | None = None, split: str = "te
             raise VinetrainError(f"{data}: the {split!r} split is empty; nothing to evaluate")
         ids = [sample.id for sample in dataset.samples]
     else:
+        assert images is not None and masks is not None  # checked above: no --data, so --images and --masks
         folder = pair_folders(images, masks, ignore, skip_unpaired)
         ids = folder.ids
     predictor = load_model(model, device)
@@ -223,16 +224,17 @@ def evaluate(model: str | Path, data: str | Path | None = None, split: str = "te
         folder_out = stack.enter_context(staged_dir(outputs.folder, overwrite)) if outputs.folder else None
 
         def placed(path: Path) -> Path:  # inside --out: into its staging folder
-            if folder_out is None or outputs.folder.resolve() not in path.resolve().parents:
+            if folder_out is None or outputs.folder is None or outputs.folder.resolve() not in path.resolve().parents:
                 return path
             return folder_out / path.resolve().relative_to(outputs.folder.resolve())
 
         write_json(placed(outputs.json), metrics)
         write_csv(placed(outputs.frames), rows)
-        overlay_dir = folder_out if folder_out is not None else \
-            stack.enter_context(staged_dir(outputs.overlays, overwrite)) if picks else None
-        for index, rgb, predicted, truth, ignore_mask in frames(sorted(picks)):
-            write_rgb(overlay_dir / picks[index], overlay(rgb, predicted, truth, ignore_mask))
+        if picks:
+            overlay_dir = folder_out if folder_out is not None else \
+                stack.enter_context(staged_dir(outputs.overlays, overwrite))
+            for index, rgb, predicted, truth, ignore_mask in frames(sorted(picks)):
+                write_rgb(overlay_dir / picks[index], overlay(rgb, predicted, truth, ignore_mask))
     return Evaluation(metrics=metrics, json=outputs.json,
                       overlays=sorted(outputs.overlays / name for name in picks.values()))
 

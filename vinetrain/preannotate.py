@@ -67,7 +67,8 @@ class PreannotateSettings:
 
 def probabilities(predictor: Predictor, rgb: np.ndarray) -> np.ndarray:
     """The model's canopy probabilities at its input size: float32 H x W."""
-    return np.asarray(predictor.predict(to_network_input(rgb, tuple(predictor.input_size))))[0, 0]
+    height, width = predictor.input_size
+    return np.asarray(predictor.predict(to_network_input(rgb, (height, width))))[0, 0]
 
 
 def canopy_mask(predictor: Predictor, rgb: np.ndarray) -> np.ndarray:
@@ -139,14 +140,15 @@ def canopy_polygons(mask: np.ndarray, tolerance: float = 2.0, min_area: int = 64
     rings = [_simplify(contour, tolerance) for contour in contours]
     polygons = []
     for index, (_, _, child, parent) in enumerate(hierarchy[0]):
-        if parent != -1 or rings[index] is None:
+        ring = rings[index]
+        if parent != -1 or ring is None:
             continue
         holes = []
         while child != -1:  # RETR_CCOMP: an outline's children are its holes, linked by `next`
             if rings[child] is not None:
                 holes.append(_oriented(rings[child], clockwise=True))
             child = hierarchy[0][child][0]
-        polygons.append(_bridge(_oriented(rings[index], clockwise=False), holes))
+        polygons.append(_bridge(_oriented(ring, clockwise=False), holes))
     return polygons
 
 
@@ -221,7 +223,7 @@ def preannotate(model: str | Path, images: str | Path, out: str | Path,
     chosen = files
     if settings.select is not None:
         scores = [uncertainty(probabilities(predictor, read_rgb(path)), predictor.threshold,
-                              ignored_at(ignore, path, tuple(predictor.input_size)))
+                              ignored_at(ignore, path, predictor.input_size))
                   for path in track(files, "ranking frames", total=len(files))]
         chosen = [files[index] for index in select_frames(scores, settings.select)]
     annotated = []

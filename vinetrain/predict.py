@@ -18,6 +18,7 @@ from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -60,7 +61,7 @@ class PredictSettings(SPCSettings):
 
 @dataclass(frozen=True)
 class Prediction:
-    rows: list[dict[str, object]]  # one per frame, the CSV's columns
+    rows: list[dict[str, Any]]  # one per frame, the CSV's columns
     out: Path
     video: Path | None
 
@@ -138,9 +139,9 @@ def predict(model: str | Path, source: str | Path, out: str | Path, settings: Pr
         if not frames.has_depth:
             warn_no_depth(f"{source} has no depth")
         pipeline = FramePipeline(predictor, settings.spc(), "stop", threshold=settings.threshold)
-        rows: list[dict[str, object]] = []
+        rows: list[dict[str, Any]] = []
         shown = _run(pipeline, track(frames.frames, "predicting", total=frames.total), staging, rows)
-        target = staging / video.resolve().relative_to(out.resolve()) if inside else video
+        target = staging / video.resolve().relative_to(out.resolve()) if inside and video is not None else video
         if target is not None:
             fps = settings.fps or (frames.rate / settings.every if frames.rate else FOLDER_FPS)
             write_video(target, _one_size(shown), fps)
@@ -152,13 +153,15 @@ def predict(model: str | Path, source: str | Path, out: str | Path, settings: Pr
 
 
 def _run(pipeline: FramePipeline, frames: Iterator[tuple[str, np.ndarray, np.ndarray | None]], staging: Path,
-         rows: list[dict[str, object]]) -> Iterator[np.ndarray]:
+         rows: list[dict[str, Any]]) -> Iterator[np.ndarray]:
     """Each frame's mask and overlay written and its row appended to `rows`; yields the overlays, in order."""
+    predictor, threshold = pipeline.predictor, pipeline.threshold
+    assert predictor is not None and threshold is not None  # predict's pipeline runs a network
     for name, rgb, depth in frames:
         prepared = pipeline.prepare(rgb, depth)
-        probabilities = pipeline.predictor.predict(prepared.batch)[0, 0]
-        command = pipeline.control(probabilities > pipeline.threshold, prepared.depth)
-        mask = full_size_mask(probabilities, rgb.shape[:2], pipeline.threshold)
+        probabilities = predictor.predict(prepared.batch)[0, 0]
+        command = pipeline.control(probabilities > threshold, prepared.depth)
+        mask = full_size_mask(probabilities, rgb.shape[:2], threshold)
         abscissa_px = frame_abscissa(command, probabilities.shape[1], rgb.shape[1])
         write_mask(staging / "masks" / f"{name}.png", mask)
         shown = overlay(rgb, mask, abscissa_px)

@@ -20,6 +20,7 @@ from PyPI (`pip install vinetrain[ros2]`).
 from __future__ import annotations
 
 import contextlib
+import importlib
 import signal
 import threading
 import time
@@ -160,7 +161,7 @@ def run_ros1(settings: NodeSettings, make_core: Callable[[NodeSettings], NodeCor
     (`_name:=value`). `rospy`/`msgs` (a namespace with Twist, Image, CompressedImage) for tests."""
     if rospy is None:
         try:
-            import rospy
+            rospy = importlib.import_module("rospy")  # the parameter's stand-in, if a test gave none
             from geometry_msgs.msg import Twist
             from sensor_msgs.msg import CompressedImage, Image
         except ImportError as exc:

@@ -21,6 +21,7 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
+from typing import Any
 
 import numpy as np
 
@@ -100,7 +101,7 @@ def annotate_refine(
     overwrite: bool = False,
     ignore: str | Path | None = None,
     label_format: str | None = None,
-) -> list[dict[str, object]]:
+) -> list[dict[str, Any]]:
     """Write one mask per annotated image of `via` into `out`, refined by a Gaussian mixture unless not `refine`.
 
     `labels` ("key=value") keep only the regions whose attributes match; `shared` fits one mixture on a sample
@@ -254,7 +255,7 @@ def _shared_model(jobs: Sequence[_Job], options: _Options, workers: int) -> Cano
     return fit_canopy_model(feats, rgb, options.settings)
 
 
-def _process(task: tuple[_Job, _Options, Path, CanopyModel | None]) -> tuple[dict[str, object], list[str]]:
+def _process(task: tuple[_Job, _Options, Path, CanopyModel | None]) -> tuple[dict[str, Any], list[str]]:
     job, options, staging, model = task
     rgb, rough, clipped = _rough(job, options)
     settings = options.settings

@@ -276,11 +276,12 @@ def _torch_row(checkpoint: Path, device: str, context: _Context) -> Row:
 
     settings = context.settings
     runner, input_size = runners.torch_runner(checkpoint, settings.threads, settings.batch, device)
+    size_mb = _state_dict_mb(checkpoint)
     base = dict(device=_device(settings, runner.device_kind, context.root), provider="pytorch",
-                graph_optimization="N", precision="fp32", model=checkpoint.name, size_mb=_state_dict_mb(checkpoint),
+                graph_optimization="N", precision="fp32", model=checkpoint.name, size_mb=size_mb,
                 batch=settings.batch, threads=settings.threads)
     state, network, _ = load_network(checkpoint)
-    model = _Model(checkpoint.name, checkpoint, "fp32", base["size_mb"], input_size, checkpoint_threshold(state),
+    model = _Model(checkpoint.name, checkpoint, "fp32", size_mb, input_size, checkpoint_threshold(state),
                    count_macs(network, *input_size), None)
     return _checked(_measure(runner, base, context), runner, model, context)
 
@@ -356,11 +357,12 @@ def _measure(runner: runners.Runner, base: dict[str, Any], context: _Context) ->
         return latency.runs
 
     measured = None
-    if meter is not None:
+    if meter is not None and idle_watts is not None:  # an open meter has measured the idle power
         measured = energy.measure_busy(meter, run_for, max(settings.min_seconds, 1e-3), idle_watts)
     else:
         run_for(settings.min_seconds)
     per_frame = 1.0 / settings.batch
+    assert latency is not None  # run_for ran, with the meter or without
     return Row(**base, latency_ms_mean=latency.mean_ms, latency_ms_std=latency.std_ms,
                latency_ms_p50=latency.p50_ms, latency_ms_p90=latency.p90_ms,
                throughput_fps=settings.batch * 1000.0 / latency.mean_ms,

@@ -125,7 +125,10 @@ def openvino_runner(path: Path, precision: str, threads: int | None, batch: int,
 def torch_runner(checkpoint: Path, threads: int | None, batch: int, device: str) -> tuple[Runner, tuple[int, int]]:
     import torch
 
+    from vinetrain.runtime.torch_predictor import TorchPredictor
+
     predictor = load_model(checkpoint, device)
+    assert isinstance(predictor, TorchPredictor)  # a checkpoint runs in PyTorch
     if threads is not None:
         torch.set_num_threads(threads)
     frames = torch.from_numpy(random_input(batch, predictor.input_size)).to(predictor.device)

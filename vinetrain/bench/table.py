@@ -124,7 +124,7 @@ def _cells(row: dict[str, Any], reasons: list[str]) -> list[str]:
             _number(row["peak_rss_mb"], 0), _parity(row), _number(row.get("test_iou"), 3), row["model"]]
 
 
-def _paper_cells(ref: dict[str, Any]) -> list[str]:
+def _paper_cells(ref: paper.Table1Row) -> list[str]:
     return [f"{ref['device']} (paper)", "paper's runtime", ref["go"], ref["wp"], "", "",
             f"{ref['latency_ms']:g} +- {ref['latency_std_ms']:g}", "", "", "", "", f"{ref['energy_mj']:g}", "paper",
             f"{ref['size_mb']:g}", "", "", "", "Aghi et al. 2021"]

@@ -40,7 +40,7 @@ def ros_node_command(
     from vinetrain.ros_node import NodeCore, run_ros1, run_ros2
     from vinetrain.runtime.predictor import load_model
 
-    settings = settings.build()
+    node = settings.build()
     if ros not in ("auto", "1", "2"):
         raise VinetrainError(f"--ros {ros!r}: choose 1, 2 or auto")
     if ros == "auto":
@@ -51,13 +51,15 @@ def ros_node_command(
         raise VinetrainError(f"unexpected argument {ros_args[0]!r}: ROS 2 arguments follow --ros-args")
     if ros == "1" and (stray := [arg for arg in ros_args if ":=" not in arg]):
         raise VinetrainError(f"unexpected argument {stray[0]!r}: ROS 1 arguments are NAME:=VALUE")
-    predictor = load_model(model, device, settings.runtime, settings.threads)
+    predictor = load_model(model, device, node.runtime, node.threads)
 
     def make_core(final: NodeSettings) -> NodeCore:
         # Loaded before ROS starts, so that a bad model fails at once; ROS parameters may still change its runtime.
-        same = (final.runtime, final.threads) == (settings.runtime, settings.threads)
+        same = (final.runtime, final.threads) == (node.runtime, node.threads)
         used = predictor if same else load_model(model, device, final.runtime, final.threads)
-        pipeline = FramePipeline(used, final.spc(), on_fault=final.on_fault, threshold=final.threshold)
+        # on_fault is checked by NodeSettings, typed str until the choice is declared once (issue 33).
+        pipeline = FramePipeline(used, final.spc(), on_fault=final.on_fault,  # type: ignore[arg-type]
+                                 threshold=final.threshold)
         return NodeCore(pipeline, final)
 
-    (run_ros1 if ros == "1" else run_ros2)(settings, make_core, ros_args)
+    (run_ros1 if ros == "1" else run_ros2)(node, make_core, ros_args)

@@ -64,7 +64,8 @@ class FramePipeline:
         self.threshold = None if predictor is None else predictor.threshold if threshold is None else threshold
         self.controller = make_controller(config, on_fault)
         if predictor is not None:
-            self.mask_size = tuple(predictor.input_size)
+            height, width = predictor.input_size
+            self.mask_size: tuple[int, int] = (height, width)
         else:
             from vinetrain.core import paper
 
@@ -81,13 +82,16 @@ class FramePipeline:
                                  self._small_depth(depth))
         if self.predictor is None:
             raise VinetrainError("no network to segment with: this pipeline takes masks")
+        assert rgb is not None  # exactly one of rgb and mask, checked above
         _check_depth(rgb.shape[:2], depth)
         return PreparedFrame(to_network_input(rgb, self.mask_size), None, self._small_depth(depth))
 
     def segment_prepared(self, frame: PreparedFrame) -> np.ndarray:
         """The frame's mask: the network's probabilities above the threshold, or the given mask."""
         if frame.batch is None:
+            assert frame.mask is not None  # a frame without a batch carries its given mask
             return frame.mask
+        assert self.predictor is not None  # prepare makes a batch only for a network
         return self.predictor.predict(frame.batch)[0, 0] > self.threshold
 
     def control(self, mask: np.ndarray, depth: np.ndarray | None) -> Command:

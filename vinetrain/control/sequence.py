@@ -19,6 +19,7 @@ import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -49,7 +50,7 @@ class Frame:
     depth: np.ndarray | None
 
 
-def command_row(name: str, command: Command) -> dict[str, object]:
+def command_row(name: str, command: Command) -> dict[str, Any]:
     def number(value: float | None) -> str:
         return "" if value is None else f"{value:.6f}"
 
@@ -106,7 +107,7 @@ def _depth(depth_files: list[Path] | None, index: int, shape: tuple[int, int]) -
 
 @dataclass(frozen=True)
 class ControlRun:
-    rows: list[dict[str, object]]  # one per frame, the CSV's columns
+    rows: list[dict[str, Any]]  # one per frame, the CSV's columns
     timing: dict  # LoopTimes.summary: frames/s and each stage's share of the frame time
 
 
@@ -158,7 +159,7 @@ def _without_network(settings: ControlSettings) -> ControlSettings:
 
 
 def _run(pipeline: FramePipeline, sequence: Iterator[Frame], total: int | None,
-         read_ahead: int) -> tuple[list[dict[str, object]], LoopTimes]:
+         read_ahead: int) -> tuple[list[dict[str, Any]], LoopTimes]:
     times = LoopTimes()
 
     def prepared() -> Iterator[tuple[str, PreparedFrame]]:
@@ -200,9 +201,9 @@ def recording(rgb: str | Path | None, depth: str | Path | None,
             yield _first_checked(Frame(name, image, None, metres) for name, image, metres in stream), total, True
         return
     # The frames' errors come here, before the model loads.
-    sequence, total = frames(Path(rgb) if rgb else None, Path(depth) if depth else None,
+    sequence, count = frames(Path(rgb) if rgb else None, Path(depth) if depth else None,
                              Path(masks) if masks else None)
-    yield _first_checked(sequence), total, depth is not None
+    yield _first_checked(sequence), count, depth is not None
 
 
 def _first_checked(sequence: Iterator[Frame]) -> Iterator[Frame]:

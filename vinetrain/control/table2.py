@@ -90,16 +90,21 @@ def _table2(site: Site, groups: dict[str, list[dict[str, str]]], predictor: Pred
         images = [site.images / row["file"] for row in rows]
         depths = paired_depth(images, site.depth, "depth/") if site.has_depth() else [None] * len(images)
         pipeline = FramePipeline(predictor, settings.spc(), on_fault="hold", threshold=settings.threshold)
-        abscissa, v_x, w_z, faults = [], [], [], 0
+        abscissa: list[float] = []
+        v_x: list[float] = []
+        w_z: list[float] = []
+        faults = 0
         for image, depth_file in track(list(zip(images, depths, strict=True)), f"control-eval {orientation}",
                                        total=len(rows)):
             command = _step(pipeline, site, image, read_depth(depth_file) if depth_file is not None else None)
             if command.fault:
                 faults += 1
                 continue
-            abscissa.append(command.abscissa)
-            v_x.append(command.v_x_raw)
-            w_z.append(command.w_z_raw)
+            a, v, w = command.abscissa, command.v_x_raw, command.w_z_raw
+            assert a is not None and v is not None and w is not None  # a frame without a fault has all three
+            abscissa.append(a)
+            v_x.append(v)
+            w_z.append(w)
         (a_mean, a_std), (v_mean, v_std), (w_mean, w_std) = _stats(abscissa), _stats(v_x), _stats(w_z)
         results[orientation] = {"abscissa_mean": a_mean, "abscissa_std": a_std, "v_x_mean": v_mean, "v_x_std": v_std,
                                 "w_z_mean": w_mean, "w_z_std": w_std, "fault_rate": faults / len(rows),

@@ -248,7 +248,7 @@ def load_config(cls: type[C], path: str | Path | None = None, overrides: Mapping
 def _own_settings(cls: type, recorded: Mapping[str, Any], source: str) -> dict[str, Any]:
     """The settings of `cls` among those a CSV output recorded: another command's (control's CSV given to
     control-eval) holds some that this command has not, left out with a word, not refused as a typo would be."""
-    fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    fields = {f.name for f in dataclasses.fields(cls)}
     other = sorted(set(recorded) - fields)
     if other:
         warnings.warn(f"{source}: recorded setting(s) {', '.join(other)} are not settings of this command; left out",

@@ -65,7 +65,7 @@ def mask_scores(predicted: np.ndarray, truth: np.ndarray, ignore: np.ndarray | N
     return float(iou[0]), float(accuracy[0])
 
 
-def summarize(iou: Sequence[float], accuracy: Sequence[float],
+def summarize(iou: Sequence[float] | np.ndarray, accuracy: Sequence[float] | np.ndarray,
               levels: Sequence[float] = paper.PRECISION_IOU_LEVELS) -> dict:
     """Mean IoU, mean pixel accuracy and precision at IoU > each level, over the given images.
 

@@ -122,7 +122,7 @@ class DemoConfig:
         self.few_shot_settings(batch=1)  # its checks, before any stage runs; the stage's batch is the training config's
 
     @classmethod
-    def quick(cls, **changes: object) -> DemoConfig:
+    def quick(cls, **changes: Any) -> DemoConfig:
         """Tiny sizes that still run every stage (a test, or a first look): about half a minute on 2 cores."""
         tiny = {"frames": 2, "width": 160, "height": 120, "workers": 1, "epochs": 1, "finetune_epochs": 1,
                 "bench_seconds": 0.0, "sim_trials": 1, "sim_seeds": 1, "sim_row_length": 3.0,
@@ -316,7 +316,8 @@ def _few_shot(stages: Stages, config: DemoConfig, out: Path, train_config: Path)
 def _real_rows(stages: Stages, config: DemoConfig, out: Path, train_config: Path) -> None:
     """The few-shot curve's real-frame variant, when real frames are given: the demo's network (synthetic sites
     only) on them as it is, and fine-tuned on a few of them as the few_shot stage fine-tunes."""
-    if config.real is None:
+    real = config.real
+    if real is None:
         return
     from vinetrain.core.config import load_config
     from vinetrain.experiments.real_rows import real_rows
@@ -325,9 +326,9 @@ def _real_rows(stages: Stages, config: DemoConfig, out: Path, train_config: Path
     settings = config.few_shot_settings(load_config(TrainConfig, train_config).batch_size)
 
     def work(folder: Path) -> dict[str, Any]:
-        return real_rows(config.real, folder, out / "train" / "run" / "best.pt", [config.real_frames], settings)
+        return real_rows(real, folder, out / "train" / "run" / "best.pt", [config.real_frames], settings)
 
-    stages.run("real_rows", {"settings": asdict(settings), "real": str(Path(config.real).resolve()),
+    stages.run("real_rows", {"settings": asdict(settings), "real": str(Path(real).resolve()),
                              "frames": config.real_frames}, ("train",), work)
 
 
@@ -347,7 +348,7 @@ def _prune(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     stages.run("prune", {"finetune_epochs": config.finetune_epochs}, ("train",), work)
 
 
-EXPORTS = {  # file name -> (source stage, ExportSettings keywords)
+EXPORTS: dict[str, tuple[str, dict[str, Any]]] = {  # file name -> (source stage, ExportSettings keywords)
     "fp32.onnx": ("train", {}),
     "fp16.onnx": ("train", {"fp16": True, "fp16_mode": "weights"}),
     "int8.onnx": ("train", {"int8": True}),
@@ -483,8 +484,9 @@ def _link_source(source: Path, synth_site: Path, masks: Path) -> Path:
 def print_results(results: dict, console: Console) -> None:
     table = Table(title=f"trained on {results['train_site']}, tested on the unseen {results['test_site']} "
                         f"(threshold {paper.SEG_THRESHOLD})")
-    for name, justify in (("figure", "left"), ("vinetrain (synthetic)", "right"), ("paper (real vineyards)", "right")):
-        table.add_column(name, justify=justify)
+    table.add_column("figure")
+    table.add_column("vinetrain (synthetic)", justify="right")
+    table.add_column("paper (real vineyards)", justify="right")
     for row in summary_rows(results):
         table.add_row(*row)
     console.print(table)

@@ -21,6 +21,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import yaml
@@ -114,7 +115,9 @@ class Site:
 
     def __init__(self, folder: Path, work: Path, settings: FewShotSettings, workers: int = 1) -> None:
         self.name = folder.name
-        self.realism = read_json(folder.parent / "synth.json")["realism"]
+        synth = read_json(folder.parent / "synth.json")
+        assert isinstance(synth, dict)  # vinetrain synth's record of the site's folder
+        self.realism: str = synth["realism"]
         refined = work / "refined"
         if not refined.is_dir():
             annotate_refine(folder / "via.json", folder / "images", refined, workers=workers)
@@ -145,7 +148,22 @@ def _row(sample: Sample, root: Path, split: str, copy: int = 0) -> dict[str, str
             "mask": str((root / sample.mask).resolve()), "depth": "", "sha256": ""}
 
 
-def run_data(folder: Path, site: Site, chosen: Sequence[Sample], epoch_images: int) -> Path:
+class SiteData(Protocol):
+    """What run_data and fine_tune read of a site: a Site, or real_rows' RealSite."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def realism(self) -> str: ...
+    @property
+    def refined_ds(self) -> Path: ...
+    @property
+    def truth_ds(self) -> Path: ...
+    @property
+    def test(self) -> list[Sample]: ...
+
+
+def run_data(folder: Path, site: SiteData, chosen: Sequence[Sample], epoch_images: int) -> Path:
     """A data set (manifest only, pointing into the built ones): train = `chosen` in turn to `epoch_images` rows,
     val = up to 4 of them (the loop needs a validation split; nothing is selected on it), test = the test block."""
     by_id = {s.id: s for s in chosen}
@@ -178,14 +196,16 @@ def check_steps(settings: FewShotSettings) -> None:
         epochs_of(getattr(settings, name), settings, name)
 
 
-def fine_tune(out: Path, name: str, site: Site, chosen: Sequence[Sample], pretrained: Path | None, steps: int,
+def fine_tune(out: Path, name: str, site: SiteData, chosen: Sequence[Sample], pretrained: Path | None, steps: int,
               settings: FewShotSettings) -> dict:
     """Test IoU and pixel accuracy after `steps` steps on `chosen` (cached in OUT/results/NAME.json)."""
     from vinetrain.train.loop import train  # torch: the demo's settings import this module without it
 
     cached = out / "results" / f"{name}.json"
     if cached.is_file():
-        return read_json(cached)
+        result = read_json(cached)
+        assert isinstance(result, dict)  # this function's own record, below
+        return result
     epochs = epochs_of(steps, settings)
     start = time.perf_counter()
     data = run_data(out / "data" / "runs" / name, site, chosen, settings.epoch_images)

@@ -33,8 +33,10 @@ def to_onnx(model: nn.Module, input_size: tuple[int, int], opset: int, dynamic_b
         # The TorchScript exporter announces its deprecation and warns that the traced sizes are constants, which
         # is what an export at a fixed input size wants.
         warnings.simplefilter("ignore")
-        torch.onnx.export(graph, (example,), buffer, dynamo=False, opset_version=opset, input_names=[INPUT],
-                          output_names=[OUTPUT], dynamic_axes=axes, do_constant_folding=True)
+        # A file-like object is one of the targets torch.onnx.export documents; its annotation names paths only.
+        torch.onnx.export(graph, (example,), buffer, dynamo=False,  # type: ignore[arg-type]
+                          opset_version=opset, input_names=[INPUT], output_names=[OUTPUT], dynamic_axes=axes,
+                          do_constant_folding=True)
     exported = onnx.load_from_string(buffer.getvalue())
     onnx.checker.check_model(exported)
     return exported

@@ -97,8 +97,11 @@ def channel_spec(model: nn.Module) -> dict[str, list[int]]:
 def _resized(module: nn.Module, widths: list[int]) -> nn.Module:
     if isinstance(module, nn.Conv2d):
         in_channels, out_channels, groups = widths
-        return nn.Conv2d(in_channels, out_channels, module.kernel_size, module.stride, module.padding,
-                         module.dilation, groups, module.bias is not None, module.padding_mode)
+        # A Conv2d's kernel size, stride, padding and dilation are pairs, which torch types tuple[int, ...].
+        return nn.Conv2d(in_channels, out_channels, module.kernel_size, module.stride,  # type: ignore[arg-type]
+                         module.padding, module.dilation, groups, module.bias is not None,  # type: ignore[arg-type]
+                         module.padding_mode)
+    assert isinstance(module, nn.BatchNorm2d)  # a pruned model resizes its convs and their BatchNorms only
     return nn.BatchNorm2d(widths[0], module.eps, module.momentum, module.affine, module.track_running_stats)
 
 

@@ -107,6 +107,7 @@ class PaperHead(nn.Module):
         x = self.high_classifier(self.dropout(self.cbr(high) * gate))
         x = self.upsample(x, low.shape[-2:]) + self.low_classifier(low)
         if self.fine_classifier is not None:
+            assert fine is not None  # a model with the fine head passes its tap
             x = self.upsample(x, fine.shape[-2:]) + self.fine_classifier(fine)
         return self.upsample(x, size)
 

@@ -97,7 +97,7 @@ def _as_features(state: dict[str, torch.Tensor]) -> tuple[dict[str, torch.Tensor
 def load_backbone(model: nn.Module, state: dict[str, torch.Tensor], source: str) -> LoadReport:
     """Copy the matching tensors of `state` into `model`'s backbone; raise if none match."""
     features, unused = _as_features(state)
-    prefix = model.backbone_state_prefix()
+    prefix: str = model.backbone_state_prefix()  # type: ignore[operator]  # each of vinetrain.model's has it
     own = {k[len(prefix):]: v for k, v in model.state_dict().items() if k.startswith(prefix)}
     report = LoadReport(source=source, unused=unused + len(set(features) - set(own)))
     matched = {}

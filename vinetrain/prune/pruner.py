@@ -57,6 +57,7 @@ def prune(checkpoint: str | Path, out: str | Path, settings: PruneSettings = Pru
     pruned = _as_checkpoint(model, state, settings, checkpoint)
     rows: list[dict] = []
     if settings.finetune_epochs:
+        assert data is not None  # _check_paths refused fine-tuning without data
         model, rows = _finetune(pruned, state, data, out, settings, device)
         if settings.method == "unstructured":
             _reapply_zeros(model, zeros)
@@ -150,7 +151,7 @@ def _prune_weights(model: nn.Module, ratio: float) -> dict[str, torch.Tensor]:
                                     pruning_method=torch_prune.L1Unstructured, amount=ratio)
     masks = {}
     for name, module in convs.items():
-        masks[name] = module.weight_mask.detach().clone()
+        masks[name] = module.get_buffer("weight_mask").detach().clone()
         torch_prune.remove(module, "weight")
     return masks
 

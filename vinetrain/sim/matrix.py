@@ -36,7 +36,8 @@ def closed_loop_matrix(predictor: Predictor | None, base: SimConfig = SimConfig(
     rows = []
     sources = [(name, predictor if name == "network" else None) for name in MASKS if name in masks]
     for layout, controller, world in product(layouts, controllers, worlds):
-        config = replace(base, layout=layout, controller=controller, world=world)
+        # The choices come from their tuples, typed str until each is declared once (issue 33).
+        config = replace(base, layout=layout, controller=controller, world=world)  # type: ignore[arg-type]
         for masks_name, model in sources:
             summary = simulate(model, config).summary()
             row = {"layout": layout, "controller": controller, "world": world, "masks": masks_name,

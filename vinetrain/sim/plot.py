@@ -17,7 +17,7 @@ def plot_paths(result: SimResult, path: str | Path) -> Path:
     run = result.runs[0]
     layout = run.world.layout
     figure, (top, error) = plt.subplots(2, 1, figsize=(9, 6.5))
-    every_a = np.linspace(0, max(max(layout.to_rows(*zip(*t.path, strict=True))[0]) for t in run.trials if t.path)
+    every_a = np.linspace(0, max(max(layout.to_rows(*np.asarray(t.path).T)[0]) for t in run.trials if t.path)
                           + 2, 200)
     for offset in layout.row_offsets:
         if abs(offset - run.midline) < layout.spacing * 1.5:

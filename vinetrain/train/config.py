@@ -3,6 +3,7 @@ defaults are the paper's."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -66,7 +67,7 @@ class TrainConfig:
             in_range(SOURCE, "max_minutes", self.max_minutes, 0.0, float("inf"), low_open=True)
 
 
-def resolve_config(config: str | Path | None, overrides: dict[str, Any] | None,
+def resolve_config(config: str | Path | None, overrides: Mapping[str, Any] | None,
                    resume: str | Path | None) -> tuple[TrainConfig, dict[str, Any] | None]:
     """The job's TrainConfig and, when resuming, the checkpoint it continues from."""
     if resume is None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,8 +38,10 @@ METRIC_COLUMNS = ("epoch", "train_loss", "val_loss", "val_iou", "val_pixel_accur
                   "seconds", "images_per_s")
 
 
-def _as_numpy(*tensors: torch.Tensor) -> list[np.ndarray]:
-    return [tensor.detach().cpu().numpy() for tensor in tensors]
+def _scores(logits: torch.Tensor, masks: torch.Tensor, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """per_image_scores of a batch's logits against its masks."""
+    probabilities = torch.sigmoid(logits.float()).detach().cpu().numpy()
+    return per_image_scores(probabilities, masks.detach().cpu().numpy(), threshold)
 
 
 def _mean_of_scored(iou: np.ndarray) -> float:
@@ -64,7 +67,7 @@ class NonFiniteLoss(Exception):
 
 
 def train(data: str | Path | None, out: str | Path | None = None, config: str | Path | None = None,
-          overrides: dict[str, Any] | None = None, device: str = "auto", resume: str | Path | None = None,
+          overrides: Mapping[str, Any] | None = None, device: str = "auto", resume: str | Path | None = None,
           overwrite: bool = False, start_from: str | Path | None = None,
           on_interrupt: str | None = None) -> TrainResult:
     """Train a segmenter on DS `data` into the run folder `out` (or continue the run folder `resume`).
@@ -81,6 +84,7 @@ def train(data: str | Path | None, out: str | Path | None = None, config: str | 
         raise VinetrainError(f"{start_from}: a {initial['arch']!r} checkpoint cannot start a {cfg.model!r} run")
     if resume is not None:
         out = Path(out) if out is not None else Path(resume)
+        assert checkpoint is not None  # resolve_config read the resumed run's checkpoint
         data = data if data is not None else checkpoint["data"]
     if data is None or out is None:
         raise VinetrainError("train: --data and --out are required (unless resuming a run with --resume)")
@@ -179,7 +183,8 @@ class Trainer:
     def _set_up_optimisation(self) -> None:
         params, cfg = self.model.parameters(), self.cfg
         if cfg.optimizer == "rmsprop":
-            self.optimizer = torch.optim.RMSprop(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+            self.optimizer: torch.optim.Optimizer = torch.optim.RMSprop(params, lr=cfg.lr,
+                                                                        weight_decay=cfg.weight_decay)
         else:
             self.optimizer = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.scheduler = (torch.optim.lr_scheduler.CosineAnnealingLR(self.optimizer, T_max=cfg.epochs)
@@ -235,7 +240,7 @@ class Trainer:
         """Freeze or thaw the backbone; DDP registers trainable parameters when built, so rebuild it on change."""
         if frozen == self._frozen:
             return
-        for p in self.model.backbone.parameters():
+        for p in self.model.get_submodule("backbone").parameters():
             p.requires_grad_(not frozen)
         self._frozen = frozen
         if self.context.distributed:
@@ -247,8 +252,8 @@ class Trainer:
         generator = torch.Generator().manual_seed(self.cfg.seed * 100_003 + epoch)
         self.train_set.set_epoch(epoch)
         if self.context.distributed:
-            sampler = DistributedSampler(self.train_set, self.context.world_size, self.context.rank,
-                                         shuffle=True, seed=self.cfg.seed)
+            sampler: DistributedSampler[Any] = DistributedSampler(
+                self.train_set, self.context.world_size, self.context.rank, shuffle=True, seed=self.cfg.seed)
             sampler.set_epoch(epoch)
             return DataLoader(self.train_set, batch, sampler=sampler, num_workers=self.cfg.workers,
                               pin_memory=self.cuda, generator=generator)
@@ -263,7 +268,7 @@ class Trainer:
         """Mean training loss over this process's batches, and the number of images this process saw."""
         self.net.train()
         if self._frozen:
-            self.model.backbone.eval()  # frozen BatchNorm keeps its ImageNet statistics
+            self.model.get_submodule("backbone").eval()  # frozen BatchNorm keeps its ImageNet statistics
         loader = self._loader(epoch)
         total, seen = 0.0, 0
         with report.batches(len(loader), f"epoch {epoch + 1}/{self.cfg.epochs}", self.context.is_main) as bar:
@@ -280,7 +285,7 @@ class Trainer:
                 self.scaler.step(self.optimizer)
                 self.scaler.update()
                 with torch.no_grad():
-                    iou, _ = per_image_scores(*_as_numpy(torch.sigmoid(logits.float()), masks), self.cfg.threshold)
+                    iou, _ = _scores(logits, masks, self.cfg.threshold)
                 total += loss.item() * len(images)
                 seen += len(images)
                 bar.advance(loss=total / seen, iou=_mean_of_scored(iou))
@@ -299,7 +304,7 @@ class Trainer:
             with torch.autocast(self.device.type, dtype=torch.float16, enabled=self.amp):
                 logits = self.model(images)
             loss_sum += self.loss_fn(logits, masks).item() * len(images)
-            iou, accuracy = per_image_scores(*_as_numpy(torch.sigmoid(logits.float()), masks), self.cfg.threshold)
+            iou, accuracy = _scores(logits, masks, self.cfg.threshold)
             ious += iou.tolist()
             accuracies += accuracy.tolist()
         n = len(ious)
@@ -403,7 +408,7 @@ class Trainer:
         self.say(report.epoch_line(self.rows[-1]))
 
     def _result(self) -> TrainResult:
-        best_epoch = self.early["best_epoch"]
+        best_epoch = int(self.early["best_epoch"])
         best_row = self.rows[best_epoch - 1] if best_epoch else {}
         if self.context.is_main:
             report.results_table(self.rows, best_epoch, self.stopped, self.out)

@@ -217,8 +217,10 @@ def _render(out: Path, settings: PretrainSettings, context: Any, minutes: dict[s
             continue
         start = time.perf_counter()
         console.print(f"rendering {len(names)} {realism} {layout} site(s) into {folder}")
+        # realism and layout are the settings' checked choices, typed str until they are declared once (issue 33).
         synth(folder, SynthConfig(sites=names, frames=settings.frames, seed=settings.seed, width=settings.width,
-                                  height=settings.height, realism=realism, layout=layout), overwrite=True)
+                                  height=settings.height, realism=realism, layout=layout),  # type: ignore[arg-type]
+              overwrite=True)
         minutes[f"render {realism}-{layout}"] = (time.perf_counter() - start) / 60
     distributed.barrier(context)
     return sources
