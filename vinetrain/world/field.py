@@ -60,6 +60,7 @@ class FieldScene:
     skyline_tan: np.ndarray  # (SKYLINE_BINS,) tangent of the elevation of what stands on the horizon
     skyline_kind: np.ndarray  # HILLS, TREES or BUILDINGS per bin
     skyline_distance: np.ndarray  # metres, for haze
+    tree_colour: np.ndarray | None = None  # linear RGB of the tree lines (None: lighting.TREE_GREEN)
 
 
 def make_field(rng: np.random.Generator, site: str) -> FieldScene:

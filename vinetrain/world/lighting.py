@@ -182,7 +182,8 @@ def shade_sky(world, clean_sky: np.ndarray, directions: np.ndarray, elevation_ta
     kind, height, elevation = kind[solid], height[solid], elevation_tan[solid]
     texture = sample(tex.leaves, azimuth[solid] * 900.0, elevation * 900.0)
     sunlight, ambient = _light(world)
-    colour = np.where((kind == fld.TREES)[:, None], TREE_GREEN * (0.6 + 0.8 * texture)[:, None], HILL_GREEN)
+    trees = TREE_GREEN if scene.tree_colour is None else scene.tree_colour
+    colour = np.where((kind == fld.TREES)[:, None], trees * (0.6 + 0.8 * texture)[:, None], HILL_GREEN)
     building = np.where((elevation > 0.75 * height)[:, None], ROOF, WALL)
     colour = np.where((kind == fld.BUILDINGS)[:, None], building, colour)
     colour = colour * np.float32(ambient + 0.5 * sunlight)

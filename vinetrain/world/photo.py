@@ -23,6 +23,7 @@ from vinetrain.core import paper
 from vinetrain.world.appearance import Appearance
 from vinetrain.world.camera import Camera, Pose
 from vinetrain.world.field import TREES, FieldScene
+from vinetrain.world.lighting import TREE_GREEN
 
 # Lens and pose of the cameras that film rows: action cameras, phones and wide RGB-D lenses, by hand or on a rover.
 HFOV_DEG = (80.0, 125.0)
@@ -38,9 +39,14 @@ DENSITY = (0.2, 0.72)
 THICKNESS_M = (0.12, 0.5)
 SPRING_GREEN = (0.30, 0.50, 0.10)
 SUMMER_GREEN = (0.13, 0.33, 0.07)
-# Tree lines and hedges 30-150 m past the rows, up to 3-5 times the field level's elevation.
-TREE_GAIN = (1.5, 4.0)
-TREE_DISTANCE_M = (30.0, 150.0)
+# Tree lines and hedges 15-80 m past the rows (near enough to stay green through the haze), 1.5-5 times the field
+# level's elevation, and as bright and as green as sunlit crowns (1-3x the field level's dark TREE_GREEN): green
+# that is not canopy, so that colour alone cannot tell the two apart.
+TREE_GAIN = (1.5, 5.0)
+TREE_DISTANCE_M = (15.0, 80.0)
+TREE_BRIGHTNESS = (1.0, 3.0)
+# Young leaves against the sky glow (they let light through): foliage up to half again as bright as its colour.
+BACKLIGHT = (0.8, 1.5)
 
 
 @dataclass(frozen=True)
@@ -74,7 +80,8 @@ def photo_appearance(rng: np.random.Generator, site: Appearance) -> Appearance:
     density = _between(DENSITY, stage) * float(rng.uniform(0.85, 1.1))
     thickness = _between(THICKNESS_M, stage)
     season = np.asarray(SPRING_GREEN) * (1 - stage) + np.asarray(SUMMER_GREEN) * stage
-    red, green, blue = (float(np.clip(c * rng.uniform(0.8, 1.2), 0.0, 1.0)) for c in season)
+    glow = float(rng.uniform(*BACKLIGHT))
+    red, green, blue = (float(np.clip(c * glow * rng.uniform(0.8, 1.2), 0.0, 1.0)) for c in season)
     return dataclasses.replace(
         site,
         canopy_bottom=(cordon, cordon + 0.08),
@@ -91,10 +98,12 @@ def photo_skyline(rng: np.random.Generator, scene: FieldScene) -> FieldScene:
     trees = scene.skyline_kind == TREES
     gain = np.float32(rng.uniform(*TREE_GAIN))
     distance = np.float32(rng.uniform(*TREE_DISTANCE_M))
+    colour = TREE_GREEN * np.float32(rng.uniform(*TREE_BRIGHTNESS)) * rng.uniform(0.8, 1.2, 3).astype(np.float32)
     return dataclasses.replace(
         scene,
         skyline_tan=np.where(trees, scene.skyline_tan * gain, scene.skyline_tan).astype(np.float32),
         skyline_distance=np.where(trees, distance, scene.skyline_distance).astype(np.float32),
+        tree_colour=colour.astype(np.float32),
     )
 
 
