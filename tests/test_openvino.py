@@ -152,6 +152,7 @@ def test_nncf_int8_export_records_its_quantizer_and_passes_parity(confident, nnc
     # which is what holds that parity on CPUs without VNNI (an AVX2-only AMD Zen 3 missed it with 8 bits).
     in_openvino = metadata["parity_openvino"]
     assert in_openvino["passed"] and in_openvino["runtime"] == "openvino"
+    assert [check.as_dict() for check in nncf_int8.other_parity] == [in_openvino]  # what `export` prints too
     assert in_openvino["cpu"] == int8_class(cpu_flags()) and in_openvino["frames_from"] == str(confident.ds)
     assert int8_weight_range(nncf_int8.path) <= 64
     graph = onnx.load(str(nncf_int8.path))

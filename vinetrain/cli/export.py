@@ -55,6 +55,7 @@ def export_command(
     from vinetrain.export.exporter import export
 
     result = export(checkpoint, out, data, settings.build(), overwrite=overwrite)
-    typer.echo(result.parity.summary())
+    for check in (result.parity, *result.other_parity):
+        typer.echo(check.summary())
     mode = f", {result.metadata['fp16_mode']} mode" if result.metadata["fp16_mode"] else ""
     typer.echo(f"wrote {result.path} ({result.size_mb:.2f} MB, {result.metadata['precision']}{mode})")

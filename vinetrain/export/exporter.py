@@ -33,8 +33,9 @@ from vinetrain.runtime.metadata import checkpoint_threshold
 class ExportResult:
     path: Path
     metadata: dict[str, Any]
-    parity: parity.Parity
+    parity: parity.Parity  # ONNX Runtime's
     size_mb: float
+    other_parity: tuple[parity.Parity, ...] = ()  # in the runtime the file is made for, when not ONNX Runtime
 
 
 def rejected_path(out: Path) -> Path:
@@ -98,7 +99,8 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
         kept = atomic_write_bytes(rejected_path(out), final)
         raise VinetrainError(f"{out}: {failed[0].summary()}; the file is kept as {kept} for inspection")
     atomic_write_bytes(out, final)
-    return ExportResult(path=out, metadata=metadata, parity=checks["onnxruntime"], size_mb=len(final) / 1e6)
+    return ExportResult(path=out, metadata=metadata, parity=checks["onnxruntime"], size_mb=len(final) / 1e6,
+                        other_parity=tuple(check for runtime, check in checks.items() if runtime != "onnxruntime"))
 
 
 def _parity_checks(candidate: bytes, reference: np.ndarray, frames: np.ndarray, settings: ExportSettings,
