@@ -96,3 +96,23 @@ def test_photo_frames_put_less_canopy_higher_in_the_frame_than_field_frames():
         middles[realism] = np.mean([np.median(np.nonzero(m)[0]) / SIZE[1] for m in masks if m.any()])
     assert shares["photo"] < 0.75 * shares["field"] and 0.05 < shares["photo"] < 0.3
     assert middles["photo"] > middles["field"]  # nearer the horizon: the band, not the top of the frame
+
+
+def test_synth_and_simulate_take_the_photo_level(tmp_path):
+    from typer.testing import CliRunner
+
+    from vinetrain.cli import app
+    from vinetrain.core.io import read_depth, read_json, read_mask
+
+    runner = CliRunner()
+    done = runner.invoke(app, ["synth", str(tmp_path / "s"), "--sites", "p1", "--frames", "1", "--size", "64x48",
+                               "--realism", "photo"])
+    assert done.exit_code == 0, done.output
+    assert read_json(tmp_path / "s" / "synth.json")["realism"] == "photo"
+    mask = read_mask(tmp_path / "s" / "p1" / "masks" / "p1_centre_0000.png")
+    depth = read_depth(tmp_path / "s" / "p1" / "depth" / "p1_centre_0000.png")
+    assert mask.shape == depth.shape == (48, 64) and 0 < mask.mean() < 1 and (depth > 0).mean() > 0.3
+    done = runner.invoke(app, ["simulate", "--oracle", "--realism", "photo", "--trials", "1", "--row-length", "1",
+                               "--image-size", "64", "--json", str(tmp_path / "sim.json")])
+    assert done.exit_code == 0, done.output
+    assert read_json(tmp_path / "sim.json")["settings"]["realism"] == "photo"
