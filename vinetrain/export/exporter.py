@@ -23,6 +23,7 @@ from vinetrain.core.io import atomic_write_bytes, check_data_folder, check_outpu
 from vinetrain.export import graph, parity, precision
 from vinetrain.export.inference import inference_form
 from vinetrain.export.metadata import set_metadata, sha256_of
+from vinetrain.export.parity import Parity
 from vinetrain.export.settings import ExportSettings
 from vinetrain.model.checkpoint import load_network, validation_metrics
 from vinetrain.model.info import count_macs
@@ -33,9 +34,9 @@ from vinetrain.runtime.metadata import checkpoint_threshold
 class ExportResult:
     path: Path
     metadata: dict[str, Any]
-    parity: parity.Parity  # ONNX Runtime's
+    parity: Parity  # ONNX Runtime's
     size_mb: float
-    other_parity: tuple[parity.Parity, ...] = ()  # in the runtime the file is made for, when not ONNX Runtime
+    other_parity: tuple[Parity, ...] = ()  # in the runtime the file is made for, when not ONNX Runtime
 
 
 def rejected_path(out: Path) -> Path:
@@ -104,7 +105,7 @@ def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = No
 
 
 def _parity_checks(candidate: bytes, reference: np.ndarray, frames: np.ndarray, settings: ExportSettings,
-                   threshold: float, frames_from: str) -> dict[str, parity.Parity]:
+                   threshold: float, frames_from: str) -> dict[str, Parity]:
     """Parity in ONNX Runtime and, for NNCF's INT8 (made to run in OpenVINO) where OpenVINO is installed, in
     OpenVINO too: both run their own int8 kernels, which differ between CPU classes (vinetrain.core.cpu)."""
     checks = {"onnxruntime": parity.check_parity(reference, parity.onnx_probabilities(candidate, frames),
