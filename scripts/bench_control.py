@@ -8,10 +8,10 @@ per frame (numpy on one core); the ratio printed is time / goal, so below 1 meet
 two vine bands narrowing towards the vanishing point, a free corridor between them, sky above, a few stray pixels,
 and a depth map growing with the row and 0 ("no data") in the sky.
 
-Part 2, the loop of `vinetrain control` itself (`vinetrain.control.sequence.control`, as `vinetrain control
+Part 2, the loop of `vinetrain control` itself (`vinetrain.control.run.sequence.control`, as `vinetrain control
 --json` reports it) on RGB-D recordings of `vinetrain synth` at 224x224 (the network's input: the goal's case)
 and 640x480 (the RealSense colour stream): frames/s from the first frame to the last command, and each stage's
-time and share (read, prepare, wait, network, controller, record: vinetrain/control/loop_times.py), with frames
+time and share (read, prepare, wait, network, controller, record: vinetrain/control/run/loop_times.py), with frames
 decoded in the loop and decoded by a thread ahead of the network. Goal: 150 frames/s on 2 cores at 224x224; the
 paper, on the robot's Core i3: network 22 FPS, controller 5 Hz. Without --model the untrained paper network is
 exported to a temporary ONNX file: its weights do not change its time, but its masks mean nothing, so the
@@ -107,8 +107,8 @@ def untrained_onnx(folder: Path) -> Path:
 
 
 def bench_loop(model: Path | None, frames_per_drive: int) -> None:
-    from vinetrain.control.loop_times import describe
-    from vinetrain.control.sequence import control
+    from vinetrain.control.run.loop_times import describe
+    from vinetrain.control.run.sequence import control
 
     with tempfile.TemporaryDirectory(prefix="vinetrain-bench-control-") as tmp:
         folder = Path(tmp)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vinetrain.core.run import RunOptions
 from vinetrain.evaluate import evaluate
 from vinetrain.export.exporter import ExportSettings, export
 from vinetrain.prune.pruner import PruneSettings, prune
@@ -36,7 +37,8 @@ def variants(checkpoint: Path, data: Path, folder: Path, finetune_epochs: int) -
     }.items():
         files[name] = export(checkpoint, folder / f"{name.replace(' ', '_')}.onnx", data, settings).path
     pruned = prune(checkpoint, folder / "pruned.pt", PruneSettings(ratio=0.3, finetune_epochs=finetune_epochs,
-                                                                     latency_runs=0), data=data, device="cpu").path
+                                                                     latency_runs=0), data=data,
+                   run=RunOptions("cpu")).path
     files["pruned fp32"] = export(pruned, folder / "pruned_fp32.onnx", data).path
     files["pruned fp16"] = export(pruned, folder / "pruned_fp16.onnx", data,
                                   ExportSettings(fp16=True, fp16_mode="weights")).path
@@ -72,7 +74,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench-export-") as tmp:
         folder = Path(tmp)
         files = variants(args.checkpoint, args.data, folder, args.finetune_epochs)
-        iou = {name: evaluate(path, args.data, "test", out=folder / f"eval-{i}", device="cpu").metrics["iou"]
+        iou = {name: evaluate(path, args.data, run=RunOptions("cpu"), out=folder / f"eval-{i}").metrics["iou"]
                for i, (name, path) in enumerate(files.items())}
         timings = defaultdict(list)
         for _ in range(args.rounds):

@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 
 from vinetrain.annotations.annotate import annotate_refine
+from vinetrain.annotations.settings import AnnotateSettings
+from vinetrain.core.run import RunOptions
 from vinetrain.synth import SynthConfig, synth
 
 TARGET = 4.0
@@ -38,8 +40,8 @@ def main() -> int:
         rates = []
         for _ in range(args.repeat):
             start = time.perf_counter()
-            rows = annotate_refine(site / "via.json", site / "images", Path(tmp) / "masks", workers=args.workers,
-                                   overwrite=True)
+            rows = annotate_refine(site / "via.json", site / "images", Path(tmp) / "masks",
+                                   AnnotateSettings(workers=args.workers), RunOptions(overwrite=True))
             rates.append(len(rows) / (time.perf_counter() - start))
         width, height = rows[0]["width"], rows[0]["height"]
     best = max(rates)

@@ -14,6 +14,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from vinetrain.core.config import load_config
+from vinetrain.core.run import RunOptions
+from vinetrain.train.config import TrainConfig
 from vinetrain.train.loop import train
 
 
@@ -24,9 +27,8 @@ def spin(stop_at: float) -> None:
 
 def images_per_second(data: Path, threads: int, epochs: int) -> float:
     with tempfile.TemporaryDirectory(prefix="threads-") as folder:
-        result = train(data, Path(folder) / "run", "train_demo",
-                       {"epochs": epochs, "threads": threads, "max_minutes": None, "patience": epochs + 1},
-                       device="cpu")
+        changes = {"epochs": epochs, "threads": threads, "max_minutes": None, "patience": epochs + 1}
+        result = train(data, Path(folder) / "run", load_config(TrainConfig, "train_demo", changes), RunOptions("cpu"))
     return result.images_per_s
 
 

@@ -14,12 +14,14 @@ import argparse
 import sys
 import tempfile
 import time
-from dataclasses import fields
+from dataclasses import asdict, fields
 from pathlib import Path
 
 from vinetrain.annotations.annotate import annotate_refine
 from vinetrain.annotations.refine import RefineSettings
+from vinetrain.annotations.settings import AnnotateSettings
 from vinetrain.core.metrics import mean_mask_iou
+from vinetrain.core.run import RunOptions
 
 MIN_GAIN, MIN_IOU = 0.10, 0.85
 
@@ -41,13 +43,14 @@ def main() -> int:
     passed = True
     with tempfile.TemporaryDirectory() as tmp:
         for site in sites:
-            common = dict(labels=["type=vine"], workers=args.workers, overwrite=True)
+            common = {"labels": ["type=vine"], "workers": args.workers}
+            again = RunOptions(overwrite=True)
             rough_dir, refined_dir = Path(tmp) / site.name / "rough", Path(tmp) / site.name / "refined"
-            rows = annotate_refine(site / "via.json", site / "images", rough_dir, refine=False, **common)
+            rows = annotate_refine(site / "via.json", site / "images", rough_dir,
+                                   AnnotateSettings(refine=False, **common), again)
             start = time.perf_counter()
-            annotate_refine(
-                site / "via.json", site / "images", refined_dir, settings=settings, shared=args.shared, **common
-            )
+            annotate_refine(site / "via.json", site / "images", refined_dir,
+                            AnnotateSettings(**asdict(settings), shared=args.shared, **common), again)
             seconds = time.perf_counter() - start
             names = [r["mask"] for r in rows]
             rough = mean_mask_iou(rough_dir, site / "masks", names)

@@ -35,6 +35,7 @@ from pathlib import Path
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import atomic_write_bytes
 from vinetrain.core.progress import console
+from vinetrain.core.run import RunOptions
 from vinetrain.experiments.few_shot import FewShotSettings, check_steps, few_shot, tables
 from vinetrain.synth import SynthConfig, synth
 
@@ -65,7 +66,7 @@ def main() -> None:
         world = args.out / "synth"
         if not (world / SITE / "manifest.csv").is_file():
             synth(world, SynthConfig(sites=[SITE], frames=args.frames, realism="field", layout="vsp"),
-                  overwrite=True)
+                  RunOptions(overwrite=True))
         results = few_shot(world / SITE, args.out, args.pretrained, settings)
     except VinetrainError as exc:
         raise SystemExit(f"error: {exc}") from exc

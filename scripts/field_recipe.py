@@ -35,19 +35,22 @@ from pathlib import Path
 import yaml
 
 from vinetrain.annotations.annotate import annotate_refine
-from vinetrain.annotations.refine import RefineSettings
-from vinetrain.core.config import find_config
+from vinetrain.annotations.settings import AnnotateSettings
+from vinetrain.core.config import find_config, load_config
 from vinetrain.core.io import atomic_write_text
 from vinetrain.core.metrics import mean_mask_iou
 from vinetrain.core.progress import console
-from vinetrain.dataset.build import build_dataset
+from vinetrain.core.run import RunOptions
+from vinetrain.dataset.build import DatasetSettings, build_dataset
 from vinetrain.demo.stages import DemoConfig, run_stages
-from vinetrain.evaluate import evaluate
+from vinetrain.evaluate import EvaluateSettings, evaluate
+from vinetrain.train.config import TrainConfig
 from vinetrain.train.loop import train
 
 LEVELS = ("0.4", "0.5", "0.6", "0.7")
 MASK_VARIANTS = {"rough": None, "gmm-2": {"components": 2}, "no-growth": {"grow_steps": 0}}
 TRAIN_VARIANTS = {"no-augment": {"augment": False}, "paper-net": {"model": "paper"}}
+AGAIN = RunOptions(overwrite=True)  # each variant scores into the same eval folder
 VARIANTS = ("base", *MASK_VARIANTS, *TRAIN_VARIANTS, "threshold-0.5", "epochs-x2")
 
 
@@ -68,14 +71,13 @@ def masks_of(variant: str, base: Path, config: DemoConfig, out: Path) -> tuple[d
     elif variant == "rough":
         folders = {site: base / "annotate" / "rough" / site for site in config.train_sites}
     else:
-        settings = replace(RefineSettings(), **MASK_VARIANTS[variant])
+        settings = replace(AnnotateSettings(workers=config.workers), **MASK_VARIANTS[variant])
         folders = {}
         for site in config.train_sites:
             folders[site] = out / "masks" / site
             if not folders[site].is_dir():
                 synth_site = base / "synth" / site
-                annotate_refine(synth_site / "via.json", synth_site / "images", folders[site], settings=settings,
-                                workers=config.workers)
+                annotate_refine(synth_site / "via.json", synth_site / "images", folders[site], settings)
     scores = [mean_mask_iou(folder, base / "synth" / site / "masks", sorted(p.name for p in folder.glob("*.png")))
               for site, folder in folders.items()]
     return folders, sum(scores) / len(scores)
@@ -86,8 +88,8 @@ def dataset_of(folders: dict[str, Path], base: Path, config: DemoConfig, out: Pa
     if not (data / "manifest.csv").is_file():
         sources = [linked_source(out / "sources" / site, base / "synth" / site, masks)
                    for site, masks in folders.items()]
-        build_dataset([*sources, base / "synth" / config.test_site], data, test_site=config.test_site,
-                      seed=config.seed, workers=config.workers)
+        build_dataset([*sources, base / "synth" / config.test_site], data,
+                      DatasetSettings(test_site=config.test_site, seed=config.seed, workers=config.workers))
     return data
 
 
@@ -96,7 +98,7 @@ def trained(data: Path, out: Path, train_config: Path, overrides: dict) -> tuple
     run = out / "run"
     if not (run / "best.pt").is_file() or not (out / "minutes.json").is_file():
         start = time.monotonic()
-        train(data, run, train_config, overrides, overwrite=True)
+        train(data, run, load_config(TrainConfig, train_config, overrides), AGAIN)
         (out / "minutes.json").write_text(json.dumps((time.monotonic() - start) / 60))
     return run / "best.pt", json.loads((out / "minutes.json").read_text())
 
@@ -153,21 +155,21 @@ def main() -> None:
             folders, mask_iou = masks_of(variant, base, config, out)
             checkpoint, minutes = trained(dataset_of(folders, base, config, out), out, train_config,
                                           {"epochs": args.epochs})
-            metrics = evaluate(checkpoint, out / "dataset", out=out / "eval", overwrite=True).metrics
+            metrics = evaluate(checkpoint, out / "dataset", run=AGAIN, out=out / "eval").metrics
             rows.append(row(variant, metrics, mask_iou, minutes))
         elif variant in TRAIN_VARIANTS:
             checkpoint, minutes = trained(data, out, train_config, {"epochs": args.epochs, **TRAIN_VARIANTS[variant]})
-            metrics = evaluate(checkpoint, data, out=out / "eval", overwrite=True).metrics
+            metrics = evaluate(checkpoint, data, run=AGAIN, out=out / "eval").metrics
             rows.append(row(variant, metrics, base_mask_iou, minutes))
         elif variant == "threshold-0.5":
-            metrics = evaluate(best, data, threshold=0.5, out=out / "eval", overwrite=True).metrics
+            metrics = evaluate(best, data, EvaluateSettings(threshold=0.5), AGAIN, out=out / "eval").metrics
             rows.append(row(variant, metrics, base_mask_iou, None))
         elif variant == "epochs-x2":
             checkpoint, minutes = trained(data, out, train_config, {"epochs": 2 * args.epochs})
-            metrics = evaluate(checkpoint, data, out=out / "eval", overwrite=True).metrics
+            metrics = evaluate(checkpoint, data, run=AGAIN, out=out / "eval").metrics
             rows.append(row(variant, metrics, base_mask_iou, minutes))
     if args.clean_model is not None:
-        metrics = evaluate(args.clean_model, data, out=args.out / "clean-model" / "eval", overwrite=True).metrics
+        metrics = evaluate(args.clean_model, data, run=AGAIN, out=args.out / "clean-model" / "eval").metrics
         rows.append(row(f"trained on clean sites ({args.clean_model})", metrics, None, None))
     table = markdown(rows, args.epochs)
     atomic_write_text(args.out / "recipe.md", table)

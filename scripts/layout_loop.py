@@ -1,4 +1,4 @@
-"""The closed loop per row layout x controller x world, with a trained network and with true masks: the README's
+"""The closed loop per row layout x controller x world, with a trained network and with true masks: docs/controller.md's
 table of `vinetrain simulate` over every combination (vinetrain.sim.matrix, as the demo's report has it).
 
     python scripts/layout_loop.py [--model runs/demo-field/export/fp32.onnx] [--trials 3] [--seeds 1]

@@ -20,12 +20,15 @@ from pathlib import Path
 import yaml
 
 from vinetrain.annotations.annotate import annotate_refine
-from vinetrain.core.config import find_config
+from vinetrain.annotations.settings import AnnotateSettings
+from vinetrain.core.config import find_config, load_config
 from vinetrain.core.io import atomic_write_text
 from vinetrain.core.progress import console
-from vinetrain.dataset.build import build_dataset
-from vinetrain.evaluate import evaluate
+from vinetrain.core.run import RunOptions
+from vinetrain.dataset.build import DatasetSettings, build_dataset
+from vinetrain.evaluate import EvaluateSettings, evaluate
 from vinetrain.synth import SynthConfig, synth
+from vinetrain.train.config import TrainConfig
 from vinetrain.train.loop import train
 
 LAYOUTS = ("vsp", "pergola", "orchard")
@@ -37,10 +40,11 @@ def site_source(root: Path, layout: str, args: argparse.Namespace) -> tuple[Path
     world = root / "synth" / layout
     if not (world / TEST_SITE / "manifest.csv").is_file():
         synth(world, SynthConfig(sites=[TRAIN_SITE, TEST_SITE], frames=args.frames, realism=args.realism,
-                                 layout=layout), overwrite=True)
+                                 layout=layout), RunOptions(overwrite=True))
     refined = root / "refined" / layout
     if not refined.is_dir():
-        annotate_refine(world / TRAIN_SITE / "via.json", world / TRAIN_SITE / "images", refined, workers=2)
+        annotate_refine(world / TRAIN_SITE / "via.json", world / TRAIN_SITE / "images", refined,
+                        AnnotateSettings(workers=2))
     source = root / "sources" / f"{TRAIN_SITE}-{layout}"  # a site name per layout: the data set of all three
     if not (source / "manifest.csv").is_symlink():
         source.mkdir(parents=True, exist_ok=True)
@@ -53,7 +57,8 @@ def site_source(root: Path, layout: str, args: argparse.Namespace) -> tuple[Path
 def dataset(root: Path, name: str, sources: list[Path], test: Path) -> Path:
     data = root / "data" / name
     if not (data / "manifest.csv").is_file():
-        build_dataset([*sources, test], data, test_site=TEST_SITE, workers=2, overwrite=True)
+        build_dataset([*sources, test], data, DatasetSettings(test_site=TEST_SITE, workers=2),
+                      RunOptions(overwrite=True))
     return data
 
 
@@ -76,15 +81,15 @@ def main() -> None:
             recipe = {**yaml.safe_load(find_config("train_demo").read_text()), "max_minutes": None, "threads": 1}
             atomic_write_text(config, yaml.safe_dump(recipe, sort_keys=False))
             data = dataset(args.out, "all", [source for source, _ in sites.values()], sites["vsp"][1])
-            train(data, run, config, {"epochs": args.epochs}, overwrite=True)
+            train(data, run, load_config(TrainConfig, config, {"epochs": args.epochs}), RunOptions(overwrite=True))
         models["trained on all three layouts"] = run / "best.pt"
     lines = ["| network \\ test site | " + " | ".join(f"{layout} `{TEST_SITE}`" for layout in LAYOUTS) + " |",
              "|---|" + "---|" * len(LAYOUTS)]
     for name, model in models.items():
         cells = []
         for layout in LAYOUTS:
-            metrics = evaluate(model, tests[layout], out=args.out / "eval" / name.replace(" ", "-") / layout,
-                               overwrite=True, n_overlays=1).metrics
+            metrics = evaluate(model, tests[layout], EvaluateSettings(overlays=1), RunOptions(overwrite=True),
+                               out=args.out / "eval" / name.replace(" ", "-") / layout).metrics
             cells.append(f"{metrics['iou']:.3f} / {metrics['pixel_accuracy']:.1%}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     table = "\n".join(lines) + "\n"

@@ -25,7 +25,8 @@ import yaml
 
 from vinetrain.core.config import find_config
 from vinetrain.core.io import atomic_write_text, read_json, write_json
-from vinetrain.evaluate import evaluate
+from vinetrain.core.run import RunOptions
+from vinetrain.evaluate import EvaluateSettings, evaluate
 from vinetrain.train.pretrain import PretrainSettings, pretrain
 
 
@@ -40,9 +41,10 @@ def scores(model: Path, real: Path, out: Path) -> dict:
     found = {}
     for threshold in (None, 0.9):
         name = "own" if threshold is None else f"{threshold:g}"
-        metrics = evaluate(model, images=real / "images", masks=real / "masks",
-                           ignore=real / "ignore" if (real / "ignore").is_dir() else None, threshold=threshold,
-                           out=out / f"eval-{name}", n_overlays=0, overwrite=True).metrics
+        metrics = evaluate(model, settings=EvaluateSettings(threshold=threshold, overlays=0),
+                           run=RunOptions(overwrite=True), images=real / "images", masks=real / "masks",
+                           ignore=real / "ignore" if (real / "ignore").is_dir() else None,
+                           out=out / f"eval-{name}").metrics
         found[name] = round(metrics["iou"], 4)
     return found
 
@@ -62,7 +64,7 @@ def main() -> None:
         job = args.out / name.replace(" ", "-")
         cached = job / "choice.json"
         if not cached.is_file():
-            done = pretrain(job, dataclasses.replace(base, **changes), device="cpu", overwrite=True)
+            done = pretrain(job, dataclasses.replace(base, **changes), RunOptions("cpu", overwrite=True))
             write_json(cached, {"changes": changes, "minutes": done.summary["minutes"],
                                 "real": scores(done.checkpoint, args.real, job)})
         results[name] = read_json(cached)

@@ -40,7 +40,7 @@ def main() -> None:
         if args.retrain:
             for stage in ("train", "evaluate"):
                 shutil.rmtree(out / stage, ignore_errors=True)
-        config = DemoConfig(train_site=train_site.replace("+", ","), test_site=test_site,
+        config = DemoConfig(train_site=train_site.split("+"), test_site=test_site,
                             train_config=args.train_config, frames=args.frames,
                             companion_sites=args.companion_sites)
         results = run_stages(out, config, overwrite=False, console=console, last="evaluate")

@@ -65,11 +65,13 @@ def train_small(ds: Path, run: Path, model: str = "paper", epochs: int = 8) -> P
     Fast BatchNorm statistics (momentum 0.5): with a few steps, the default's running statistics lag behind the
     weights and the network in eval mode predicts nothing.
     """
+    from vinetrain.core.run import RunOptions
+    from vinetrain.train.config import TrainConfig
     from vinetrain.train.loop import train
 
-    train(ds, run, overrides={"model": model, "pretrained": "none", "epochs": epochs, "batch_size": 4,
-                              "freeze_backbone_epochs": 0, "optimizer": "adam", "lr": 0.005, "threshold": 0.5,
-                              "bn_momentum": 0.5, "patience": epochs}, device="cpu", overwrite=True)
+    train(ds, run, TrainConfig(model=model, pretrained="none", epochs=epochs, batch_size=4, freeze_backbone_epochs=0,
+                               optimizer="adam", lr=0.005, threshold=0.5, bn_momentum=0.5, patience=epochs),
+          RunOptions("cpu", overwrite=True))
     return run / "best.pt"
 
 

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 from dsfixture import make_dataset, train_small
 
-from vinetrain.control.pipeline import FramePipeline
-from vinetrain.control.sequence import control
+from vinetrain.control.run.pipeline import FramePipeline
+from vinetrain.control.run.sequence import control
 from vinetrain.control.settings import ControlSettings
 from vinetrain.core.io import read_depth, read_mask, read_rgb, write_depth, write_rgb
 from vinetrain.dataset.layout import read_manifest

@@ -16,6 +16,7 @@ from vinetrain.frames import bags
 from vinetrain.frames.bag_reader import MISSING_ROSBAGS
 from vinetrain.frames.bags import MANIFEST_COLUMNS, extract_bag, is_bag
 from vinetrain.frames.pairing import Job, match, paired
+from vinetrain.frames.settings import ExtractSettings
 
 
 def _install_rosbags() -> None:
@@ -124,7 +125,7 @@ def assert_frame(out, name: str, i: int) -> None:
 
 def test_realsense_ros1_bag_round_trip(tmp_path):
     out = tmp_path / "site"
-    rows = extract_bag(realsense_bag(tmp_path), out)
+    rows = extract_bag(realsense_bag(tmp_path), out, ExtractSettings(every=1))
     assert rows == [
         {"file": f"row_7_{i:06d}.jpg", "site": "row_7", "orientation": "unknown", "sequence_index": i,
          "stamp_ns": T0 + i * PERIOD, "depth_skew_ms": 3.0}
@@ -148,7 +149,7 @@ def test_ros2_bag_every_and_stamp_order(tmp_path):
     bag.image("/camera/color/camera_info_like_but_image", T0, colour_of(0), "rgb8")  # a distractor, not chosen
     path = bag.write(tmp_path / "vineyard_2024.05.01")
     assert is_bag(path) and is_bag(tmp_path / "x.bag") and not is_bag(tmp_path / "v.mp4")
-    rows = extract_bag(path, tmp_path / "out", every=3)
+    rows = extract_bag(path, tmp_path / "out", ExtractSettings(every=3))
     assert [r["file"] for r in rows] == [f"vineyard_2024.05.01_{i:06d}.jpg" for i in (0, 3, 6)]
     assert [r["sequence_index"] for r in rows] == [0, 1, 2]
     assert [r["depth_skew_ms"] for r in rows] == [2.0] * 3
@@ -163,7 +164,8 @@ def test_mcap_compressed_colour_and_float_depth_and_guessed_topics(tmp_path):
         bag.image("/cam/depth", T0 + i * PERIOD, np.where(depth_of(i) > 0, depth_of(i) / 1000, np.nan)
                   .astype(np.float32), "32FC1")
         bag.compressed("/cam/rgb/compressed", T0 + i * PERIOD, colour_of(i))
-    rows = extract_bag(bag.write(tmp_path / "b", storage="mcap"), tmp_path / "out", rgb_topic="/cam/rgb/compressed")
+    rows = extract_bag(bag.write(tmp_path / "b", storage="mcap"), tmp_path / "out",
+                       ExtractSettings(every=1, rgb_topic="/cam/rgb/compressed"))
     assert len(rows) == 3
     for i in range(3):
         assert_frame(tmp_path / "out", f"b_{i:06d}", i)
@@ -197,29 +199,29 @@ def test_paired_waits_for_the_partner_and_shares_a_slow_depth_frame():
 def test_frames_without_depth_near_enough_are_skipped_with_a_warning(tmp_path):
     bag = realsense_bag(tmp_path, delays={1: 20_000_000, 3: -15_000_000})  # frames 1 and 3 lose their depth
     with pytest.warns(VinetrainWarning, match=r"2 of 5 colour frame\(s\) skipped: no depth frame within 10 ms"):
-        rows = extract_bag(bag, tmp_path / "out", max_skew_ms=10)
+        rows = extract_bag(bag, tmp_path / "out", ExtractSettings(every=1, max_skew_ms=10))
     assert [(r["file"], r["sequence_index"]) for r in rows] == [
         ("row_7_000000.jpg", 0), ("row_7_000002.jpg", 1), ("row_7_000004.jpg", 2)]
     assert_frame(tmp_path / "out", "row_7_000002", 2)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        wide = extract_bag(bag, tmp_path / "wide", max_skew_ms=20)
+        wide = extract_bag(bag, tmp_path / "wide", ExtractSettings(every=1, max_skew_ms=20))
     assert [r["depth_skew_ms"] for r in wide] == [3.0, 20.0, 3.0, 15.0, 3.0]
     with pytest.raises(VinetrainError, match="no colour frame .* within 1 ms .the nearest is 3.0 ms"):
-        extract_bag(realsense_bag(tmp_path, name="b.bag"), tmp_path / "tight", max_skew_ms=1)
+        extract_bag(realsense_bag(tmp_path, name="b.bag"), tmp_path / "tight", ExtractSettings(every=1, max_skew_ms=1))
     assert not (tmp_path / "tight").exists()
 
 
 def test_topic_errors_list_the_image_topics_found(tmp_path):
     bag = realsense_bag(tmp_path, frames=2)
     with pytest.raises(VinetrainError) as info:
-        extract_bag(bag, tmp_path / "out", rgb_topic="/camera/color/image_raw")
+        extract_bag(bag, tmp_path / "out", ExtractSettings(rgb_topic="/camera/color/image_raw"))
     message = str(info.value)
     assert "no image topic /camera/color/image_raw" in message and "--rgb-topic" in message
     assert f"{COLOUR_RS} (sensor_msgs/msg/Image, bgr8, 8x6, 2 messages)" in message
     assert f"{DEPTH_RS} (sensor_msgs/msg/Image, 16UC1, 8x6, 2 messages)" in message
     with pytest.raises(VinetrainError, match="not a raw depth image"):
-        extract_bag(bag, tmp_path / "out", depth_topic="/device_0/sensor_0/Infrared_1/image/data")
+        extract_bag(bag, tmp_path / "out", ExtractSettings(depth_topic="/device_0/sensor_0/Infrared_1/image/data"))
     two = Bag(2)
     for topic in ("/left/image", "/right/image"):
         two.image(topic, T0, colour_of(0), "rgb8")
@@ -244,7 +246,7 @@ def test_realsense_depth_units_and_damaged_bags(tmp_path):
     bag.image(DEPTH_RS, T0, depth_of(0), "mono16")
     bag.messages.append((T0 - 1, "/device_0/sensor_0/option/Depth_Units/value",
                          bag.store.types["std_msgs/msg/Float32"](data=0.00025)))
-    extract_bag(bag.write(tmp_path / "l515.bag"), tmp_path / "out")
+    extract_bag(bag.write(tmp_path / "l515.bag"), tmp_path / "out", ExtractSettings(every=1))
     written = np.rint(read_depth(tmp_path / "out" / "depth" / "l515_000000.png") * 1000)
     assert np.array_equal(written, np.rint(depth_of(0) * 0.25))
     (tmp_path / "junk.bag").write_bytes(bytes(range(256)) * 8)
@@ -283,7 +285,7 @@ def test_cli(tmp_path):
 def test_control_and_control_eval_take_a_bag_directly(tmp_path, monkeypatch):
     from test_control import GreenPredictor
 
-    from vinetrain.control import sequence, table2
+    from vinetrain.control.run import sequence, table2
 
     monkeypatch.setattr(sequence, "load_model", lambda *_: GreenPredictor())
     monkeypatch.setattr(table2, "load_model", lambda *_: GreenPredictor())
@@ -291,7 +293,7 @@ def test_control_and_control_eval_take_a_bag_directly(tmp_path, monkeypatch):
     with monkeypatch.context() as no_files:  # control decodes the messages: no JPEG round trip, no temporary site
         no_files.setattr(bags, "write_rgb", lambda *_: pytest.fail("control wrote the bag's frames to files"))
         direct = sequence.control(tmp_path / "direct.csv", model="green", rgb=bag).rows
-    extract_bag(bag, tmp_path / "site")
+    extract_bag(bag, tmp_path / "site", ExtractSettings(every=1))
     extracted = sequence.control(tmp_path / "extracted.csv", model="green", rgb=tmp_path / "site" / "images",
                                  depth=tmp_path / "site" / "depth").rows
     assert [r["frame"] for r in direct] == [r["frame"] for r in extracted] and len(direct) == 5
@@ -307,7 +309,7 @@ def test_predict_takes_a_bag_and_its_depth_as_control_does(tmp_path, monkeypatch
     from test_control import GreenPredictor
 
     from vinetrain import predict as predict_module
-    from vinetrain.control import sequence
+    from vinetrain.control.run import sequence
 
     monkeypatch.setattr(sequence, "load_model", lambda *_: GreenPredictor())
     monkeypatch.setattr(predict_module, "load_model", lambda *_: GreenPredictor())

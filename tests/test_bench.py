@@ -18,7 +18,7 @@ from vinetrain.export.exporter import ExportSettings, export
 from vinetrain.runtime.timing import time_until
 
 runner = CliRunner()
-FAST = BenchSettings(providers="cpu", runs=5, warmup=1, min_seconds=0.0, energy="none", threads=1)
+FAST = BenchSettings(providers=["cpu"], runs=5, warmup=1, min_seconds=0.0, energy="none", threads=1)
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +71,7 @@ def test_rows_per_model_and_provider(models):
 
 def test_a_checkpoint_is_exported_first_and_a_missing_provider_is_reported_in_its_row(models):
     checkpoint, _, _ = models
-    rows = bench([checkpoint], BenchSettings(providers="cpu,tensorrt", runs=3, warmup=0, min_seconds=0.0,
+    rows = bench([checkpoint], BenchSettings(providers=["cpu", "tensorrt"], runs=3, warmup=0, min_seconds=0.0,
                                              energy="none"))
     assert [r.model for r in rows] == ["best.pt (exported)"] * 3
     missing = rows[2]
@@ -85,7 +85,7 @@ def test_energy_from_an_external_meter_log(models, tmp_path):
     now = time.time()
     log = tmp_path / "meter.csv"
     log.write_text("timestamp,watts\n" + "".join(f"{now - 5 + i * 0.05:.3f},12.0\n" for i in range(2400)))
-    settings = BenchSettings(providers="cpu", runs=20, warmup=2, min_seconds=1.0, energy=f"csv:{log}", threads=1)
+    settings = BenchSettings(providers=["cpu"], runs=20, warmup=2, min_seconds=1.0, energy=f"csv:{log}", threads=1)
     row = bench([fp32], settings)[1]
     assert row.energy_source == f"csv:{log}"
     # Total energy per inference is the power times the time per inference (12 W x 1 ms = 12 mJ; the window also
@@ -133,7 +133,8 @@ def test_bad_input(models, tmp_path):
     (tmp_path / "bad.csv").write_text("when,power\n1,2\n")
     cases = [
         (["bench", str(tmp_path / "notes.onnx")], "not an ONNX model"),
-        (["bench", str(fp32), "--providers", "tpu"], "unknown provider(s) tpu"),
+        (["bench", str(fp32), "--providers", "cpu,tpu"], "providers[1] = 'tpu' is not one of auto, cpu, cuda"),
+        (["bench", str(fp32), "--set", "runtime=[]"], "runtime is empty; give at least one"),
         (["bench", str(fp32), "--energy", f"csv:{tmp_path / 'bad.csv'}", "--runs", "1"], "bad.csv"),
         (["bench", str(fp32), "--runs", "0"], "runs = 0 is out of range (at least 1)"),
         (["bench", str(tmp_path / "missing.onnx")], "model file not found"),

@@ -94,7 +94,7 @@ def test_a_bench_that_measures_nothing_asked_for_fails(fp32, args, message):
 
 def test_a_channels_last_model_is_no_row(tmp_path):
     with pytest.raises(VinetrainError, match=r"could be measured: .*N x 3 x H x W"):
-        bench([nhwc_model(tmp_path / "nhwc.onnx")], BenchSettings(providers="cpu", runs=1, warmup=0,
+        bench([nhwc_model(tmp_path / "nhwc.onnx")], BenchSettings(providers=["cpu"], runs=1, warmup=0,
                                                                    min_seconds=0.0, energy="none"))
 
 
@@ -108,7 +108,7 @@ def test_more_threads_than_cores_only_when_asked():
 
 
 def test_rows_record_threads_and_batch_and_a_provider_given_twice_is_one_row(fp32, rows_file, tmp_path):
-    rows = bench([fp32], BenchSettings(providers="cpu,cpu", runs=2, warmup=0, min_seconds=0.0, energy="none",
+    rows = bench([fp32], BenchSettings(providers=["cpu", "cpu"], runs=2, warmup=0, min_seconds=0.0, energy="none",
                                        threads=1))
     assert [(r.provider, r.graph_optimization) for r in rows] == [("onnxruntime-cpu", "N"), ("onnxruntime-cpu", "Y")]
     assert all(r.threads == 1 and r.batch == 1 for r in rows)

@@ -11,8 +11,8 @@ from test_control import GreenPredictor
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
-from vinetrain.control import sequence, table2
-from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.run import sequence, table2
+from vinetrain.control.run.pipeline import FramePipeline
 from vinetrain.core.io import read_csv, read_json
 from vinetrain.ros_node import NodeCore, NodeSettings
 from vinetrain.synth import SynthConfig, synth

@@ -12,7 +12,8 @@ from typer.testing import CliRunner
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import read_csv, read_depth, read_mask, read_rgb, write_csv, write_depth, write_mask, write_rgb
-from vinetrain.dataset.build import build_dataset
+from vinetrain.core.run import RunOptions
+from vinetrain.dataset.build import DatasetSettings, build_dataset
 from vinetrain.dataset.layout import MANIFEST_COLUMNS, read_info, read_manifest
 from vinetrain.dataset.segmentation import SegmentationDataset, _recolour_background, augment
 
@@ -42,7 +43,7 @@ def test_build_resizes_rethresholds_splits_and_reads_back(tmp_path):
     a = make_site(tmp_path, "alpha", 10)
     b = make_site(tmp_path, "beta", 4, depth=False, manifest=False)
     out = tmp_path / "ds"
-    samples = build_dataset([a, b], out, size=8, test_site="beta", val=0.2, seed=3)
+    samples = build_dataset([a, b], out, DatasetSettings(size=8, test_site="beta", val=0.2, seed=3))
     assert [s.split for s in samples].count("test") == 4
     assert [s.split for s in samples].count("val") == 2  # 0.2 of the 10 others
     assert {s.site for s in samples if s.split == "test"} == {"beta"}
@@ -77,13 +78,13 @@ def test_mask_covering_half_of_an_output_pixel_is_kept(tmp_path):
     mask = np.zeros((20, 20), bool)
     mask[:, :10] = True  # output pixel 0 covers x in [0, 20): exactly half canopy
     write_mask(site / "masks" / "s_00.png", mask)
-    build_dataset([site], tmp_path / "ds", size=1, val=0.0)
+    build_dataset([site], tmp_path / "ds", DatasetSettings(size=1, val=0.0))
     assert read_mask(tmp_path / "ds" / "masks" / "s__s_00.png").all()
 
 
 def test_the_same_seed_gives_the_same_split_and_another_seed_another(tmp_path):
     site = make_site(tmp_path, "s", 20, depth=False)
-    splits = [[s.split for s in build_dataset([site], tmp_path / f"ds{run}", size=8, seed=seed)]
+    splits = [[s.split for s in build_dataset([site], tmp_path / f"ds{run}", DatasetSettings(size=8, seed=seed))]
               for run, seed in enumerate((0, 0, 1))]
     assert splits[0] == splits[1] != splits[2]
     assert splits[0].count("val") == 2 and "test" not in splits[0]
@@ -93,13 +94,13 @@ def test_images_without_masks_are_left_out_with_a_warning(tmp_path):
     site = make_site(tmp_path, "s", 3, depth=False)
     (site / "masks" / "s_01.png").unlink()
     with pytest.warns(VinetrainWarning, match=r"1 image\(s\) without a mask .* s_01.jpg"):
-        samples = build_dataset([site], tmp_path / "ds", size=8, val=0.5)
+        samples = build_dataset([site], tmp_path / "ds", DatasetSettings(size=8, val=0.5))
     assert [s.id for s in samples] == ["s__s_00", "s__s_02"]
 
 
 def refused(sources, out, message, **kwargs):
     with pytest.raises(VinetrainError, match=message):
-        build_dataset(sources, out, size=8, **kwargs)
+        build_dataset(sources, out, DatasetSettings(size=8, **kwargs))
     assert not out.exists()
     assert not list(out.parent.glob(f".{out.name}.partial-*"))
 
@@ -127,7 +128,7 @@ def test_bad_sources_and_options_are_refused(tmp_path):
     other = make_site(tmp_path / "elsewhere", "a", 1, depth=False)
     refused([a, other], tmp_path / "ds", "are both site 'a'")
     with pytest.raises(VinetrainError, match="contains the input"):
-        build_dataset([a], tmp_path, size=8, overwrite=True)
+        build_dataset([a], tmp_path, DatasetSettings(size=8), RunOptions(overwrite=True))
     assert (a / "images").is_dir()
 
 

@@ -14,6 +14,7 @@ from via_files import via1_json, via2_json
 
 from vinetrain.annotations import write
 from vinetrain.annotations.annotate import annotate_refine
+from vinetrain.annotations.settings import AnnotateSettings
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainWarning
 from vinetrain.core.io import read_csv, read_mask, read_rgb, write_json, write_rgb
@@ -94,8 +95,8 @@ def test_annotate_refine_writes_masks_report_and_previews(site, tmp_path):
 
 def test_no_refine_keeps_the_polygons_as_drawn_and_two_workers_agree(site, tmp_path):
     root, _ = site
-    one = annotate_refine(root / "via.json", root / "images", tmp_path / "a", refine=False)
-    two = annotate_refine(root / "via.json", root / "images", tmp_path / "b", refine=False, workers=2)
+    one = annotate_refine(root / "via.json", root / "images", tmp_path / "a", AnnotateSettings(refine=False))
+    two = annotate_refine(root / "via.json", root / "images", tmp_path / "b", AnnotateSettings(refine=False, workers=2))
     assert one == two
     assert all(r["refined_px"] == r["rough_px"] == 7168 for r in one)
     np.testing.assert_array_equal(read_mask(tmp_path / "a" / "f0.png")[32:88, 16:144], True)
@@ -103,7 +104,7 @@ def test_no_refine_keeps_the_polygons_as_drawn_and_two_workers_agree(site, tmp_p
 
 def test_shared_model_refines_every_image(site, tmp_path):
     root, truths = site
-    rows = annotate_refine(root / "via.json", root / "images", tmp_path / "out", shared=True, workers=1)
+    rows = annotate_refine(root / "via.json", root / "images", tmp_path / "out", AnnotateSettings(shared=True))
     for row in rows:
         mask, truth = read_mask(tmp_path / "out" / row["mask"]), truths[row["image"]]
         assert (mask & truth).sum() / (mask | truth).sum() > 0.95
@@ -112,7 +113,7 @@ def test_shared_model_refines_every_image(site, tmp_path):
 def test_image_size_is_read_from_the_image_not_assumed(tmp_path):
     write_rgb(tmp_path / "img" / "wide.png", np.zeros((50, 300, 3), np.uint8))
     write_json(tmp_path / "v.json", via1_json({"wide.png": [(("circle", 150, 25, 20), {})]}))
-    (row,) = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out", refine=False)
+    (row,) = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out", AnnotateSettings(refine=False))
     assert (row["width"], row["height"]) == (300, 50)
     assert read_mask(tmp_path / "out" / "wide.png").shape == (50, 300)
     assert row["rough_px"] == pytest.approx(math.pi * 400, rel=0.03)
@@ -122,10 +123,12 @@ def test_points_only_count_with_a_radius_and_polylines_use_the_line_width(tmp_pa
     write_rgb(tmp_path / "img" / "a.png", np.zeros((100, 200, 3), np.uint8))
     regions = [(("point", 50, 50), {}), (("polyline", [20, 180], [80, 80]), {})]
     write_json(tmp_path / "v.json", via2_json({"a.png": regions}))
-    (row,) = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "o1", refine=False, line_width=4)
+    (row,) = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "o1",
+                             AnnotateSettings(refine=False, line_width=4))
     assert row["rough_px"] == pytest.approx(160 * 4 + math.pi * 4, rel=0.02)
     (row,) = annotate_refine(
-        tmp_path / "v.json", tmp_path / "img", tmp_path / "o2", refine=False, line_width=4, point_radius=10
+        tmp_path / "v.json", tmp_path / "img", tmp_path / "o2",
+        AnnotateSettings(refine=False, line_width=4, point_radius=10),
     )
     assert row["rough_px"] == pytest.approx(160 * 4 + math.pi * 4 + math.pi * 100, rel=0.02)
 
@@ -140,8 +143,8 @@ def test_images_without_regions_get_no_mask_and_filtered_out_regions_an_empty_on
     }
     write_json(tmp_path / "v.json", via2_json(images))
     with pytest.warns(VinetrainWarning, match=r"1 image\(s\) without regions get no mask: 'c.png'"):
-        rows = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out", refine=False,
-                               labels=["type=vine"])
+        rows = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out",
+                               AnnotateSettings(refine=False, labels=["type=vine"]))
     assert [(r["image"], r["rough_px"]) for r in rows] == [("a.png", 100), ("b.png", 0)]
     assert not (tmp_path / "out" / "c.png").exists()
 
@@ -285,7 +288,7 @@ def test_balloon_via1_export_on_blank_1280x800_images(tmp_path):
         write_rgb(tmp_path / "img" / entry["filename"], np.zeros((800, 1280, 3), np.uint8))
         regions[entry["filename"]] = [r["shape_attributes"] for r in entry["regions"].values()]
     with pytest.warns(VinetrainWarning, match="1 image"):  # one image of the sample has no region
-        rows = annotate_refine(BALLOON, tmp_path / "img", tmp_path / "out", refine=False, workers=2)
+        rows = annotate_refine(BALLOON, tmp_path / "img", tmp_path / "out", AnnotateSettings(refine=False, workers=2))
     assert len(rows) == 10
     for row in rows:
         shapes = regions[row["image"]]
@@ -316,7 +319,7 @@ def test_refine_config_file_holds_the_defaults_and_options_override_it(site, tmp
     for name, changes in (("both", {"cleanup": 5, "grow_steps": 10}), ("file", {"cleanup": 5, "grow_steps": 0}),
                           ("option", {"cleanup": 0, "grow_steps": 10})):
         rows = annotate_refine(root / "via.json", root / "images", tmp_path / name,
-                               settings=RefineSettings(**base, **changes))
+                               AnnotateSettings(**base, **changes))
         masks[name] = [(tmp_path / name / row["mask"]).read_bytes() for row in rows]
     assert [(tmp_path / "o" / r["mask"]).read_bytes() for r in read_csv(tmp_path / "o" / "report.csv")] == \
         masks["both"]
@@ -331,8 +334,8 @@ def test_refine_config_file_holds_the_defaults_and_options_override_it(site, tmp
 
 def test_parallel_refinement_gives_the_serial_masks_byte_for_byte(site, tmp_path):
     root, _ = site
-    serial = annotate_refine(root / "via.json", root / "images", tmp_path / "serial", workers=1)
-    parallel = annotate_refine(root / "via.json", root / "images", tmp_path / "parallel", workers=2)
+    serial = annotate_refine(root / "via.json", root / "images", tmp_path / "serial")
+    parallel = annotate_refine(root / "via.json", root / "images", tmp_path / "parallel", AnnotateSettings(workers=2))
     assert serial == parallel
     assert any(r["refined_px"] < r["rough_px"] for r in serial)  # refinement did remove background
     for row in serial:

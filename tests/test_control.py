@@ -11,9 +11,9 @@ from typer.testing import CliRunner
 
 from vinetrain.annotations.refine import excess_green
 from vinetrain.cli import app
-from vinetrain.control import sequence, table2
-from vinetrain.control.pipeline import FramePipeline
-from vinetrain.control.sequence import COLUMNS
+from vinetrain.control.run import sequence, table2
+from vinetrain.control.run.pipeline import FramePipeline
+from vinetrain.control.run.sequence import COLUMNS
 from vinetrain.control.settings import ControlSettings, SPCSettings
 from vinetrain.core.config import to_dict
 from vinetrain.core.io import read_csv, write_depth, write_mask
@@ -233,7 +233,7 @@ def test_control_eval_warns_without_depth_and_runs_on_true_masks(site, tmp_path)
 
 
 def test_table2_markdown_scales_abscissae_of_another_width_to_the_papers_224():
-    from vinetrain.control.table2 import markdown
+    from vinetrain.control.run.table2 import markdown
 
     row = {"abscissa_mean": 160.0, "abscissa_std": 8.0, "v_x_mean": 1.0, "v_x_std": 0.0, "w_z_mean": 0.0,
            "w_z_std": 0.0, "fault_rate": 0.0, "frames": 4}
@@ -287,3 +287,55 @@ def test_replays_across_commands_and_what_given_masks_do_not_use(site, tmp_path)
     assert result.exit_code == 0, result.output
     assert f"{out}: recorded setting(s) on_fault are not settings of this command; left out" in result.output
     assert json.loads((tmp_path / "t.json").read_text())["settings"]["v_max"] == 0.5
+
+
+def test_every_controller_parameter_is_a_setting_passed_by_name():
+    """SPCSettings.spc() passes SPCConfig's fields by name: each is a setting (or one of the authors' constants
+    kept fixed), with SPCConfig's default, and a value set on the settings reaches the controller's config. The
+    values are derived from the fields, so that a new parameter is checked without a change here."""
+    import dataclasses
+    import typing
+
+    from vinetrain.control.settings import FIXED
+    from vinetrain.control.spc import SPCConfig
+
+    config_fields = {f.name: f for f in dataclasses.fields(SPCConfig)}
+    settings_fields = {f.name: f for f in dataclasses.fields(SPCSettings)}
+    assert FIXED <= set(config_fields)
+    assert set(config_fields) - FIXED <= set(settings_fields), "an SPCConfig field without a setting"
+    hints = typing.get_type_hints(SPCConfig)
+
+    def another(name):  # a value of the field's type other than its default, inside every range
+        default = config_fields[name].default
+        if typing.get_origin(hints[name]) is typing.Literal:
+            return next(choice for choice in typing.get_args(hints[name]) if choice != default)
+        return default + 1 if isinstance(default, int) else 0.9 * default
+
+    changed = {name: another(name) for name in set(config_fields) - FIXED}
+    assert changed["controller"] != "spc" and changed["fusion_window"] == config_fields["fusion_window"].default + 1
+    for name in changed:
+        assert settings_fields[name].default == config_fields[name].default, name
+    spc = SPCSettings(**changed).spc()
+    assert {name: getattr(spc, name) for name in changed} == changed
+    assert all(getattr(spc, name) == config_fields[name].default for name in FIXED)
+
+
+def test_the_fault_policy_and_the_runtime_are_declared_once():
+    """Every setting of the fault policy and of the runtime is typed by the one declaration, which is what their
+    values are checked against."""
+    import typing
+
+    from vinetrain.control.spc import FAULT_POLICIES, FaultPolicy
+    from vinetrain.core.errors import VinetrainError
+    from vinetrain.ros_node import NodeSettings
+    from vinetrain.runtime.predictor import RUNTIMES, Runtime
+    from vinetrain.sim.loop import SimConfig
+
+    assert FAULT_POLICIES == ("stop", "hold") and RUNTIMES == ("auto", "onnxruntime", "openvino", "openvino-bf16")
+    for cls in (ControlSettings, SimConfig, NodeSettings):
+        hints = typing.get_type_hints(cls)
+        assert (hints["on_fault"], hints["runtime"]) == (FaultPolicy, Runtime), cls
+        with pytest.raises(VinetrainError, match=f"{cls.source}: on_fault = 'halt' is not one of stop, hold"):
+            cls(on_fault="halt")
+    with pytest.raises(VinetrainError, match="controller settings: runtime = 'tflite' is not one of auto, "):
+        SPCSettings(runtime="tflite")

@@ -20,11 +20,12 @@ from typer.testing import CliRunner
 from via_files import via2_json
 
 from vinetrain.annotations.annotate import annotate_refine
-from vinetrain.annotations.refine import RefineSettings
+from vinetrain.annotations.settings import AnnotateSettings
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import read_csv, staged_dir, write_json, write_mask, write_rgb
-from vinetrain.dataset.build import build_dataset
+from vinetrain.core.run import RunOptions
+from vinetrain.dataset.build import DatasetSettings, build_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -138,7 +139,7 @@ def test_refinement_refuses_grayscale_images_8_and_16_bit(tmp_path):
         with pytest.raises(VinetrainError, match=rf"{name}: grayscale image .*excess green.*--no-refine"):
             annotate_refine(tmp_path / f"{name}.json", tmp_path / "img", out)
         assert not out.exists() and not list(tmp_path.glob(f".{out.name}.partial-*"))
-        (row,) = annotate_refine(tmp_path / f"{name}.json", tmp_path / "img", out, refine=False)
+        (row,) = annotate_refine(tmp_path / f"{name}.json", tmp_path / "img", out, AnnotateSettings(refine=False))
         assert row["rough_px"] == row["refined_px"] == 300
 
 
@@ -149,11 +150,12 @@ def test_region_wholly_outside_its_image_is_an_error_partly_outside_a_warning(tm
     with pytest.raises(VinetrainError, match=r"v.json: image 'a.png', region 1: lies wholly outside the image, "
                                              r"which is 40x30 \(the region spans x 100 to 120, y 80 to 90\); "
                                              r"were the frames annotated at another size\?"):
-        annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out", refine=False)
+        annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out", AnnotateSettings(refine=False))
     assert not (tmp_path / "out").exists()
     write_json(tmp_path / "v.json", via2_json({"a.png": [(("rect", 30, -5, 20, 10), {})]}))
     with pytest.warns(VinetrainWarning, match=r"region\(s\) 0 reach outside the image and were clipped"):
-        (row,) = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out", refine=False)
+        (row,) = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out",
+                                 AnnotateSettings(refine=False))
     assert row["rough_px"] == 10 * 5
 
 
@@ -174,9 +176,9 @@ def test_refinement_is_seeded_by_the_image_name_not_its_place_in_the_project(tmp
     band = [(("rect", 4, 4, 72, 52), {})]
     write_json(tmp_path / "one.json", via2_json({"a.png": band, "b.png": band}))
     write_json(tmp_path / "two.json", via2_json({"new.png": band, "b.png": band, "a.png": band}))
-    fast = RefineSettings(components=4, sample=200)
-    one = annotate_refine(tmp_path / "one.json", tmp_path / "img", tmp_path / "one", settings=fast)
-    annotate_refine(tmp_path / "two.json", tmp_path / "img", tmp_path / "two", settings=fast)
+    fast = AnnotateSettings(components=4, sample=200)
+    one = annotate_refine(tmp_path / "one.json", tmp_path / "img", tmp_path / "one", fast)
+    annotate_refine(tmp_path / "two.json", tmp_path / "img", tmp_path / "two", fast)
     assert all(0 < row["refined_px"] < row["rough_px"] for row in one)
     for name in ("a.png", "b.png"):
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
@@ -192,11 +194,11 @@ def test_validation_share_rounding_to_no_image_warns_with_the_count(tmp_path):
         write_mask(site / "masks" / f"f{i}.png", np.eye(16, dtype=bool))
     with pytest.warns(VinetrainWarning, match=r"--val 0.1 of 5 sample\(s\) rounds to 0 validation images; "
                                               r"training needs at least one: use --val 0.2 or more"):
-        samples = build_dataset([site], tmp_path / "ds", size=8, val=0.1)
+        samples = build_dataset([site], tmp_path / "ds", DatasetSettings(size=8, val=0.1))
     assert [s.split for s in samples].count("val") == 0
     with warnings.catch_warnings():
         warnings.simplefilter("error", VinetrainWarning)
-        samples = build_dataset([site], tmp_path / "ds2", size=8, val=0.2)
+        samples = build_dataset([site], tmp_path / "ds2", DatasetSettings(size=8, val=0.2))
     assert [s.split for s in samples].count("val") == 1
 
 
@@ -205,6 +207,7 @@ def test_validation_share_rounding_to_no_image_warns_with_the_count(tmp_path):
 
 @pytest.mark.parametrize("split", ["train", "val"])
 def test_training_refuses_a_split_without_canopy(tmp_path, split):
+    from vinetrain.train.config import TrainConfig
     from vinetrain.train.loop import train
 
     ds = make_dataset(tmp_path / "ds", per_split={"train": 4, "val": 2}, size=32)
@@ -213,7 +216,7 @@ def test_training_refuses_a_split_without_canopy(tmp_path, split):
             write_mask(ds / row["mask"], np.zeros((32, 32), bool))
     out = tmp_path / "run"
     with pytest.raises(VinetrainError, match=rf"ds: no mask of the '{split}' split has canopy .*exported empty"):
-        train(ds, out, overrides={"pretrained": "none", "epochs": 1, "batch_size": 4}, device="cpu")
+        train(ds, out, TrainConfig(pretrained="none", epochs=1, batch_size=4), RunOptions("cpu"))
     assert not out.exists()
 
 
@@ -270,13 +273,13 @@ def test_images_whose_regions_all_fail_the_label_filter_are_named(tmp_path):
     }))
     with pytest.warns(VinetrainWarning, match=r"v.json: 2 image\(s\) have regions but none matching source=person, "
                                               r"so their masks are written with no canopy at all: 'b.png', 'c.png'"):
-        rows = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out", refine=False,
-                               labels=["source=person"])
+        rows = annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out",
+                               AnnotateSettings(refine=False, labels=["source=person"]))
     assert [(r["image"], r["regions"], r["rough_px"]) for r in rows] == [("a.png", 1, 100), ("b.png", 0, 0),
                                                                           ("c.png", 0, 0)]
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # every image keeps a region: nothing to say
-        annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out2", refine=False)
+        annotate_refine(tmp_path / "v.json", tmp_path / "img", tmp_path / "out2", AnnotateSettings(refine=False))
 
 
 # --- 10. annotate-refine keeps pre-annotate's polygons as drawn (issue 32, item 8) --------------------------
@@ -292,6 +295,6 @@ def test_refinement_keeps_model_drawn_regions_as_drawn(tmp_path):
     for source, refined_whole in (("model", True), ("person", False)):
         write_json(tmp_path / f"{source}.json", via2_json({"a.png": [(("rect", 0, 20, 80, 40), {"source": source})]}))
         (row,) = annotate_refine(tmp_path / f"{source}.json", tmp_path / "img", tmp_path / source,
-                                 settings=RefineSettings(sample=2000))
+                                 AnnotateSettings(sample=2000))
         assert row["rough_px"] == 80 * 40
         assert (row["refined_px"] == row["rough_px"]) == refined_whole, (source, row)

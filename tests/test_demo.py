@@ -196,13 +196,16 @@ def test_the_report_renders_in_chromium_with_every_image(demo_run, tmp_path):
 
 
 @pytest.mark.parametrize(("changes", "message"), [
-    ({"train_site": "vigna", "test_site": "vigna2"},
+    ({"train_site": ["vigna"], "test_site": "vigna2"},
      "'vigna2' is one of the training sites (vigna, vigna2, vigna3, vigna4)"),
-    ({"train_site": "a,b,a"}, "names a site twice"),
-    ({"train_site": "a,,b"}, "empty site name"),
+    ({"train_site": ["a", "b", "a"]}, "names a site twice"),
+    ({"train_site": ["a", "", "b"]}, "empty site name"),
+    ({"train_site": []}, "empty site name"),
+    ({"train_site": "a,b"}, "demo: train_site: expected a list, got 'a,b'"),
     ({"companion_sites": -1}, "companion_sites"),
-    ({"few_shot_counts": "5,x"}, "few_shot_counts = '5,x': expected whole numbers, comma-separated"),
-    ({"few_shot_counts": "10,5"}, "counts = [10, 5]: give at least one count, each once, in increasing order"),
+    ({"few_shot_counts": [10, 5]}, "counts = [10, 5]: give at least one count, each once, in increasing order"),
+    ({"few_shot_counts": []}, "counts = []: give at least one count"),
+    ({"realism": "foggy"}, "demo: realism = 'foggy' is not one of clean, field, photo"),
     ({"few_shot_steps": 0}, "few_shot_steps = 0 is out of range (at least 1)"),
 ])
 def test_site_choices_are_checked(changes, message):
@@ -211,8 +214,20 @@ def test_site_choices_are_checked(changes, message):
 
 
 def test_companion_sites_follow_the_first_named_site():
-    assert DemoConfig(train_site="a,b", companion_sites=1).train_sites == ["a", "b", "a2"]
-    assert DemoConfig(train_site="a", companion_sites=0).train_sites == ["a"]
+    assert DemoConfig(train_site=["a", "b"], companion_sites=1).train_sites == ["a", "b", "a2"]
+    assert DemoConfig(train_site=["a"], companion_sites=0).train_sites == ["a"]
+
+
+@pytest.mark.parametrize("given", ["a, b", "[a, b]"])
+def test_list_settings_take_a_list_or_the_older_comma_separated_text(given, tmp_path):
+    from vinetrain.core.config import load_config
+
+    config = tmp_path / "demo.yaml"
+    config.write_text(f"train_site: {given}\nfew_shot_counts: '5,10'\n")
+    loaded = load_config(DemoConfig, config, {"companion_sites": 0})
+    assert (loaded.train_sites, loaded.few_shot_counts) == (["a", "b"], [5, 10])
+    with pytest.raises(VinetrainError, match=re.escape("few_shot_counts[1]: expected an integer, got 'x'")):
+        load_config(DemoConfig, None, {"few_shot_counts": "5,x"})
 
 
 def test_an_unknown_last_stage_is_refused_before_anything_runs(tmp_path):

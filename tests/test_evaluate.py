@@ -10,8 +10,9 @@ from vinetrain import evaluate as evaluate_module
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_csv
+from vinetrain.core.run import RunOptions
 from vinetrain.dataset.segmentation import SegmentationDataset
-from vinetrain.evaluate import evaluate
+from vinetrain.evaluate import EvaluateSettings, evaluate
 from vinetrain.model.checkpoint import load_checkpoint, restore_model
 from vinetrain.runtime.predictor import load_model
 
@@ -39,7 +40,7 @@ class AllCanopy:
 
 def test_metrics_of_a_known_predictor_per_site_and_orientation(ds, tmp_path, monkeypatch):
     monkeypatch.setattr(evaluate_module, "load_model", lambda path, device: AllCanopy())
-    result = evaluate("unused.pt", ds, "test", json_path=tmp_path / "m.json")
+    result = evaluate("unused.pt", ds, json_path=tmp_path / "m.json")
     test = SegmentationDataset(ds, "test")
     fractions = np.array([test[i][1].mean().item() for i in range(len(test))])
     orientations = np.array([s.orientation for s in test.samples])
@@ -119,6 +120,6 @@ def test_checkpoint_of_another_architecture_is_refused(checkpoint, ds, tmp_path)
 def test_data_set_of_another_size_or_empty_split_is_refused(checkpoint, tmp_path):
     small = make_dataset(tmp_path / "small", per_split={"test": 2}, size=32)
     with pytest.raises(VinetrainError, match="images are 32x32 but the model was trained on 64x64"):
-        evaluate(checkpoint, small, "test", device="cpu")
+        evaluate(checkpoint, small, run=RunOptions("cpu"))
     with pytest.raises(VinetrainError, match="'val' split is empty"):
-        evaluate(checkpoint, small, "val", device="cpu")
+        evaluate(checkpoint, small, EvaluateSettings(split="val"), RunOptions("cpu"))

@@ -18,13 +18,16 @@ from typer.testing import CliRunner
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import mask_values, read_csv, read_mask, read_mask_and_ignore, read_rgb, write_mask, write_rgb
-from vinetrain.dataset.build import build_dataset
+from vinetrain.core.run import RunOptions
+from vinetrain.dataset.build import DatasetSettings, build_dataset
 from vinetrain.dataset.split import SplitImages
-from vinetrain.evaluate import evaluate
+from vinetrain.evaluate import EvaluateSettings, evaluate
 from vinetrain.predict import PredictSettings, predict
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "real-frames"
 SIDE = 32
+HALF = EvaluateSettings(threshold=0.5)  # the masks are scored at a threshold the test knows
+CPU = RunOptions("cpu")
 
 
 def green_model(path: Path, side: int = SIDE) -> Path:
@@ -118,21 +121,21 @@ def test_folder_metrics_equal_an_independent_computation_and_ignored_pixels_chan
     # the figures stay the same to the last digit.
     _, truth, ignore = frames["frame_1"]
     cv2.imwrite(str(tmp_path / "site" / "masks" / "frame_1.png"), (truth | ignore).astype(np.uint8))
-    again = evaluate(model, images=tmp_path / "site" / "images", masks=tmp_path / "site" / "masks",
-                     ignore=tmp_path / "site" / "ignore", threshold=0.5, json_path=tmp_path / "f" / "m.json",
-                     device="cpu")
+    again = evaluate(model, settings=HALF, run=CPU, images=tmp_path / "site" / "images",
+                     masks=tmp_path / "site" / "masks", ignore=tmp_path / "site" / "ignore",
+                     json_path=tmp_path / "f" / "m.json")
     assert again.metrics == metrics
     # Without --ignore they do count.
-    plain = evaluate(model, images=tmp_path / "site" / "images", masks=tmp_path / "site" / "masks", threshold=0.5,
-                     json_path=tmp_path / "g" / "m.json", device="cpu")
+    plain = evaluate(model, settings=HALF, run=CPU, images=tmp_path / "site" / "images",
+                     masks=tmp_path / "site" / "masks", json_path=tmp_path / "g" / "m.json")
     assert plain.metrics["iou"] != pytest.approx(metrics["iou"])
 
 
 def test_the_masks_evaluate_scores_are_predicts(tmp_path, model):
     frames = labelled_frames(tmp_path / "site")
-    predict(model, tmp_path / "site" / "images", tmp_path / "p", PredictSettings(threshold=0.5), device="cpu")
-    result = evaluate(model, images=tmp_path / "site" / "images", masks=tmp_path / "site" / "masks",
-                      ignore=tmp_path / "site" / "ignore", threshold=0.5, out=tmp_path / "e", device="cpu")
+    predict(model, tmp_path / "site" / "images", tmp_path / "p", PredictSettings(threshold=0.5), CPU)
+    result = evaluate(model, settings=HALF, run=CPU, images=tmp_path / "site" / "images",
+                      masks=tmp_path / "site" / "masks", ignore=tmp_path / "site" / "ignore", out=tmp_path / "e")
     rows = read_csv(tmp_path / "e" / "frames.csv")
     for row, (stem, (_, truth, ignore)) in zip(rows, frames.items(), strict=True):
         iou, _ = scores_apart(read_mask(tmp_path / "p" / "masks" / f"{stem}.png"), truth, ignore)
@@ -151,8 +154,8 @@ def test_unpaired_files_are_listed_and_refused_or_skipped(tmp_path, model):
     line = check_clean_failure(args, out)
     assert "1 image(s) without a mask" in line and "lonely" in line and "stray" in line and "--skip-unpaired" in line
     with pytest.warns(VinetrainWarning, match="lonely"):
-        result = evaluate(model, images=site / "images", masks=site / "masks", out=out, skip_unpaired=True,
-                          threshold=0.5, device="cpu")
+        result = evaluate(model, settings=HALF, run=CPU, images=site / "images", masks=site / "masks",
+                          out=out, skip_unpaired=True)
     assert result.metrics["n_images"] == 3
     for extra, message in [(["--data", str(site)], "either --data"), (["--ignore", str(tmp_path / "no")], "--ignore"),
                            ([], "--overwrite")]:
@@ -166,25 +169,25 @@ def test_unpaired_files_are_listed_and_refused_or_skipped(tmp_path, model):
 def test_a_second_evaluation_beside_another_json_keeps_the_first_ones_overlays(tmp_path, model):
     """Issue 32, item 13: --json DIR/x.json wrote its overlays into DIR unchecked."""
     labelled_frames(tmp_path / "site")
-    common = dict(images=tmp_path / "site" / "images", masks=tmp_path / "site" / "masks", device="cpu")
-    first = evaluate(model, threshold=0.5, json_path=tmp_path / "x.json", **common)
+    common = dict(images=tmp_path / "site" / "images", masks=tmp_path / "site" / "masks", run=CPU)
+    first = evaluate(model, settings=HALF, json_path=tmp_path / "x.json", **common)
     before = {p: p.read_bytes() for p in first.overlays}
-    second = evaluate(model, threshold=0.9, json_path=tmp_path / "y.json", **common)
+    second = evaluate(model, settings=EvaluateSettings(threshold=0.9), json_path=tmp_path / "y.json", **common)
     assert {p.parent for p in second.overlays} == {tmp_path / "y.overlays"}
     assert {p: p.read_bytes() for p in first.overlays} == before
     with pytest.raises(VinetrainError, match="x.json: exists"):
-        evaluate(model, threshold=0.5, json_path=tmp_path / "x.json", overwrite=False, **common)
+        evaluate(model, settings=HALF, json_path=tmp_path / "x.json", **common)
     (tmp_path / "x.json").unlink()
     (tmp_path / "x.frames.csv").unlink()
     with pytest.raises(VinetrainError, match="x.overlays: folder exists and is not empty"):
-        evaluate(model, threshold=0.5, json_path=tmp_path / "x.json", **common)
+        evaluate(model, settings=HALF, json_path=tmp_path / "x.json", **common)
     assert {p: p.read_bytes() for p in first.overlays} == before
 
 
 @pytest.mark.skipif(not SHARED.is_dir(), reason="needs ../shared/real-frames")
 def test_the_shared_real_frames_with_their_ignore_masks(tmp_path, model):
-    result = evaluate(model, images=SHARED / "images", masks=SHARED / "masks", ignore=SHARED / "ignore",
-                      threshold=0.5, json_path=tmp_path / "real.json", device="cpu")
+    result = evaluate(model, settings=HALF, run=CPU, images=SHARED / "images", masks=SHARED / "masks",
+                      ignore=SHARED / "ignore", json_path=tmp_path / "real.json")
     ious, accuracies = [], []
     for path in sorted((SHARED / "images").glob("*.png")):
         rgb = read_rgb(path)
@@ -203,7 +206,7 @@ def test_build_dataset_carries_ignore_into_the_data_set_and_evaluation_honours_i
     site = tmp_path / "s"
     frames = labelled_frames(site)
     ds = tmp_path / "ds"
-    build_dataset([site], ds, size=SIDE, val=0.0)
+    build_dataset([site], ds, DatasetSettings(size=SIDE, val=0.0))
     split = SplitImages(ds, "train")
     carried = {sample.id.split("__")[1]: split.load_ignore(i) for i, sample in enumerate(split.samples)}
     assert carried["frame_0"] is None  # only frames with pixels to leave out get a file
@@ -211,7 +214,7 @@ def test_build_dataset_carries_ignore_into_the_data_set_and_evaluation_honours_i
         ignore = frames[stem][2]
         expected = cv2.resize(ignore.astype(np.float32), (SIDE, SIDE), interpolation=cv2.INTER_AREA) > 0
         np.testing.assert_array_equal(carried[stem], expected)
-    result = evaluate(model, ds, "train", threshold=0.5, json_path=tmp_path / "e.json", device="cpu")
+    result = evaluate(model, ds, EvaluateSettings(split="train", threshold=0.5), CPU, json_path=tmp_path / "e.json")
     ious = []
     for i in range(len(split)):
         image, truth = split.load(i)
@@ -348,7 +351,7 @@ def test_training_targets_carry_the_ignored_pixels_through_augmentation(tmp_path
 
     site = tmp_path / "s"
     labelled_frames(site)
-    build_dataset([site], tmp_path / "ds", size=SIDE, val=0.0)
+    build_dataset([site], tmp_path / "ds", DatasetSettings(size=SIDE, val=0.0))
     plain, augmented = SegmentationDataset(tmp_path / "ds", "train"), SegmentationDataset(tmp_path / "ds", "train",
                                                                                           augment=True)
     for index in range(len(plain)):

@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from vinetrain.cli import app
 from vinetrain.core.cpu import cpu_flags, int8_class
 from vinetrain.core.errors import VinetrainError
+from vinetrain.core.run import RunOptions
 from vinetrain.evaluate import evaluate
 from vinetrain.export import parity
 from vinetrain.export.exporter import ExportSettings, export
@@ -104,8 +105,8 @@ def auto_mode(checkpoint, tmp_path, target):
 
 
 def test_evaluate_on_onnx_matches_the_checkpoint(fp32, checkpoint, ds, tmp_path):
-    from_pt = evaluate(checkpoint, ds, "test", out=tmp_path / "pt", device="cpu").metrics
-    from_onnx = evaluate(fp32.path, ds, "test", out=tmp_path / "onnx", device="cpu").metrics
+    from_pt = evaluate(checkpoint, ds, run=RunOptions("cpu"), out=tmp_path / "pt").metrics
+    from_onnx = evaluate(fp32.path, ds, run=RunOptions("cpu"), out=tmp_path / "onnx").metrics
     assert from_onnx["iou"] == pytest.approx(from_pt["iou"], abs=1e-3)
     assert from_onnx["pixel_accuracy"] == pytest.approx(from_pt["pixel_accuracy"], abs=1e-4)
     predictor = load_model(fp32.path, "cpu")

@@ -10,6 +10,8 @@ from typer.testing import CliRunner
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import MARKER, read_rgb
+from vinetrain.core.run import RunOptions
+from vinetrain.frames.settings import ExtractSettings
 from vinetrain.frames.video import extract_frames, kept_count, read_video
 
 
@@ -25,7 +27,7 @@ def write_video(path, frames=60, size=(32, 24)):
 
 def test_keeps_one_frame_in_every_and_names_it_after_video_and_index(tmp_path):
     videos = [write_video(tmp_path / "row_a.avi"), write_video(tmp_path / "row_b.avi", frames=30)]
-    written = extract_frames(videos, tmp_path / "frames", every=25)
+    written = extract_frames(videos, tmp_path / "frames", ExtractSettings(every=25))
     names = [p.name for p in written]
     assert names == ["row_a_000000.jpg", "row_a_000025.jpg", "row_a_000050.jpg",
                      "row_b_000000.jpg", "row_b_000025.jpg"]
@@ -36,7 +38,8 @@ def test_keeps_one_frame_in_every_and_names_it_after_video_and_index(tmp_path):
 
 
 def test_png_and_every_frame(tmp_path):
-    written = extract_frames([write_video(tmp_path / "v.avi", frames=5)], tmp_path / "f", every=1, image_format="png")
+    written = extract_frames([write_video(tmp_path / "v.avi", frames=5)], tmp_path / "f",
+                             ExtractSettings(every=1, format="png"))
     assert [p.name for p in written] == [f"v_{i:06d}.png" for i in range(5)]
     assert read_rgb(written[0]).shape == (24, 32, 3)
 
@@ -56,7 +59,7 @@ def test_read_video_gives_rgb_frames_with_their_index_in_the_video(tmp_path):
 def test_control_runs_on_a_video_naming_frames_as_extract_frames_does(tmp_path, monkeypatch):
     from test_control import GreenPredictor
 
-    from vinetrain.control import sequence
+    from vinetrain.control.run import sequence
 
     video = write_video(tmp_path / "row.avi", frames=3)
     monkeypatch.setattr(sequence, "load_model", lambda *_: GreenPredictor())
@@ -94,9 +97,9 @@ def test_bad_videos_are_refused_and_nothing_written(tmp_path, make, message):
 
 def test_bad_options_are_refused(tmp_path):
     video = write_video(tmp_path / "v.avi", frames=2)
-    with pytest.raises(VinetrainError, match="--every must be at least 1"):
-        extract_frames([video], tmp_path / "out", every=0)
-    with pytest.raises(VinetrainError, match="--format must be one of jpg, png"):
-        extract_frames([video], tmp_path / "out", image_format="gif")
+    with pytest.raises(VinetrainError, match=r"every = 0 is out of range \(at least 1\)"):
+        extract_frames([video], tmp_path / "out", ExtractSettings(every=0))
+    with pytest.raises(VinetrainError, match="format = 'gif' is not one of jpg, png"):
+        extract_frames([video], tmp_path / "out", ExtractSettings(format="gif"))  # type: ignore[arg-type]
     with pytest.raises(VinetrainError, match="contains the input"):
-        extract_frames([video], tmp_path, overwrite=True)
+        extract_frames([video], tmp_path, run=RunOptions(overwrite=True))

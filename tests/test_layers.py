@@ -10,6 +10,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+import tomllib
+
 ROOT = Path(__file__).resolve().parent.parent
 LINT_IMPORTS = Path(sys.executable).parent / "lint-imports"
 
@@ -23,17 +26,26 @@ def lint_imports(tree: Path) -> subprocess.CompletedProcess:
 def test_the_source_tree_keeps_its_layers():
     result = lint_imports(ROOT)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "2 kept, 0 broken" in result.stdout
+    contracts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+    assert f"{len(contracts)} kept, 0 broken" in result.stdout
 
 
-def test_a_back_import_breaks_the_contract(tmp_path):
+@pytest.mark.parametrize(("module", "imported", "message"), [
+    ("model/checkpoint.py", "vinetrain.train.loop", "vinetrain.model is not allowed to import vinetrain.train"),
+    # the pure controllers reaching for a model, and for what runs them over files
+    ("control/segmin.py", "vinetrain.runtime.preprocess", "vinetrain.control.segmin is not allowed to import "
+     "vinetrain.runtime"),
+    ("control/spc.py", "vinetrain.control.run.inputs", "vinetrain.control.spc is not allowed to import "
+     "vinetrain.control.run"),
+])
+def test_a_back_import_breaks_the_contract(tmp_path, module, imported, message):
     shutil.copytree(ROOT / "vinetrain", tmp_path / "vinetrain", ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(ROOT / "pyproject.toml", tmp_path)
-    with (tmp_path / "vinetrain" / "model" / "checkpoint.py").open("a") as handle:
-        handle.write("\nimport vinetrain.train.loop  # noqa: E402  (the model layer reaching into training)\n")
+    with (tmp_path / "vinetrain" / module).open("a") as handle:
+        handle.write(f"\nimport {imported}  # noqa: E402\n")
     result = lint_imports(tmp_path)
     assert result.returncode != 0
-    assert "vinetrain.model is not allowed to import vinetrain.train" in result.stdout
+    assert message in result.stdout, result.stdout
 
 
 def import_circles(package: Path) -> list[list[str]]:

@@ -25,11 +25,12 @@ from typer.testing import CliRunner
 
 from vinetrain.bench.run import BenchSettings, bench
 from vinetrain.cli import app
+from vinetrain.control.run.table2 import control_eval
 from vinetrain.control.settings import SPCSettings
-from vinetrain.control.table2 import control_eval
 from vinetrain.core.cpu import cpu_flags, int8_class
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_json
+from vinetrain.core.run import RunOptions
 from vinetrain.evaluate import evaluate
 from vinetrain.export.exporter import ExportSettings, export
 from vinetrain.export.metadata import read_metadata
@@ -43,9 +44,8 @@ runner = CliRunner()
 
 
 @pytest.mark.parametrize(("args", "fragment"), [
-    (["bench", "{onnx}", "--providers", "openvino"], "OpenVINO is a runtime, not an ONNX Runtime provider; use "
-                                                     "--runtime openvino"),
-    (["bench", "{onnx}", "--runtime", "tflite"], "unknown runtime(s) tflite"),
+    (["bench", "{onnx}", "--providers", "openvino"], "providers[0] = 'openvino' is not one of auto, cpu, cuda"),
+    (["bench", "{onnx}", "--runtime", "tflite"], "runtime[0] = 'tflite' is not one of onnxruntime, openvino"),
     (["export", "{ckpt}", "-o", "{out}", "--quantizer", "nncf"], "quantizes INT8 exports; add --int8"),
     (["simulate", "--model", "{ckpt}", "--runtime", "openvino"], "--runtime openvino runs ONNX files"),
     (["control-eval", "--model", "{onnx}", "--data", "{ds}", "--runtime", "tflite"], "runtime = 'tflite' is not one"),
@@ -161,13 +161,13 @@ def test_nncf_int8_export_records_its_quantizer_and_passes_parity(confident, nnc
 
 @pytest.mark.slow
 def test_bench_runtime_openvino_rows_fp32_bf16_int8_with_parity_and_test_iou(confident, exported, nncf_int8):
-    settings = BenchSettings(runtime="openvino", runs=3, warmup=1, min_seconds=0.0, energy="none", threads=1)
+    settings = BenchSettings(runtime=["openvino"], runs=3, warmup=1, min_seconds=0.0, energy="none", threads=1)
     rows = bench([exported["fp32"], nncf_int8.path], settings, confident.checkpoint, "cpu", data=confident.ds)
     by_kind = {(row.provider, row.precision): row for row in rows}
     assert list(by_kind) == [("pytorch", "fp32"), ("openvino-cpu", "fp32"), ("openvino-cpu", "bf16"),
                              ("openvino-cpu", "int8")]  # --runtime openvino: no ONNX Runtime rows
-    onnxruntime_iou = evaluate(exported["fp32"], confident.ds, json_path=exported["root"] / "eval" / "m.json",
-                               device="cpu").metrics["iou"]
+    onnxruntime_iou = evaluate(exported["fp32"], confident.ds, run=RunOptions("cpu"),
+                               json_path=exported["root"] / "eval" / "m.json").metrics["iou"]
     fp32, bf16, int8 = (by_kind["openvino-cpu", kind] for kind in ("fp32", "bf16", "int8"))
     assert fp32.test_iou == pytest.approx(onnxruntime_iou, abs=1e-3)
     assert fp32.parity_passed and fp32.parity_max_abs_diff <= 1e-4 and int8.parity_passed

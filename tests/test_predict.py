@@ -15,9 +15,11 @@ from typer.testing import CliRunner
 from vinetrain import predict as predict_module
 from vinetrain.cli import app
 from vinetrain.core.io import read_csv, read_mask, read_rgb, write_rgb
+from vinetrain.core.run import RunOptions
 from vinetrain.predict import PredictSettings, predict
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "real-frames"
+CPU = RunOptions("cpu")
 SIZES = [(40, 60), (37, 53), (64, 48)]  # (height, width): frames of one folder need not share a size
 
 
@@ -90,7 +92,7 @@ def test_a_higher_threshold_keeps_fewer_pixels(tmp_path, model):
     shares = []
     for threshold in (0.7, 0.8):  # the conv model tops out at sigmoid(1.5) = 0.82
         result = predict(model, tmp_path / "frames", tmp_path / f"p{threshold}", PredictSettings(threshold=threshold),
-                         device="cpu")
+                         CPU)
         shares.append(sum(float(row["canopy_share"]) for row in result.rows))
     assert shares[0] > shares[1] > 0
 
@@ -103,8 +105,7 @@ def test_a_video_source_every_nth_frame_and_the_overlay_video(tmp_path, model):
         writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     writer.release()
     out = tmp_path / "p"
-    result = predict(model, clip, out, PredictSettings(every=2, threshold=0.8), video=out / "overlay.mp4",
-                     device="cpu")
+    result = predict(model, clip, out, PredictSettings(every=2, threshold=0.8), CPU, video=out / "overlay.mp4")
     assert [row["frame"] for row in result.rows] == ["clip_000000", "clip_000002", "clip_000004"]
     assert sorted(p.name for p in (out / "masks").iterdir()) == [f"clip_00000{i}.png" for i in (0, 2, 4)]
     capture = cv2.VideoCapture(str(out / "overlay.mp4"))
@@ -132,14 +133,14 @@ def test_a_bag_gives_its_depth_to_the_controller(tmp_path, model, monkeypatch):
     monkeypatch.setattr(predict_module, "bag_frames", fake_bag)
     monkeypatch.setattr(predict_module.FramePipeline, "control", control)
     (tmp_path / "row.bag").write_bytes(b"")
-    result = predict(model, tmp_path / "row.bag", tmp_path / "p", device="cpu")
+    result = predict(model, tmp_path / "row.bag", tmp_path / "p", run=CPU)
     assert [row["frame"] for row in result.rows] == ["bag_000000", "bag_000001", "bag_000002"]
     assert len(seen) == 3 and all(depth is not None and depth.shape == (32, 32) for depth in seen)
 
 
 @pytest.mark.skipif(not SHARED.is_dir(), reason="needs ../shared/real-frames")
 def test_the_shared_real_frames_one_mask_per_frame_at_its_size(tmp_path, model):
-    result = predict(model, SHARED / "images", tmp_path / "p", PredictSettings(threshold=0.8), device="cpu")
+    result = predict(model, SHARED / "images", tmp_path / "p", PredictSettings(threshold=0.8), CPU)
     images = sorted((SHARED / "images").glob("*.png"))
     assert [row["frame"] for row in result.rows] == [path.stem for path in images]
     for path in images:

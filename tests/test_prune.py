@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 
 from vinetrain.cli import app
 from vinetrain.core.io import read_csv, read_json
+from vinetrain.core.run import RunOptions
 from vinetrain.evaluate import evaluate
 from vinetrain.export import parity
 from vinetrain.export.exporter import ExportSettings, export
@@ -22,6 +23,7 @@ from vinetrain.prune.pruner import PruneSettings, prune
 from vinetrain.runtime.predictor import load_model
 
 runner = CliRunner()
+CPU = RunOptions("cpu")
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +39,7 @@ def checkpoint(trained):
 @pytest.fixture(scope="module")
 def structured(checkpoint, ds, tmp_path_factory):
     out = tmp_path_factory.mktemp("pruned") / "pruned.pt"
-    return prune(checkpoint, out, PruneSettings(ratio=0.3, latency_runs=5), data=ds, device="cpu")
+    return prune(checkpoint, out, PruneSettings(ratio=0.3, latency_runs=5), data=ds, run=CPU)
 
 
 def test_structured_pruning_writes_a_checkpoint_every_command_takes(structured, checkpoint, ds, tmp_path):
@@ -53,7 +55,7 @@ def test_structured_pruning_writes_a_checkpoint_every_command_takes(structured, 
     depthwise = [m for m in model.modules() if isinstance(m, nn.Conv2d) and m.groups > 1]
     assert depthwise and all(m.groups == m.in_channels == m.out_channels for m in depthwise)
     assert load_model(structured.path, "cpu").predict(torch.rand(1, 3, 64, 64)).shape == (1, 1, 64, 64)
-    metrics = evaluate(structured.path, ds, "test", out=tmp_path / "eval", device="cpu").metrics
+    metrics = evaluate(structured.path, ds, run=RunOptions("cpu"), out=tmp_path / "eval").metrics
     assert metrics["n_images"] == 6
     assert metrics["iou"] == pytest.approx(scores_by_hand(structured.path, ds, "test", 0.5)[1].mean(), abs=1e-6)
     exported = export(structured.path, tmp_path / "pruned.onnx", ds, ExportSettings(frames=8))
@@ -63,7 +65,7 @@ def test_structured_pruning_writes_a_checkpoint_every_command_takes(structured, 
 def test_the_fine_variant_prunes_its_quarter_resolution_branch_with_the_backbone(ds, tmp_path):
     # Which channels go is what is checked, not how well the network segments: freshly initialised weights do.
     checkpoint = untrained_checkpoint(tmp_path / "fine.pt", "paper-fine")
-    pruned = prune(checkpoint, tmp_path / "pruned.pt", PruneSettings(ratio=0.3, latency_runs=0), device="cpu")
+    pruned = prune(checkpoint, tmp_path / "pruned.pt", PruneSettings(ratio=0.3, latency_runs=0), run=CPU)
     model = restore_model(load_checkpoint(pruned.path), pruned.path).eval()
     # The expansion that feeds both block 4's depthwise conv and the fine classifier shrank for both.
     expansion = model.backbone.features[4].block[0][0]
@@ -95,7 +97,7 @@ def test_the_report_states_before_and_after(structured, checkpoint, ds):
 def test_unstructured_pruning_zeroes_the_share_asked_and_keeps_the_shape(checkpoint, ds, tmp_path):
     result = prune(checkpoint, tmp_path / "sparse.pt", PruneSettings(method="unstructured", ratio=0.5,
                                                                      finetune_epochs=1, latency_runs=0),
-                   data=ds, device="cpu")
+                   data=ds, run=CPU)
     model = restore_model(load_checkpoint(result.path), result.path)
     original = restore_model(load_checkpoint(checkpoint), checkpoint)
     assert count_parameters(model) == count_parameters(original)
@@ -109,7 +111,7 @@ def test_unstructured_pruning_zeroes_the_share_asked_and_keeps_the_shape(checkpo
 
 def test_fine_tuning_a_structured_network_keeps_its_shape(checkpoint, ds, tmp_path):
     result = prune(checkpoint, tmp_path / "tuned.pt", PruneSettings(ratio=0.3, finetune_epochs=1, latency_runs=0),
-                   data=ds, device="cpu")
+                   data=ds, run=CPU)
     tuned = load_checkpoint(result.path)
     pruned_again = load_checkpoint(tmp_path / "tuned.finetune" / "best.pt")
     assert tuned["channels"] == pruned_again["channels"]
@@ -143,7 +145,7 @@ def test_a_higher_ratio_removes_more_channels(tmp_path):
     measured = []
     for ratio in (0.1, 0.3, 0.5, 0.7, 0.9):
         result = prune(checkpoint, tmp_path / f"p{ratio}.pt", PruneSettings(ratio=ratio, latency_runs=0),
-                       device="cpu")
+                       run=CPU)
         model = restore_model(load_checkpoint(result.path), result.path)
         measured.append((widths(model), count_macs(model, 64, 64), result.report["channels_removed"]))
         # Rounding to blocks of 16 moves the share removed off the ratio, a little.
@@ -161,7 +163,7 @@ def test_a_ratio_beyond_one_block_per_layer_is_refused(tmp_path):
     assert "ratio 0.95 cannot be reached with round_to 16" in result.output and "at most 0.917" in result.output
     assert not out.exists()
     # Blocks of one channel reach it.
-    tight = prune(checkpoint, out, PruneSettings(ratio=0.95, round_to=1, latency_runs=0), device="cpu")
+    tight = prune(checkpoint, out, PruneSettings(ratio=0.95, round_to=1, latency_runs=0), run=CPU)
     assert tight.report["channels_removed"] == pytest.approx(0.95, abs=0.01)
 
 

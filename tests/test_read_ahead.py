@@ -10,7 +10,7 @@ import time
 import pytest
 from typer.testing import CliRunner
 
-from vinetrain.control import sequence
+from vinetrain.control.run import sequence
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_csv
 from vinetrain.core.read_ahead import read_ahead

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from test_control import GreenPredictor
 
-from vinetrain.control import sequence
-from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.run import sequence
+from vinetrain.control.run.pipeline import FramePipeline
 from vinetrain.control.settings import ControlSettings
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_rgb

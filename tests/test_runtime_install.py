@@ -17,9 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from vinetrain.control.sequence import control
-from vinetrain.control.table2 import control_eval
+from vinetrain.control.run.sequence import control
+from vinetrain.control.run.table2 import control_eval
 from vinetrain.core.io import read_csv, read_json
+from vinetrain.core.run import RunOptions
 from vinetrain.evaluate import evaluate
 from vinetrain.export.exporter import export
 from vinetrain.predict import predict
@@ -94,19 +95,19 @@ def test_the_runtime_has_no_torch_and_runs_an_onnx_model(runtime, drive, trained
     done = run(runtime, "evaluate", str(model), "--data", str(trained.ds), "--json", "m.json", "--device", "cpu",
                cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    full = evaluate(model, trained.ds, json_path=tmp_path / "full" / "m.json", device="cpu").metrics
+    full = evaluate(model, trained.ds, run=RunOptions("cpu"), json_path=tmp_path / "full" / "m.json").metrics
     assert read_json(tmp_path / "m.json") == full
 
     done = run(runtime, "vegindex", "--model", str(model), "--images", str(site / "images"), "--out", "veg",
                "--device", "cpu", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    vegindex(model, site / "images", tmp_path / "veg-full", device="cpu")
+    vegindex(model, site / "images", tmp_path / "veg-full", run=RunOptions("cpu"))
     assert read_csv(tmp_path / "veg" / "stats.csv") == read_csv(tmp_path / "veg-full" / "stats.csv")
 
     done = run(runtime, "predict", str(model), str(site / "images"), "--out", "pred", "--video", "pred.mp4",
                "--device", "cpu", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    predict(model, site / "images", tmp_path / "pred-full", device="cpu")
+    predict(model, site / "images", tmp_path / "pred-full", run=RunOptions("cpu"))
     assert read_csv(tmp_path / "pred" / "predict.csv") == read_csv(tmp_path / "pred-full" / "predict.csv")
     assert (tmp_path / "pred.mp4").stat().st_size > 0
 

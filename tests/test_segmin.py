@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vinetrain.control import SegMinController, SegMinDController, SPCConfig, SPCController
-from vinetrain.control.pipeline import CONTROLLER_CLASSES, FramePipeline
+from vinetrain.control.run.pipeline import CONTROLLER_CLASSES, FramePipeline
 from vinetrain.control.segmin import minimum_abscissa, nearness, side_columns, smooth, smoothing_window
 from vinetrain.control.settings import SPCSettings
 from vinetrain.control.spc import CONTROLLERS

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import subprocess
 import sys
+import types
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pytest
@@ -17,7 +20,7 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from vinetrain.cli import app, common
-from vinetrain.core.config import SettingsInput, at_least, parse_assignments, setting
+from vinetrain.core.config import SettingsInput, at_least, check_choices, from_mapping, parse_assignments, setting
 from vinetrain.core.errors import VinetrainError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -183,3 +186,78 @@ def test_a_key_given_twice_and_a_range_error_name_the_file(tmp_path):
     low.write_text("count: 0\n")
     result = runner.invoke(toy_app(), ["show", "--config", str(low)])
     assert result.exit_code == 2 and f"{low}: toy: count = 0 is out of range (at least 1)" in result.output
+
+
+@dataclass(frozen=True)
+class Picks:
+    mode: Literal["fast", "slow"] = setting("fast", "How.")
+    backup: Literal["tape", "disk"] | None = setting(None, "Where, if anywhere.")
+    steps: list[Literal["a", "b", "c"]] = setting(factory=lambda: ["a"], help="Which steps.")
+    sizes: list[int] = setting(factory=lambda: [1], help="How big.")
+
+    def __post_init__(self) -> None:
+        check_choices("picks", self)
+
+
+@pytest.mark.parametrize(("changes", "message"), [
+    ({"mode": "medium"}, "picks: mode = 'medium' is not one of fast, slow"),
+    ({"backup": "cloud"}, "picks: backup = 'cloud' is not one of tape, disk"),
+    ({"steps": ["a", "d"]}, "picks: steps[1] = 'd' is not one of a, b, c"),
+    ({"steps": "a,b"}, "picks: steps: expected a list, got 'a,b'"),
+    ({"sizes": 3}, "picks: sizes: expected a list, got 3"),
+])
+def test_choices_are_checked_from_the_declaration_when_built_in_python(changes, message):
+    with pytest.raises(VinetrainError, match=re.escape(message)):
+        Picks(**changes)
+    assert Picks(mode="slow", backup="disk", steps=["c", "b"]).steps == ["c", "b"]
+    assert Picks(backup=None).backup is None
+
+
+@given(st.lists(st.sampled_from(["a", "b", "c"]), max_size=4), st.lists(st.integers(0, 10**6), max_size=4),
+       st.sampled_from([", ", ","]))
+def test_a_list_setting_reads_a_yaml_list_or_comma_separated_text_alike(steps, sizes, comma):
+    """A list's flag gives "a,b"; --set and a config file give [a, b] or, from before a setting was a list,
+    "a,b": one parser (from_mapping) reads all three, its items as the declared type."""
+    as_text = {"steps": comma.join(steps), "sizes": comma.join(map(str, sizes))}
+    as_yaml = parse_assignments([f"steps=[{', '.join(steps)}]", f"sizes={json.dumps(sizes)}"])
+    for values in (as_text, as_yaml):
+        assert from_mapping(Picks, values) == Picks(steps=steps, sizes=sizes)
+
+
+def test_a_list_setting_is_comma_separated_on_its_flag_and_checked_item_by_item():
+    picks = typer.Typer()
+
+    @common.settings_options(Picks)
+    def show(settings: SettingsInput | None = None) -> None:
+        typer.echo(json.dumps(dataclasses.asdict(settings.build())))
+
+    picks.command("show")(common.handled(show))
+    picks.command("other", hidden=True)(lambda: None)
+    result = runner.invoke(picks, ["show", "--steps", "b, c", "--sizes", "2,30", "--set", "mode=slow"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.output) == {"mode": "slow", "backup": None, "steps": ["b", "c"], "sizes": [2, 30]}
+    for args, message in ((["--steps", "a,x"], "steps[1] = 'x' is not one of a, b, c"),
+                          (["--sizes", "2,many"], "sizes[1]: expected an integer, got 'many'"),
+                          (["--mode", "medium"], "mode = 'medium' is not one of fast, slow")):
+        result = runner.invoke(picks, ["show", *args])
+        assert result.exit_code == 2 and message in result.output, result.output
+
+
+def test_every_commands_choices_are_checked_when_its_settings_are_built_in_python():
+    """A Literal field of any command's settings refuses a value outside its choices, from the declaration alone,
+    as from_mapping refuses it in a file: no command's settings leave a choice unchecked."""
+    import typing
+
+    checked = 0
+    for cls in set(common.COMMAND_SETTINGS.values()):
+        hints = typing.get_type_hints(cls)
+        for field in dataclasses.fields(cls):
+            declared = hints[field.name]  # a Literal, or an optional one
+            options = [a for a in typing.get_args(declared) if a is not type(None)] \
+                if isinstance(declared, types.UnionType) or typing.get_origin(declared) is typing.Union else [declared]
+            if len(options) != 1 or typing.get_origin(options[0]) is not typing.Literal:
+                continue
+            with pytest.raises(VinetrainError, match=f"{field.name} = 'nonsense' is not one of "):
+                cls(**{field.name: "nonsense"})
+            checked += 1
+    assert checked >= 20, checked  # runtime, controller and on_fault of several commands, export's, train's, ...

@@ -11,6 +11,7 @@ from vinetrain.core import paper
 from vinetrain.core.config import load_config
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_csv, write_csv
+from vinetrain.core.run import RunOptions
 from vinetrain.model.checkpoint import load_checkpoint
 from vinetrain.train import loop
 from vinetrain.train.config import TrainConfig
@@ -24,7 +25,7 @@ def ds(tmp_path_factory):
 
 
 def run_train(ds, out, **overrides):
-    return loop.train(ds, out, overrides={**TINY, **overrides}, device="cpu")
+    return loop.train(ds, out, TrainConfig(**{**TINY, **overrides}), RunOptions("cpu"))
 
 
 def test_train_writes_the_run_folder(ds, tmp_path):
@@ -67,7 +68,7 @@ def test_resume_gives_the_same_result_as_an_uninterrupted_run(ds, tmp_path, monk
         run_train(ds, tmp_path / "split", **settings)
     assert load_checkpoint(tmp_path / "split" / "last.pt")["epoch"] == 2  # Ctrl-C wrote last.pt
     monkeypatch.setattr(loop.Trainer, "_one_epoch", real_epoch)
-    loop.train(None, resume=tmp_path / "split", device="cpu")
+    loop.train(None, run=RunOptions("cpu"), resume=tmp_path / "split")
 
     full = load_checkpoint(tmp_path / "full" / "last.pt")
     split = load_checkpoint(tmp_path / "split" / "last.pt")
@@ -96,7 +97,7 @@ def test_ctrl_c_mid_epoch_keeps_the_last_whole_epoch_and_resumes_exactly(ds, tmp
         run_train(ds, tmp_path / "split", **settings)
     monkeypatch.setattr(loop.Trainer, "validate", real_validate)
     assert load_checkpoint(tmp_path / "split" / "last.pt")["epoch"] == 2
-    loop.train(None, resume=tmp_path / "split", device="cpu")
+    loop.train(None, run=RunOptions("cpu"), resume=tmp_path / "split")
     full, split = load_checkpoint(tmp_path / "full" / "last.pt"), load_checkpoint(tmp_path / "split" / "last.pt")
     for key, tensor in full["model"].items():
         assert torch.equal(tensor, split["model"][key]), key

@@ -11,6 +11,7 @@ from vinetrain import vegindex as vi
 from vinetrain.cli.vegindex import register
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import MARKER, read_csv, read_rgb, write_rgb
+from vinetrain.core.run import RunOptions
 
 runner = CliRunner()
 app = typer.Typer()
@@ -124,12 +125,13 @@ def test_vegindex_writes_maps_and_canopy_only_stats(predictor, tmp_path):
 def test_the_api_returns_the_rows(predictor, tmp_path):
     images = tmp_path / "images"
     write_rgb(images / "a.jpg", half_canopy())
-    rows = vi.vegindex(tmp_path / "m.onnx", images, tmp_path / "out", index="gli")
+    rows = vi.vegindex(tmp_path / "m.onnx", images, tmp_path / "out", vi.VegindexSettings("gli"))
     assert [r["image"] for r in rows] == ["a.jpg"] and rows[0]["index"] == "gli"
     assert 0.45 < rows[0]["canopy_share"] < 0.55 and rows[0]["mean"] > 0  # type: ignore[operator]
     with pytest.raises(VinetrainError, match="not empty"):
         vi.vegindex(tmp_path / "m.onnx", images, tmp_path / "out")
-    assert vi.vegindex(tmp_path / "m.onnx", images, tmp_path / "out", index="gr", overwrite=True)[0]["index"] == "gr"
+    assert vi.vegindex(tmp_path / "m.onnx", images, tmp_path / "out", vi.VegindexSettings("gr"),
+                       RunOptions(overwrite=True))[0]["index"] == "gr"
 
 
 def test_bad_input(predictor, tmp_path):

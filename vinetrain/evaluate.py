@@ -27,6 +27,7 @@ from vinetrain.core.metrics import mask_scores, summarize
 from vinetrain.core.overlay import paint
 from vinetrain.core.progress import console as shared_console
 from vinetrain.core.progress import track
+from vinetrain.core.run import RunOptions
 from vinetrain.dataset.labelled import LabelledFolder, pair_folders
 from vinetrain.dataset.split import SplitImages
 from vinetrain.runtime.postprocess import full_size_mask
@@ -149,23 +150,23 @@ class _Outputs:
         return _Outputs(json_path, out / "frames.csv", out, out, checks)
 
 
-def evaluate(model: str | Path, data: str | Path | None = None, split: str = "test", threshold: float | None = None,
-             json_path: str | Path | None = None, out: str | Path | None = None, device: str = "auto",
-             batch_size: int = 16, n_overlays: int = 3, overwrite: bool = False, *,
+def evaluate(model: str | Path, data: str | Path | None = None, settings: EvaluateSettings | None = None,
+             run: RunOptions | None = None, *, json_path: str | Path | None = None, out: str | Path | None = None,
              images: str | Path | None = None, masks: str | Path | None = None, ignore: str | Path | None = None,
              skip_unpaired: bool = False) -> Evaluation:
-    """Score checkpoint (or ONNX file) `model` on `split` of DS `data`, or on the folders `images` and `masks`
-    (with `ignore`: pixels to leave out; each frame at its own size, vinetrain.dataset.labelled); write the JSON,
-    the per-frame CSV and the overlays.
+    """Score checkpoint (or ONNX file) `model` on the settings' split of DS `data`, or on the folders `images` and
+    `masks` (with `ignore`: pixels to leave out; each frame at its own size, vinetrain.dataset.labelled); write
+    the JSON, the per-frame CSV and the overlays.
 
-    `threshold` defaults to the model's own (its training config's, or an exported file's metadata; the paper's
-    0.9 unless changed).
+    The settings' threshold defaults to the model's own (its training config's, or an exported file's metadata;
+    the paper's 0.9 unless changed).
 
     Files go to `out` (default: MODEL's folder / eval-SPLIT, or eval-FOLDER), built whole; the JSON to
     `json_path` (default out/metrics.json). When only `json_path` is given the per-frame CSV and a folder of
-    overlays go beside it, named after it. Existing outputs are refused unless `overwrite`.
+    overlays go beside it, named after it. Existing outputs are refused unless the run options' `overwrite`.
     """
-    EvaluateSettings(split, threshold, batch_size, n_overlays)  # the same checks as on the command line
+    settings, run = settings or EvaluateSettings(), run or RunOptions()
+    split, batch_size, overwrite = settings.split, settings.batch_size, run.overwrite
     if (data is None) == (images is None):
         raise VinetrainError("evaluate: give either --data (a data set) or --images and --masks (labelled folders)")
     if images is not None and masks is None:
@@ -186,8 +187,8 @@ def evaluate(model: str | Path, data: str | Path | None = None, split: str = "te
         assert images is not None and masks is not None  # checked above: no --data, so --images and --masks
         folder = pair_folders(images, masks, ignore, skip_unpaired)
         ids = folder.ids
-    predictor = load_model(model, device)
-    threshold = predictor.threshold if threshold is None else threshold
+    predictor = load_model(model, run.device)
+    threshold = predictor.threshold if settings.threshold is None else settings.threshold
     if data is not None:
         _check_sizes(dataset, predictor)
 
@@ -219,7 +220,7 @@ def evaluate(model: str | Path, data: str | Path | None = None, split: str = "te
     rows = [{"frame": frame_id, **known, "iou": "" if np.isnan(iou) else f"{iou:.6f}",
              "pixel_accuracy": f"{accuracy:.6f}", "ignored_share": f"{share:.6f}"}
             for frame_id, known, iou, accuracy, share in zip(ids, described, ious, accuracies, ignored, strict=True)]
-    picks = _picks(ious, n_overlays, ids)
+    picks = _picks(ious, settings.overlays, ids)
     with contextlib.ExitStack() as stack:
         folder_out = stack.enter_context(staged_dir(outputs.folder, overwrite)) if outputs.folder else None
 

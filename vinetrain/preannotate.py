@@ -33,11 +33,12 @@ import numpy as np
 
 from vinetrain.annotations.annotate import MODEL_SOURCE
 from vinetrain.annotations.write import AnnotatedImage, coco_json, cvat_xml, labelstudio_tasks, via2_project
-from vinetrain.control.inputs import listed
+from vinetrain.control.run.inputs import listed
 from vinetrain.core.config import at_least, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import atomic_write_text, check_outputs, read_mask, read_rgb, require_suffix, write_json
 from vinetrain.core.progress import track
+from vinetrain.core.run import RunOptions
 from vinetrain.runtime.postprocess import full_size_mask
 from vinetrain.runtime.predictor import Predictor, load_model
 from vinetrain.runtime.preprocess import to_network_input
@@ -198,13 +199,13 @@ def model_drawn(project: dict) -> dict:
 
 
 def preannotate(model: str | Path, images: str | Path, out: str | Path,
-                settings: PreannotateSettings = PreannotateSettings(), device: str = "auto",
-                overwrite: bool = False, ignore: str | Path | None = None,
-                label_format: str = "via") -> list[AnnotatedImage]:
+                settings: PreannotateSettings = PreannotateSettings(), run: RunOptions | None = None, *,
+                ignore: str | Path | None = None, label_format: str = "via") -> list[AnnotatedImage]:
     """Write the VIA 2 project `out` with the model's canopy polygons on every frame of `images`, or on the
     `settings.select` frames chosen as the module's docstring says, leaving out of the choice the pixels marked
     in the folder `ignore` (a site's ignore/: IGNORE/<frame stem>.png, for the frames that need one); returns the
     frames written, in name order."""
+    run = run or RunOptions()
     images, out = Path(images), Path(out)
     ignore = Path(ignore) if ignore is not None else None
     if ignore is not None and not ignore.is_dir():
@@ -215,8 +216,8 @@ def preannotate(model: str | Path, images: str | Path, out: str | Path,
     if label_format not in OUTPUT_FORMATS:
         raise VinetrainError(f"--format {label_format!r}: choose one of {', '.join(OUTPUT_FORMATS)}")
     require_suffix("--out", out, OUTPUT_FORMATS[label_format])
-    check_outputs({"--out": out}, [images, model, ignore], overwrite)
-    predictor = load_model(model, device)
+    check_outputs({"--out": out}, [images, model, ignore], run.overwrite)
+    predictor = load_model(model, run.device)
     if not 0 < predictor.threshold < 1:
         raise VinetrainError(f"{model}: threshold {predictor.threshold} is not between 0 and 1; not a model "
                              "of probabilities")

@@ -23,8 +23,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from vinetrain.control.inputs import listed, warn_no_depth
-from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.run.inputs import listed, warn_no_depth
+from vinetrain.control.run.pipeline import FramePipeline
 from vinetrain.control.settings import SPCSettings
 from vinetrain.control.spc import Command
 from vinetrain.core.config import at_least, record_comment, setting
@@ -33,10 +33,11 @@ from vinetrain.core.figures import check_video_path, write_video
 from vinetrain.core.io import IMAGE_SUFFIXES, check_outputs, read_rgb, staged_dir, write_csv, write_mask, write_rgb
 from vinetrain.core.overlay import paint
 from vinetrain.core.progress import track
+from vinetrain.core.run import RunOptions
 from vinetrain.frames.bags import bag_frames, is_bag
 from vinetrain.frames.video import frame_stem, kept_count, read_video
 from vinetrain.runtime.postprocess import full_size_mask
-from vinetrain.runtime.predictor import load_model
+from vinetrain.runtime.predictor import ModelSpec, load_model
 
 COLUMNS = ("frame", "width", "height", "canopy_share", "abscissa", "abscissa_px", "fault")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
@@ -124,9 +125,11 @@ def frame_abscissa(command: Command, mask_width: int, frame_width: int) -> float
 
 
 def predict(model: str | Path, source: str | Path, out: str | Path, settings: PredictSettings = PredictSettings(),
-            video: str | Path | None = None, device: str = "auto", overwrite: bool = False) -> Prediction:
+            run: RunOptions | None = None, *, video: str | Path | None = None) -> Prediction:
     """Masks, overlays and predict.csv of `model` on every `settings.every`-th frame of `source`, in the folder
     `out` (written complete or not at all), and the overlays as the MP4 `video` if given (inside `out` or not)."""
+    run = run or RunOptions()
+    overwrite = run.overwrite
     source, out = Path(source), Path(out)
     video = check_video_path(video) if video is not None else None
     if not source.exists():
@@ -135,7 +138,7 @@ def predict(model: str | Path, source: str | Path, out: str | Path, settings: Pr
     check_outputs({"--out": out, **({} if inside else {"--video": video})}, [model, source], overwrite,
                   folders=("--out",))
     with source_frames(source, settings.every) as frames, staged_dir(out, overwrite) as staging:
-        predictor = load_model(model, device, settings.runtime, settings.threads)
+        predictor = load_model(ModelSpec(Path(model), run.device, settings.runtime, settings.threads))
         if not frames.has_depth:
             warn_no_depth(f"{source} has no depth")
         pipeline = FramePipeline(predictor, settings.spc(), "stop", threshold=settings.threshold)

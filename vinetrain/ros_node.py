@@ -25,17 +25,20 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from vinetrain.control.pipeline import FramePipeline
-from vinetrain.control.settings import SPCSettings
+from vinetrain.control.run.pipeline import FramePipeline
+from vinetrain.control.settings import ControlSettings
 from vinetrain.core.config import at_least, from_mapping, setting, to_dict
 from vinetrain.core.errors import VinetrainError
+from vinetrain.core.run import RunOptions
 from vinetrain.frames.messages import MM, decode_colour, decode_depth, stamp_ns
+from vinetrain.runtime.predictor import ModelSpec, load_model
 
 SOURCE = "ros-node settings"
 NODE_NAME = "vinetrain_spc"
@@ -44,9 +47,10 @@ ROS1_FLUSH_S = 0.3
 
 
 @dataclass(frozen=True)
-class NodeSettings(SPCSettings):
-    """Topics, rates and, from SPCSettings, the controller's parameters (the same as `control`'s)."""
+class NodeSettings(ControlSettings):
+    """Topics, rates and, from ControlSettings, the controller's parameters and fault policy (`control`'s)."""
 
+    source: ClassVar[str] = SOURCE
     rgb_topic: str = setting("/camera/color/image_raw", "Colour topic (sensor_msgs/Image or CompressedImage).")
     depth_topic: str = setting("/camera/aligned_depth_to_color/image_raw", "Depth aligned to colour (16UC1 mm or "
                                "32FC1 m); an empty name runs without the depth cut.")
@@ -54,14 +58,11 @@ class NodeSettings(SPCSettings):
     mask_topic: str = setting("", "Publish the thresholded mask here as a mono8 image (empty: do not).")
     rate: float = setting(5.0, "Command rate in Hz (the paper's controller: 5 Hz).")
     watchdog: float = setting(1.0, "Seconds without a new colour frame before the robot is stopped.")
-    on_fault: str = setting("stop", "On a frame without a corridor: stop (zero velocity) or hold.")
 
     def __post_init__(self) -> None:
-        super().__post_init__()
+        super().__post_init__()  # and the choices of every field, from their types
         at_least(SOURCE, "rate", self.rate, 0.1)
         at_least(SOURCE, "watchdog", self.watchdog, 0.0)
-        if self.on_fault not in ("stop", "hold"):
-            raise VinetrainError(f"{SOURCE}: on_fault = {self.on_fault!r} is not one of stop, hold")
 
 
 @dataclass(frozen=True)
@@ -277,3 +278,36 @@ def run_ros2(settings: NodeSettings, make_core: Callable[[NodeSettings], NodeCor
         finally:
             node.destroy_node()
             rclpy.try_shutdown()
+
+
+ROS_VERSIONS = ("auto", "1", "2")
+
+
+def run_node(model: str | Path, settings: NodeSettings, run: RunOptions | None = None, *, ros: str = "auto",
+             ros_args: Sequence[str] = ()) -> None:
+    """`vinetrain ros-node`: the node under ROS `ros` (1: rospy, 2: rclpy, auto: whichever imports) until it is
+    stopped. `ros_args` are ROS's own (ROS 2's from --ros-args on, ROS 1's NAME:=VALUE); anything else is refused,
+    so that a mistyped option is not passed on in silence."""
+    import importlib.util
+
+    run = run or RunOptions()
+    if ros not in ROS_VERSIONS:
+        raise VinetrainError(f"--ros {ros!r}: choose 1, 2 or auto")
+    if ros == "auto":
+        ros = "1" if importlib.util.find_spec("rospy") else "2" if importlib.util.find_spec("rclpy") else "1"
+    ros_args = list(ros_args)
+    if ros == "2" and ros_args and ros_args[0] != "--ros-args":
+        raise VinetrainError(f"unexpected argument {ros_args[0]!r}: ROS 2 arguments follow --ros-args")
+    if ros == "1" and (stray := [arg for arg in ros_args if ":=" not in arg]):
+        raise VinetrainError(f"unexpected argument {stray[0]!r}: ROS 1 arguments are NAME:=VALUE")
+    # Loaded before ROS starts, so that a bad model fails at once; ROS parameters may still change its runtime.
+    spec = ModelSpec(Path(model), run.device, settings.runtime, settings.threads)
+    predictor = load_model(spec)
+
+    def make_core(final: NodeSettings) -> NodeCore:
+        same = (final.runtime, final.threads) == (spec.runtime, spec.threads)
+        used = predictor if same else load_model(replace(spec, runtime=final.runtime, threads=final.threads))
+        pipeline = FramePipeline(used, final.spc(), on_fault=final.on_fault, threshold=final.threshold)
+        return NodeCore(pipeline, final)
+
+    (run_ros1 if ros == "1" else run_ros2)(settings, make_core, ros_args)

@@ -12,23 +12,23 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
 from vinetrain import __version__
 from vinetrain.annotations.write import AnnotatedImage, via2_project
 from vinetrain.core import paper
-from vinetrain.core.config import at_least, in_range, setting
+from vinetrain.core.config import at_least, check_choices, in_range, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.figures import write_video
 from vinetrain.core.io import check_outputs, staged_dir, write_csv, write_depth, write_json, write_mask, write_rgb
 from vinetrain.core.progress import track
+from vinetrain.core.run import RunOptions
 from vinetrain.world import Motion, Pose, World, make_world, render
 from vinetrain.world.annotator import rough_polygons
 from vinetrain.world.appearance import site_seed
-from vinetrain.world.field import check_realism
-from vinetrain.world.overhead import check_layout
+from vinetrain.world.field import Realism
+from vinetrain.world.overhead import Layout
 
 MANIFEST_COLUMNS = ("file", "site", "orientation", "sequence_index", "x", "y", "yaw", "lateral_offset", "heading_error")
 WALKING_SPEED = 1.1  # m/s
@@ -37,7 +37,7 @@ RUN_UP_M = 8.0  # drives start at least this far into the rows, so the first fra
 
 @dataclass(frozen=True)
 class SynthConfig:
-    sites: list[str] = setting(help="Comma-separated site names. 'grugliasco' and 'baone' are presets modelled on "
+    sites: list[str] = setting(help="Site names. 'grugliasco' and 'baone' are presets modelled on "
                                "the paper's two vineyards; any other name is a random site drawn from the name and "
                                "the seed.", factory=lambda: ["grugliasco", "baone"])
     frames: int = setting(40, "Frames per site and camera orientation (centre, left, right).")
@@ -53,18 +53,19 @@ class SynthConfig:
     heading_amplitude_deg: float = setting(2.0, "Heading noise along a drive, degrees.")
     bump_amplitude_deg: float = setting(1.0, "Terrain pitch and roll of the camera, degrees.")
     jpeg_quality: int = setting(92, "JPEG quality of the RGB frames.")
-    realism: Literal["clean", "field", "photo"] = setting(
+    realism: Realism = setting(
         "clean", "How hard the world is to see: 'clean' (even light, clean sky and ground, exact depth) or 'field' "
         "(leaves, hard sun and shadows, auto-exposure, weeds, tracks, trees past the rows, RealSense-like depth, "
         "motion blur, JPEG; docs/synthetic.md) or 'photo' (field with the camera, wide-angle lens, growth stages, "
         "tree lines and carrier's shadow of real rows' footage; docs/real_rows.md).")
-    layout: Literal["vsp", "pergola", "orchard"] = setting(
+    layout: Layout = setting(
         "vsp", "Row layout: 'vsp' (hedge rows, sky over the corridor), 'pergola' (a trellis at about 2 m whose "
         "canopy covers the corridor) or 'orchard' (trees 3-4.5 m tall whose crowns meet over it; "
         "docs/synthetic.md).")
 
     def __post_init__(self) -> None:
         source = "synth settings"
+        check_choices(source, self)
         if not self.sites:
             raise VinetrainError(f"{source}: no sites given: pass --sites, e.g. --sites grugliasco,baone")
         if len(set(self.sites)) != len(self.sites):
@@ -81,8 +82,6 @@ class SynthConfig:
         in_range(source, "heading_amplitude_deg", self.heading_amplitude_deg, 0.0, 15.0)
         in_range(source, "bump_amplitude_deg", self.bump_amplitude_deg, 0.0, 10.0)
         in_range(source, "jpeg_quality", self.jpeg_quality, 1, 100)
-        check_realism(source, self.realism)
-        check_layout(source, self.layout)
         if self.curve_radius is not None and not (math.isfinite(self.curve_radius) and self.curve_radius != 0):
             raise VinetrainError(f"{source}: curve_radius = {self.curve_radius!r} is not a radius in metres (leave "
                                  "it unset for straight rows)")
@@ -167,7 +166,7 @@ def frame_name(site: str, orientation: str, index: int) -> str:
     return f"{site}_{orientation}_{index:04d}"
 
 
-def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path:
+def synth(out: str | Path, config: SynthConfig, run: RunOptions | None = None) -> Path:
     """Write the synthetic data set of `config` to `out` (layout in data/README.md); returns `out`."""
     out = Path(out)
     jobs = [(site, orientation) for site in config.sites for orientation in paper.ORIENTATIONS]
@@ -186,6 +185,7 @@ def synth(out: str | Path, config: SynthConfig, overwrite: bool = False) -> Path
     except VinetrainError as exc:
         raise VinetrainError(f"cannot build the vineyard: {exc}") from exc
     size = (config.width, config.height)
+    overwrite = (run or RunOptions()).overwrite
     check_outputs({"OUT": out}, [], overwrite, folders=("OUT",))  # its config file may not be inside
     with staged_dir(out, overwrite) as stage:
         rows: dict[str, list[dict]] = {site: [] for site in config.sites}

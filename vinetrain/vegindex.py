@@ -26,12 +26,13 @@ import cv2
 import numpy as np
 
 from vinetrain.annotations.refine import excess_green
-from vinetrain.control.inputs import listed
-from vinetrain.control.pipeline import resize_nearest
+from vinetrain.control.run.inputs import listed
+from vinetrain.control.run.pipeline import resize_nearest
 from vinetrain.core.config import one_of, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_outputs, read_rgb, staged_dir, write_csv, write_rgb
 from vinetrain.core.progress import track
+from vinetrain.core.run import RunOptions
 from vinetrain.runtime.predictor import Predictor, load_model
 from vinetrain.runtime.preprocess import to_network_input
 
@@ -199,11 +200,11 @@ def _refuse_colourless(path: Path, rgb: np.ndarray) -> None:
                              "RGB vegetation index is 0; give colour images")
 
 
-def vegindex(model: str | Path, images: str | Path, out: str | Path, index: str = "vari", overwrite: bool = False,
-             device: str = "auto", only: Collection[str] | None = None) -> list[dict[str, object]]:
+def vegindex(model: str | Path, images: str | Path, out: str | Path, settings: VegindexSettings | None = None,
+             run: RunOptions | None = None, *, only: Collection[str] | None = None) -> list[dict[str, object]]:
     """Write OUT/<stem>.png per image of `images` (or of those named in `only`) and OUT/stats.csv; returns the
     stats rows."""
-    VegindexSettings(index)  # the same check as on the command line
+    index, run = (settings or VegindexSettings()).index, run or RunOptions()
     images, out = Path(images), Path(out)
     files = _images(images)
     if only is not None:
@@ -211,10 +212,10 @@ def vegindex(model: str | Path, images: str | Path, out: str | Path, index: str 
         if missing:
             raise VinetrainError(f"{images}: no image {', '.join(sorted(missing))}")
         files = [path for path in files if path.name in only]
-    check_outputs({"--out": out}, [images, model], overwrite, folders=("--out",))
-    predictor = load_model(model, device)
+    check_outputs({"--out": out}, [images, model], run.overwrite, folders=("--out",))
+    predictor = load_model(model, run.device)
     rows = []
-    with staged_dir(out, overwrite) as staging:
+    with staged_dir(out, run.overwrite) as staging:
         for path in track(files, f"{index} maps", total=len(files)):
             rgb = read_rgb(path)
             _refuse_colourless(path, rgb)

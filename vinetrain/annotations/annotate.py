@@ -36,6 +36,7 @@ from vinetrain.annotations.refine import (
     fit_canopy_model,
     pixel_sample,
 )
+from vinetrain.annotations.settings import AnnotateSettings
 from vinetrain.annotations.via import (
     ImageAnnotation,
     Region,
@@ -55,6 +56,7 @@ from vinetrain.core.io import (
 )
 from vinetrain.core.overlay import paint
 from vinetrain.core.parallel import map_ordered
+from vinetrain.core.run import RunOptions
 
 REPORT = "report.csv"
 # `vinetrain pre-annotate` marks its polygons source=model: outlines of a network's pixel mask, already as fine as
@@ -85,50 +87,35 @@ class _Options:
     preview: bool
 
 
-def annotate_refine(
-    via: str | Path,
-    images: str | Path,
-    out: str | Path,
-    *,
-    refine: bool = True,
-    settings: RefineSettings | None = None,
-    labels: Sequence[str] = (),
-    line_width: float = 10.0,
-    point_radius: float | None = None,
-    shared: bool = False,
-    workers: int = 1,
-    preview: bool = False,
-    overwrite: bool = False,
-    ignore: str | Path | None = None,
-    label_format: str | None = None,
-) -> list[dict[str, Any]]:
-    """Write one mask per annotated image of `via` into `out`, refined by a Gaussian mixture unless not `refine`.
+def annotate_refine(via: str | Path, images: str | Path, out: str | Path, settings: AnnotateSettings | None = None,
+                    run: RunOptions | None = None, *, ignore: str | Path | None = None,
+                    label_format: str | None = None) -> list[dict[str, Any]]:
+    """Write one mask per annotated image of `via` into `out`, refined by a Gaussian mixture unless not the
+    settings' `refine`.
 
-    `labels` ("key=value") keep only the regions whose attributes match; `shared` fits one mixture on a sample
-    of all images (one site, one light) instead of one per image. The pixels marked in the folder `ignore`
-    (IGNORE/<mask path>, 255 = leave out: a watermark, a border) stay out of the mixture fit. Returns the report
-    rows. Nothing is left in `out` unless every image succeeds.
+    The settings' `labels` ("key=value") keep only the regions whose attributes match; `shared` fits one mixture
+    on a sample of all images (one site, one light) instead of one per image. The pixels marked in the folder
+    `ignore` (IGNORE/<mask path>, 255 = leave out: a watermark, a border) stay out of the mixture fit. Returns the
+    report rows. Nothing is left in `out` unless every image succeeds.
     """
+    chosen, overwrite = settings or AnnotateSettings(), (run or RunOptions()).overwrite
     via, images, out = Path(via), Path(images), Path(out)
     if not images.is_dir():
         raise VinetrainError(f"{images}: images folder not found")
     if ignore is not None and not Path(ignore).is_dir():
         raise VinetrainError(f"--ignore {ignore}: folder not found")
     check_outputs({"--out": out}, [images, via, ignore], overwrite, folders=("--out",))
-    if line_width <= 0:
-        raise VinetrainError(f"--line-width must be positive, got {line_width}")
-    if point_radius is not None and point_radius <= 0:
-        raise VinetrainError(f"--point-radius must be positive, got {point_radius}")
-    jobs = _plan(read_labels(via, images, label_format), images, parse_label_filter(labels))
+    jobs = _plan(read_labels(via, images, label_format), images, parse_label_filter(chosen.labels))
     if ignore is not None:
         jobs = [dataclasses.replace(job, ignore=Path(ignore) / job.mask) if (Path(ignore) / job.mask).is_file()
                 else job for job in jobs]
-    settings = (settings or RefineSettings()) if refine else None
-    options = _Options(line_width, point_radius, settings, preview)
+    mixture = chosen if chosen.refine else None
+    options = _Options(chosen.line_width, chosen.point_radius, mixture, chosen.preview)
+    workers = chosen.workers
     with staged_dir(out, overwrite) as staging:
-        model = _shared_model(jobs, options, workers) if settings is not None and shared else None
+        model = _shared_model(jobs, options, workers) if mixture is not None and chosen.shared else None
         tasks = [(job, options, staging, model) for job in jobs]
-        results = map_ordered(_process, tasks, workers, "refining masks" if settings else "rasterising masks")
+        results = map_ordered(_process, tasks, workers, "refining masks" if mixture else "rasterising masks")
         rows = [row for row, _ in results]
         write_csv(staging / REPORT, rows, REPORT_COLUMNS)
     for (_, clipped), job in zip(results, jobs, strict=True):

@@ -36,19 +36,19 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, get_args
 
 import cv2
 import numpy as np
 
-from vinetrain.core.config import at_least, in_range, one_of, setting
+from vinetrain.core.config import at_least, check_choices, in_range, setting
 from vinetrain.core.errors import VinetrainError
 
 if TYPE_CHECKING:
     from sklearn.mixture import GaussianMixture
 
 ColorSpace = Literal["rgb", "hsv", "lab"]
-COLOR_SPACES: tuple[str, ...] = ("rgb", "hsv", "lab")
+COLOR_SPACES: tuple[ColorSpace, ...] = get_args(ColorSpace)
 _CONVERSIONS = {"hsv": cv2.COLOR_RGB2HSV, "lab": cv2.COLOR_RGB2LAB}
 # Below this spread of excess green between components, the rough mask holds one kind of surface (shades of
 # foliage, or noise): nothing is removed. Foliage scores about 0.3-0.7, sky, soil and wood about 0-0.05.
@@ -76,8 +76,7 @@ class RefineSettings:
     def __post_init__(self) -> None:
         source = "refinement settings"
         at_least(source, "components", self.components, 2)
-        one_of(source, "color_space", self.color_space, COLOR_SPACES)
-        one_of(source, "covariance", self.covariance, ("full", "tied", "diag", "spherical"))
+        check_choices(source, self)
         at_least(source, "n_init", self.n_init, 1)
         at_least(source, "sample", self.sample, 10 * self.components)
         at_least(source, "cleanup", self.cleanup, 0)

@@ -22,12 +22,12 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from vinetrain.bench import energy, peak, runners
 from vinetrain.bench.device_info import device_name
 from vinetrain.bench.quality import Checks
-from vinetrain.core.config import at_least, setting
+from vinetrain.core.config import at_least, check_choices, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_data_folder, signals_raise
 from vinetrain.core.model_files import describe_file, is_onnx_file
@@ -35,6 +35,7 @@ from vinetrain.core.parallel import check_threads
 from vinetrain.core.progress import console
 from vinetrain.export.settings import ExportSettings
 from vinetrain.runtime.metadata import onnx_threshold, session_metadata
+from vinetrain.runtime.predictor import Engine
 from vinetrain.runtime.sessions import ort_session
 from vinetrain.runtime.timing import time_until
 
@@ -42,12 +43,13 @@ SOURCE = "bench settings"
 
 @dataclass(frozen=True)
 class BenchSettings:
-    runtime: str = setting("onnxruntime", "Runtimes, comma-separated: onnxruntime (GO N, and GO Y on each of "
-                           "--providers) and openvino (GO Y on the CPU: an FP32 and a bf16 row per float file, bf16 "
-                           "where the CPU has bf16 instructions, an INT8 row per INT8 file; pip install "
-                           "'vinetrain[openvino]').")
-    providers: str = setting("auto", f"ONNX Runtime's execution providers: auto (the CPU and every accelerator "
-                             f"found) or a comma-separated list of {', '.join(runners.PROVIDERS)}.")
+    runtime: list[Engine] = setting(
+        factory=lambda: ["onnxruntime"], help="Runtimes: onnxruntime (GO N, and GO Y on each of --providers) and "
+        "openvino (GO Y on the CPU: an FP32 and a bf16 row per float file, bf16 where the CPU has bf16 "
+        "instructions, an INT8 row per INT8 file; pip install 'vinetrain[openvino]').")
+    providers: list[Literal["auto", runners.Provider]] = setting(
+        factory=lambda: ["auto"], help="ONNX Runtime's execution providers: auto (the CPU and every accelerator "
+        "found) or some of cpu, cuda, tensorrt (OpenVINO is a --runtime).")
     threads: int | None = setting(None, "CPU threads of each runtime (unset: each runtime's default); at most the "
                                   "cores this process may use, unless allow_oversubscribe.")
     allow_oversubscribe: bool = setting(False, "Allow more threads than cores (they then take turns on the cores: "
@@ -62,8 +64,10 @@ class BenchSettings:
     device_name: str | None = setting(None, "Name for this device in the table (default: the board, CPU or GPU).")
 
     def __post_init__(self) -> None:
-        runners.parse_runtimes(self.runtime)
-        runners.parse_providers(self.providers)
+        check_choices(SOURCE, self)
+        for name in ("runtime", "providers"):
+            if not getattr(self, name):
+                raise VinetrainError(f"{SOURCE}: {name} is empty; give at least one")
         for name in ("batch", "runs"):
             at_least(SOURCE, name, getattr(self, name), 1)
         at_least(SOURCE, "warmup", self.warmup, 0)
@@ -149,8 +153,7 @@ def bench(models: Sequence[str | Path], settings: BenchSettings = BenchSettings(
         _check_checkpoint(Path(torch_checkpoint))
     check_data_folder(data)
     _check_named_meter(settings.energy, root)
-    runtimes = runners.parse_runtimes(settings.runtime)
-    providers = runners.parse_providers(settings.providers)
+    providers = runners.resolve_providers(settings.providers)
     # SIGTERM raises inside, so the temporary folder goes as on an error or Ctrl-C.
     with signals_raise(), tempfile.TemporaryDirectory(prefix="vinetrain-bench-") as folder:
         prepared = [_prepare(Path(m), Path(folder)) for m in models]
@@ -160,10 +163,10 @@ def bench(models: Sequence[str | Path], settings: BenchSettings = BenchSettings(
         if torch_checkpoint is not None:
             rows.append(_torch_row(Path(torch_checkpoint), device, context))
         for model in prepared:
-            if "onnxruntime" in runtimes:
+            if "onnxruntime" in settings.runtime:
                 for provider, optimize in [("cpu", False)] + [(p, True) for p in providers]:
                     rows.append(_onnx_row(model, provider, optimize, context))
-            if "openvino" in runtimes:
+            if "openvino" in settings.runtime:
                 for compute in ("int8",) if model.precision == "int8" else ("fp32", "bf16"):
                     rows.append(_openvino_row(model, compute, context))
     # The ONNX Runtime GO N rows are the baseline of every bench of that runtime: measured alone, none of what was

@@ -14,9 +14,10 @@ the row's parity and test IoU (vinetrain.bench.quality).
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -27,8 +28,8 @@ from vinetrain.runtime.model_checks import check_model
 from vinetrain.runtime.predictor import load_model
 from vinetrain.runtime.sessions import ORT_PROVIDERS, available_providers, ort_session
 
-PROVIDERS = ("cpu", "cuda", "tensorrt")  # ONNX Runtime's execution providers
-RUNTIMES = ("onnxruntime", "openvino")
+Provider = Literal["cpu", "cuda", "tensorrt"]  # ONNX Runtime's execution providers
+PROVIDERS: tuple[Provider, ...] = get_args(Provider)
 
 
 class Unavailable(Exception):
@@ -45,28 +46,12 @@ class Runner:
     note: str = ""
 
 
-def _names(option: str, noun: str, text: str, choices: tuple[str, ...]) -> list[str]:
-    names = list(dict.fromkeys(name.strip() for name in text.split(",") if name.strip()))  # cpu,cpu: one row
-    unknown = [name for name in names if name not in choices]
-    if unknown == ["openvino"] and option == "--providers":
-        raise VinetrainError("--providers openvino: OpenVINO is a runtime, not an ONNX Runtime provider; use "
-                             "--runtime openvino")
-    if unknown or not names:
-        raise VinetrainError(f"{option} {text!r}: unknown {noun}(s) {', '.join(unknown) or '(none given)'}; choose "
-                             f"{'auto or ' if option == '--providers' else ''}from {', '.join(choices)}")
-    return names
-
-
-def parse_providers(text: str) -> list[str]:
-    """'auto' or a comma-separated list of PROVIDERS; auto: the CPU and every accelerator this machine has."""
-    if text == "auto":
-        return ["cpu", *(name for name in ("cuda", "tensorrt") if ORT_PROVIDERS[name] in available_providers())]
-    return _names("--providers", "provider", text, PROVIDERS)
-
-
-def parse_runtimes(text: str) -> list[str]:
-    """A comma-separated list of RUNTIMES."""
-    return _names("--runtime", "runtime", text, RUNTIMES)
+def resolve_providers(names: Sequence[Provider | Literal["auto"]]) -> list[Provider]:
+    """The providers asked for, each once (cpu,cpu: one row), `auto` standing for the CPU and every accelerator
+    this machine has."""
+    found: list[Provider] = ["cpu", *(p for p in PROVIDERS[1:] if ORT_PROVIDERS[p] in available_providers())] \
+        if "auto" in names else []
+    return list(dict.fromkeys(p for name in names for p in (found if name == "auto" else [name])))
 
 
 def _check_batch(path: Path, single_batch: bool, batch: int) -> None:

@@ -63,7 +63,7 @@ def bench_command(
     models: list[Path] = typer.Argument(None, help="ONNX files from `vinetrain export` (or checkpoints, exported to "
                                         "a temporary FP32 file first)."),
     torch_checkpoint: Path = typer.Option(None, "--torch", help="Also time this checkpoint in PyTorch eager (GO N)."),
-    device: str = typer.Option("auto", help="Device of the PyTorch row: auto, cpu, cuda or cuda:N."),
+    device: str = common.device_option("the PyTorch row (--torch)"),
     data: Path = typer.Option(None, "--data", help="Data set (from `vinetrain build-dataset`): each row's test IoU "
                               "on its test split and, with --torch, each row's parity against PyTorch on its frames "
                               "(the limits of `vinetrain export`)."),
@@ -72,7 +72,7 @@ def bench_command(
                                   "paper's Table I."),
     plot: Path = typer.Option(None, "--plot", help="Write a bar chart (PNG) of latency and size per row."),
     compare_paper: bool = typer.Option(False, help="Add the paper's Table I rows to the table and the plot."),
-    overwrite: bool = typer.Option(False, help="Replace --json, --markdown and --plot files that exist."),
+    overwrite: bool = common.overwrite_option(),
     settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Latency (mean +- std, p50, p90), throughput, energy per inference (measured, never estimated), size,
@@ -95,7 +95,7 @@ def bench_table_command(
     markdown: Path = typer.Option(..., "--markdown", help="Markdown table to write."),
     plot: Path = typer.Option(None, "--plot", help="Also a bar chart (PNG) of latency and size per row."),
     compare_paper: bool = typer.Option(False, help="Add the paper's Table I rows."),
-    overwrite: bool = typer.Option(False, help="Replace --markdown and --plot files that exist."),
+    overwrite: bool = common.overwrite_option(),
 ) -> None:
     """Merge the rows measured on several boards into one Table I, sorted by device."""
     from vinetrain.bench.table import merge

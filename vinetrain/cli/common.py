@@ -5,6 +5,10 @@ Settings. A command with settings builds one dataclass of them (`settings_option
 file (`--config`), `--set KEY=VALUE` and one flag per field, all through the type and range checks of
 vinetrain.core.config.
 
+Options. `--model`, `--device`, `--overwrite` and `--out` are declared here once (`model_option`, ...), so they
+read alike on every command; `--device` and `--overwrite` become the stage's RunOptions. The model is `--model`
+everywhere; the commands that took it as their first argument still do (hidden, `old_positional`), for scripts.
+
 Errors. The library raises VinetrainError for bad input; every command shows it as one line `error: ...` on
 stderr with exit status 2, and so are usage errors (a bad option value). Warnings of the library
 (VinetrainWarning) are shown as `warning: ...`, without Python's file and line. A module of the training extra
@@ -25,14 +29,16 @@ import types
 import typing
 import warnings
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
 from typer import Abort
-from typer.core import TyperGroup
+from typer.core import TyperCommand, TyperGroup
 
 from vinetrain.core.config import SettingsInput, bundled_configs, field_help, parse_assignments
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
+from vinetrain.core.run import RunOptions
 from vinetrain.core.scope import command_scope
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -133,11 +139,22 @@ def handled(func: F, name: str | None = None) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+class _Command(TyperCommand):
+    """A hidden argument (an old spelling kept for scripts, `old_positional`) stays out of the usage line too."""
+
+    def collect_usage_pieces(self, ctx: Any) -> list[str]:
+        pieces = [self.options_metavar] if self.options_metavar else []
+        for param in self.get_params(ctx):
+            if not getattr(param, "hidden", False):
+                pieces.extend(param.get_usage_pieces(ctx))
+        return pieces
+
+
 def command(app: typer.Typer, name: str, func: Callable[..., Any], **kwargs: Any) -> None:
     """Register `func` as command `name` under the shared error policy."""
     if hasattr(func, "settings_class"):
         COMMAND_SETTINGS[name] = func.settings_class
-    app.command(name, **kwargs)(handled(func, name))
+    app.command(name, cls=_Command, **kwargs)(handled(func, name))
 
 
 def register_all(app: typer.Typer) -> None:
@@ -145,18 +162,76 @@ def register_all(app: typer.Typer) -> None:
         importlib.import_module(f"vinetrain.cli.{name}").register(app)
 
 
+# --- the options every command spells alike: each declared here once ------------------------------------------
+
+def device_option(what: str = "the network") -> Any:
+    return typer.Option(RunOptions.device, "--device", help=f"Where {what} runs: auto (a CUDA GPU when PyTorch or ONNX "
+                        "Runtime has one, else the CPU), cpu, cuda or cuda:N.")
+
+
+def overwrite_option() -> Any:
+    return typer.Option(RunOptions.overwrite, "--overwrite/--no-overwrite", help="Replace outputs that exist "
+                        "(refused otherwise, before any work); inputs are never replaced.")
+
+
+def out_option(help: str, *, required: bool = True, default: Path | None = None) -> Any:
+    return typer.Option(... if required else default, "--out", "-o", help=help)
+
+
+MODEL_HELP = "Checkpoint (.pt from `vinetrain train`) or ONNX file (from `vinetrain export`)"
+
+
+def model_option(purpose: str = "", *, required: bool = False) -> Any:
+    """`--model`, the one way every command is given its model (`purpose`: what it does with it, e.g. 'that
+    segments --rgb'). Not required by Click where an old positional spelling may give it instead
+    (`given_model`)."""
+    return typer.Option(... if required else None, "--model", "-m",
+                        help=f"{MODEL_HELP}{' ' + purpose if purpose else ''}.")
+
+
+def old_positional() -> Any:
+    """A positional argument kept, hidden, from a command's spelling before the option that replaced it (the
+    model before --model, synth's OUT before --out), so that scripts written for it still run."""
+    return typer.Argument(None, hidden=True, show_default=False, metavar="")
+
+
+def given(flag: str, option: Path | None, positional: Path | None, what: str) -> Path:
+    """The value of `flag` on a command that also takes it, for old scripts, as a positional: one of them."""
+    if option is not None and positional is not None and option != positional:
+        raise VinetrainError(f"{flag} {option} and the positional {positional}: give it once, as {flag}")
+    value = option if option is not None else positional
+    if value is None:
+        raise VinetrainError(f"{flag}: {what} is required")
+    return value
+
+
+def given_model(option: Path | None, positional: Path | None) -> Path:
+    return given("--model", option, positional, "a model (a checkpoint or an ONNX file)")
+
+
+def model_then_input(option: Path | None, first: Path | None, second: Path | None, name: str) -> tuple[Path, Path]:
+    """The model and the input of a command whose old spelling was `CMD MODEL INPUT`: with two positionals the
+    first is the model, with one it is the input (`CMD --model M INPUT`)."""
+    if second is not None:
+        return given_model(option, first), second
+    if first is None:
+        raise VinetrainError(f"missing argument {name}")
+    return given_model(option, None), first
+
+
 # --- a command's settings object: --config FILE, --set KEY=VALUE and one flag per field --------------------------
 
-def _option_type(annotation: Any) -> tuple[Any, str, bool]:
-    """The Typer type of a field, a hint on its values, and whether it is a list (given comma-separated)."""
+def _option_type(annotation: Any) -> tuple[Any, str]:
+    """The Typer type of a field and a hint on its values. A list's flag takes "a,b", which from_mapping splits as
+    it does a config file's or --set's "a,b" (or reads [a, b])."""
     origin, args = typing.get_origin(annotation), typing.get_args(annotation)
     if origin in (typing.Union, types.UnionType):
         return _option_type(next(a for a in args if a is not type(None)))
     if origin is typing.Literal:
-        return str, f" One of: {', '.join(map(str, args))}.", False
+        return str, f" One of: {', '.join(map(str, args))}."
     if origin in (list, tuple):
-        return str, " Comma-separated.", True
-    return annotation, "", False
+        return str, " Comma-separated."
+    return annotation, ""
 
 
 # The default of a command's `settings` parameter, never used: settings_options always passes the SettingsInput
@@ -177,13 +252,11 @@ def settings_options(cls: type, *, exclude: tuple[str, ...] = (), rename: dict[s
     def decorate(func: F) -> F:
         signature = inspect.signature(func)
         own = [p for p in signature.parameters.values() if p.name != "settings"]
-        generated, list_fields = [], set()
+        generated = []
         for field in dataclasses.fields(cls):
             if field.name in exclude:
                 continue
-            kind, hint, is_list = _option_type(hints[field.name])
-            if is_list:
-                list_fields.add(field.name)
+            kind, hint = _option_type(hints[field.name])
             default = field.default_factory() if callable(field.default_factory) else field.default
             shown = ",".join(map(str, default)) if isinstance(default, list | tuple) else \
                 ("unset" if default is None else default)
@@ -216,7 +289,7 @@ def settings_options(cls: type, *, exclude: tuple[str, ...] = (), rename: dict[s
             for name in names:
                 value = kwargs.pop(name)
                 if value is not None:
-                    overrides[name] = parse_list(value) if name in list_fields else value
+                    overrides[name] = value
             return func(*args, settings=SettingsInput(cls, path, overrides), **kwargs)
 
         ordered = sorted(own, key=lambda p: p.kind) + generated
@@ -229,6 +302,11 @@ def settings_options(cls: type, *, exclude: tuple[str, ...] = (), rename: dict[s
     return decorate
 
 
+def setting_help(cls: type, name: str) -> str:
+    """The help text of setting `name` of dataclass `cls`, for an option declared by hand."""
+    return field_help(next(field for field in dataclasses.fields(cls) if field.name == name))
+
+
 def parse_size(text: str) -> tuple[int, int]:
     """'640x480' -> (640, 480): width x height."""
     try:
@@ -236,7 +314,3 @@ def parse_size(text: str) -> tuple[int, int]:
     except ValueError as exc:
         raise VinetrainError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 640x480") from exc
     return width, height
-
-
-def parse_list(text: str) -> list[str]:
-    return [part.strip() for part in text.split(",") if part.strip()]

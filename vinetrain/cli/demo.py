@@ -17,10 +17,10 @@ def register(app: typer.Typer) -> None:
 
 @common.settings_options(DemoConfig, panel="Demo settings")
 def demo_command(
-    out: Path = typer.Option(Path("runs/demo"), help="Folder for every stage's output."),
-    quick: bool = typer.Option(False, help="Tiny sizes (2 frames per drive at 160x120, 1 epoch): every stage in "
-                               "about half a minute on 2 cores; options given here still apply."),
-    overwrite: bool = typer.Option(False, help="Replace the outputs of an earlier demo in OUT."),
+    out: Path = common.out_option("Folder for every stage's output.", required=False, default=Path("runs/demo")),
+    quick: bool = typer.Option(False, help="Tiny sizes (2 frames per drive at 160x120, 1 epoch): every stage, in "
+                               "a fraction of the full demo's time; options given here still apply."),
+    overwrite: bool = common.overwrite_option(),
     settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """The whole pipeline on the built-in synthetic vineyard: synthesise the training sites and the unseen test

@@ -8,6 +8,7 @@ import typer
 
 from vinetrain.cli import common
 from vinetrain.core.config import SettingsInput
+from vinetrain.core.run import RunOptions
 from vinetrain.export.settings import ExportSettings
 from vinetrain.prune.settings import PruneSettings
 
@@ -19,12 +20,12 @@ def register(app: typer.Typer) -> None:
 
 @common.settings_options(PruneSettings, panel="Pruning settings")
 def prune_command(
-    checkpoint: Path = typer.Argument(..., help="Checkpoint from `vinetrain train`."),
-    out: Path = typer.Option(..., "-o", "--out", help="Pruned checkpoint to write (.pt); the report goes beside "
-                             "it as OUT.report.json."),
+    model_positional: Path = common.old_positional(),
+    model: Path = common.model_option("to prune (a checkpoint)"),
+    out: Path = common.out_option("Pruned checkpoint to write (.pt); the report goes beside it as OUT.report.json."),
     data: Path = typer.Option(None, "--data", help="Data set for fine-tuning and the validation IoU."),
-    device: str = typer.Option("auto", help="Device for fine-tuning: auto, cpu, cuda or cuda:N."),
-    overwrite: bool = typer.Option(False, help="Replace OUT if it exists."),
+    device: str = common.device_option("fine-tuning"),
+    overwrite: bool = common.overwrite_option(),
     settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Prune a trained network (channels with torch-pruning, or weights to zero), optionally fine-tune it, and
@@ -34,16 +35,18 @@ def prune_command(
     """
     from vinetrain.prune.pruner import print_report, prune
 
-    print_report(prune(checkpoint, out, settings.build(), data, overwrite=overwrite, device=device))
+    checkpoint = common.given_model(model, model_positional)
+    print_report(prune(checkpoint, out, settings.build(), data, RunOptions(device, overwrite)))
 
 
 @common.settings_options(ExportSettings, panel="Export settings")
 def export_command(
-    checkpoint: Path = typer.Argument(..., help="Checkpoint from `vinetrain train` or `vinetrain prune`."),
-    out: Path = typer.Option(..., "-o", "--out", help="ONNX file to write."),
+    model_positional: Path = common.old_positional(),
+    model: Path = common.model_option("to export (a checkpoint of `vinetrain train` or `vinetrain prune`)"),
+    out: Path = common.out_option("ONNX file to write."),
     data: Path = typer.Option(None, "--data", help="Data set (from `vinetrain build-dataset`) whose frames check "
                               "parity and calibrate INT8 (required by --int8; random frames otherwise)."),
-    overwrite: bool = typer.Option(False, help="Replace OUT if it exists."),
+    overwrite: bool = common.overwrite_option(),
     settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Export to ONNX (sigmoid output, RGB in [0, 1] in, ImageNet normalisation inside), optionally in FP16 or
@@ -54,7 +57,8 @@ def export_command(
     """
     from vinetrain.export.exporter import export
 
-    result = export(checkpoint, out, data, settings.build(), overwrite=overwrite)
+    result = export(common.given_model(model, model_positional), out, data, settings.build(),
+                    RunOptions(overwrite=overwrite))
     for check in (result.parity, *result.other_parity):
         typer.echo(check.summary())
     mode = f", {result.metadata['fp16_mode']} mode" if result.metadata["fp16_mode"] else ""

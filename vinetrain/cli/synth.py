@@ -8,6 +8,7 @@ import typer
 
 from vinetrain.cli import common
 from vinetrain.core.config import SettingsInput
+from vinetrain.core.run import RunOptions
 from vinetrain.synth import SynthConfig, synth
 
 
@@ -17,9 +18,10 @@ def register(app: typer.Typer) -> None:
 
 @common.settings_options(SynthConfig, exclude=("width", "height"), panel="Synth settings")
 def synth_command(
-    out: Path = typer.Argument(..., help="Output folder (one sub-folder per site)."),
+    out_positional: Path = common.old_positional(),  # `synth OUT`, the spelling before --out
+    out: Path = common.out_option("Output folder (one sub-folder per site).", required=False),
     size: str = typer.Option(None, help="Frame size WIDTHxHEIGHT. (default: 640x480)", show_default=False),
-    overwrite: bool = typer.Option(False, help="Replace OUT if it exists and is not empty."),
+    overwrite: bool = common.overwrite_option(),
     settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Render synthetic RGB-D drives along vineyard rows, with true masks and rough VIA polygons (settings: e.g.
@@ -28,5 +30,6 @@ def synth_command(
         width, height = common.parse_size(size)
         settings = settings.with_overrides(width=width, height=height)
     config = settings.build()
-    written = synth(out, config, overwrite=overwrite)
+    written = synth(common.given("--out", out, out_positional, "an output folder"), config,
+                    RunOptions(overwrite=overwrite))
     typer.echo(f"wrote {config.frames * 3} frames for each of {', '.join(config.sites)} to {written}")

@@ -10,6 +10,7 @@ from vinetrain.cli import common
 from vinetrain.core import paper
 from vinetrain.core.config import SettingsInput
 from vinetrain.core.errors import VinetrainError
+from vinetrain.core.run import RunOptions
 from vinetrain.evaluate import EvaluateSettings
 from vinetrain.train.config import TrainConfig
 from vinetrain.train.pretrain import PretrainSettings
@@ -39,10 +40,10 @@ def info_command(
 @common.settings_options(TrainConfig, panel="Training settings")
 def train_command(
     data: Path = typer.Option(None, "--data", help="Data set folder (from `vinetrain build-dataset`)."),
-    out: Path = typer.Option(None, "--out", help="Run folder for checkpoints, metrics.csv and curves.png."),
-    device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
+    out: Path = common.out_option("Run folder for checkpoints, metrics.csv and curves.png.", required=False),
+    device: str = common.device_option(),
     resume: Path = typer.Option(None, "--resume", help="Continue the run in this folder from its last.pt."),
-    overwrite: bool = typer.Option(False, help="Replace a non-empty --out folder."),
+    overwrite: bool = common.overwrite_option(),
     settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Train the segmenter with the paper's soft-IoU loss and early stopping on the validation split.
@@ -53,17 +54,17 @@ def train_command(
     """
     from vinetrain.train.loop import train as run_training
 
-    run_training(data, out, settings.path, settings.overrides, device=device, resume=resume, overwrite=overwrite)
+    # Built by the stage: a resumed run's settings are its own, changed only where the command line says.
+    run_training(data, out, settings, RunOptions(device, overwrite), resume=resume)
 
 
 @common.settings_options(PretrainSettings, panel="Pretraining settings")
 def pretrain_command(
-    out: Path = typer.Option(..., "--out", help="Job folder: the rendered sites, the data set, the run folder and "
-                             "pretrained.pt."),
-    device: str = typer.Option("auto", help="auto, cpu, cuda or cuda:N."),
+    out: Path = common.out_option("Job folder: the rendered sites, the data set, the run folder and pretrained.pt."),
+    device: str = common.device_option(),
     resume: bool = typer.Option(False, help="Continue the job in --out with its own settings: finished stages are "
                                 "reused, training continues from run/last.pt."),
-    overwrite: bool = typer.Option(False, help="Replace a non-empty --out folder."),
+    overwrite: bool = common.overwrite_option(),
     settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """Train a network on many random synthetic sites (every realism, row layout and camera orientation, true
@@ -76,12 +77,13 @@ def pretrain_command(
     if resume and (settings.path is not None or settings.overrides):
         raise VinetrainError("--resume: a resumed pretraining keeps the settings in its pretrain.yaml; "
                              "give no --config, --set or setting flags")
-    pretrain(out, None if resume else settings.build(), device=device, resume=resume, overwrite=overwrite)
+    pretrain(out, None if resume else settings.build(), RunOptions(device, overwrite), resume=resume)
 
 
 @common.settings_options(EvaluateSettings, panel="Evaluation settings")
 def evaluate_command(
-    model: Path = typer.Argument(..., help="Checkpoint (.pt from `vinetrain train`) or ONNX file."),
+    model_positional: Path = common.old_positional(),
+    model: Path = common.model_option("to score"),
     data: Path = typer.Option(None, "--data", help="Data set folder (or give --images and --masks)."),
     images: Path = typer.Option(None, "--images", help="Folder of images, each scored at its own size, instead "
                                 "of a data set; pairs with --masks by file name without its suffix."),
@@ -93,10 +95,10 @@ def evaluate_command(
                                        "have no mask or some masks no image (refused otherwise)."),
     json_path: Path = typer.Option(None, "--json", help="Where to write the metrics JSON (alone: X.frames.csv and "
                                    "the overlays in X.overlays/ go beside it)."),
-    out: Path = typer.Option(None, "--out", help="Folder for the metrics, frames.csv (each frame's IoU and "
-                             "accuracy) and the overlays (default: MODEL's folder/eval-SPLIT, or eval-FOLDER)."),
-    device: str = typer.Option("auto", help="auto, cpu or cuda."),
-    overwrite: bool = typer.Option(False, help="Replace an existing --json, --out and the overlays."),
+    out: Path = common.out_option("Folder for the metrics, frames.csv (each frame's IoU and accuracy) and the "
+                                  "overlays (default: MODEL's folder/eval-SPLIT, or eval-FOLDER).", required=False),
+    device: str = common.device_option(),
+    overwrite: bool = common.overwrite_option(),
     settings: SettingsInput = common.SETTINGS,
 ) -> None:
     """The paper's metrics on a split of a data set, or on a folder of images and masks: IoU, pixel accuracy,
@@ -105,7 +107,7 @@ def evaluate_command(
     from vinetrain.evaluate import evaluate as run_evaluation
     from vinetrain.evaluate import print_report
 
-    chosen = settings.build()
-    print_report(run_evaluation(model, data, chosen.split, chosen.threshold, json_path, out, device, chosen.batch_size,
-                                chosen.overlays, overwrite, images=images, masks=masks, ignore=ignore,
-                                skip_unpaired=skip_unpaired))
+    run = RunOptions(device, overwrite)
+    print_report(run_evaluation(common.given_model(model, model_positional), data, settings.build(), run,
+                                json_path=json_path, out=out, images=images, masks=masks, ignore=ignore,
+                                skip_unpaired=skip_unpaired), run.console)

@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -62,10 +62,13 @@ NEIGHBOURHOOD_SHARE = 0.02
 # Authors' code: a free corridor wider than 80% of w is the row's end or nothing seen, not a corridor.
 MAX_CORRIDOR_SHARE = 0.8
 
+# What the controller does on a fault (the module doc): the one declaration of the choice, which every setting of
+# it (`control`, `simulate`, `ros-node`) takes as its type and is checked against.
 FaultPolicy = Literal["stop", "hold"]
-FAULT_POLICIES: tuple[str, ...] = ("stop", "hold")
+FAULT_POLICIES: tuple[FaultPolicy, ...] = get_args(FaultPolicy)
 # The steering laws that share the fusion, the depth cut and the EMA: SPC here, SegMin and SegMinD in segmin.
-CONTROLLERS: tuple[str, ...] = ("spc", "segmin", "segmind")
+Controller = Literal["spc", "segmin", "segmind"]
+CONTROLLERS: tuple[Controller, ...] = get_args(Controller)
 
 
 def _interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
@@ -95,7 +98,7 @@ class SPCConfig:
     law (one of CONTROLLERS); SegMin and SegMinD use the fusion, depth, corridor-width and EMA parameters too.
     """
 
-    controller: str = "spc"
+    controller: Controller = "spc"
     fusion_window: int = FUSION_WINDOW  # S: masks in the temporal union
     depth_factor: float = DEPTH_FACTOR  # l_depth: pixels at >= l_depth * max(depth) are cut
     noise_factor: float = NOISE_FACTOR  # rows with fewer vine pixels than this share of the fullest row are noise

@@ -60,6 +60,40 @@ def one_of(source: str, name: str, value: Any, choices: Sequence[Any]) -> None:
         raise VinetrainError(f"{source}: {name} = {value!r} is not one of {', '.join(map(str, choices))}")
 
 
+def check_choices(source: str, settings: object) -> None:
+    """Check a settings object's values against what its fields declare: a `Literal` field (optional or not, or a
+    list of them) takes only its choices, and a list field a list, not a string (whose items would be its
+    characters). The annotation is the one statement of the choices: a class calls this in its __post_init__, so
+    that an object built in Python meets the checks a config file's values meet in `from_mapping`."""
+    hints = typing.get_type_hints(type(settings))
+    for field in dataclasses.fields(settings):  # type: ignore[arg-type]  # any settings dataclass
+        _check_declared(source, field.name, getattr(settings, field.name), hints[field.name])
+
+
+def _check_declared(source: str, name: str, value: Any, annotation: Any) -> None:
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in args if a is not type(None)]
+        if len(options) == 1 and value is not None:
+            _check_declared(source, name, value, options[0])
+    elif origin is typing.Literal:
+        one_of(source, name, value, args)
+    elif origin in (list, tuple) and args:
+        if not isinstance(value, list | tuple):
+            raise VinetrainError(f"{source}: {name}: expected a list, got {value!r}")
+        for i, item in enumerate(value):
+            _check_declared(source, f"{name}[{i}]", item, args[0])
+
+
+def _list_items(text: str, item_type: Any) -> list[Any]:
+    """A list setting given as one string, "a, b": as a flag gives it, or a config file written when the setting
+    was a comma-separated string. Items of a text type stay text; others are read as YAML scalars ("5" -> 5)."""
+    parts = [part.strip() for part in text.split(",") if part.strip()]
+    text_items = item_type is str or (typing.get_origin(item_type) is typing.Literal
+                                      and all(isinstance(a, str) for a in typing.get_args(item_type)))
+    return parts if text_items else [load_yaml(part) for part in parts]
+
+
 def _coerce(value: Any, annotation: Any, where: str) -> Any:
     origin = typing.get_origin(annotation)
     args = typing.get_args(annotation)
@@ -78,9 +112,11 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
             raise VinetrainError(f"{where} = {value!r} is not one of {', '.join(map(str, args))}")
         return value
     if origin in (list, tuple):
+        item_type = args[0] if args else Any
+        if isinstance(value, str):
+            value = _list_items(value, item_type)
         if not isinstance(value, list | tuple):
             raise VinetrainError(f"{where}: expected a list, got {value!r}")
-        item_type = args[0] if args else Any
         items = [_coerce(v, item_type, f"{where}[{i}]") for i, v in enumerate(value)]
         return tuple(items) if origin is tuple else items
     if annotation is bool:

@@ -40,6 +40,7 @@ from vinetrain.core.io import (
     write_rgb,
 )
 from vinetrain.core.parallel import map_ordered
+from vinetrain.core.run import RunOptions
 from vinetrain.core.site import UNKNOWN_ORIENTATION, Site, by_stem
 from vinetrain.dataset.layout import MANIFEST_COLUMNS, SPLITS, Sample
 
@@ -71,21 +72,14 @@ class _Item:
     ignore: Path | None
 
 
-def build_dataset(
-    sources: Sequence[str | Path],
-    out: str | Path,
-    size: int = paper.INPUT_SIZE,
-    test_site: str | None = None,
-    val: float = paper.VAL_FRACTION,
-    seed: int = 0,
-    workers: int = 1,
-    overwrite: bool = False,
-) -> list[Sample]:
+def build_dataset(sources: Sequence[str | Path], out: str | Path, settings: DatasetSettings | None = None,
+                  run: RunOptions | None = None) -> list[Sample]:
     """Build the data set in `out` from `sources`; returns its samples (the manifest rows)."""
+    settings, overwrite = settings or DatasetSettings(), (run or RunOptions()).overwrite
+    size, test_site, val, seed = settings.size, settings.test_site, settings.val, settings.seed
     paths = [Path(s) for s in sources]
     if not paths:
         raise VinetrainError("no source folder given")
-    DatasetSettings(size, test_site, val, seed, workers)  # the same checks as on the command line
     sites: dict[str, Path] = {}
     for source in paths:
         if source.name in sites:
@@ -98,7 +92,7 @@ def build_dataset(
     splits = _split(items, test_site, val, seed)
     with staged_dir(out, overwrite) as staging:
         tasks = [(item, staging, size) for item in items]
-        hashes = map_ordered(_convert, tasks, workers, "resizing samples")
+        hashes = map_ordered(_convert, tasks, settings.workers, "resizing samples")
         samples = [
             Sample(
                 id=item.id,

@@ -105,7 +105,7 @@ def _few_shot(out: Path, results: dict) -> str:
         f"frames (rough polygons refined, spread over the {curve['pool']} frames of its drives before the test "
         "blocks), and from scratch on the same frames. Here the demo's own network, trained on the training "
         "sites, stands in for the synthetic pretraining of <code>vinetrain pretrain</code> (48 random sites); the "
-        "curve measured with that pretraining is in the README.</p>",
+        "curve measured with that pretraining is in docs/results.md.</p>",
         figure(out / "few_shot" / "few_shot.png", f"Test IoU after {curve['steps']} steps on N frames, from the "
                f"demo's network and from scratch; grey: scratch on all {curve['pool']} pool frames "
                f"({curve['baseline']['steps']} steps) and {settings.goal}x that."),

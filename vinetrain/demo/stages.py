@@ -30,13 +30,14 @@ import os
 import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from rich.console import Console
 from rich.table import Table
 
+from vinetrain.control.spc import Controller
 from vinetrain.core import paper
-from vinetrain.core.config import at_least, find_config, setting
+from vinetrain.core.config import at_least, check_choices, find_config, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_outputs, read_json, write_json
 from vinetrain.core.progress import console as shared_console
@@ -44,7 +45,7 @@ from vinetrain.demo.cache import RECORD, Stages, refuse_foreign
 from vinetrain.demo.report import REPORT_TITLE, summary_rows, write_report
 from vinetrain.experiments.few_shot import FewShotSettings
 from vinetrain.synth import SynthConfig
-from vinetrain.world.field import check_realism
+from vinetrain.world.field import Realism
 
 PAPER_FIGURES = {
     "iou": 0.62,
@@ -55,8 +56,8 @@ PAPER_FIGURES = {
 
 @dataclass(frozen=True)
 class DemoConfig:
-    train_site: str = setting("grugliasco", "Synthetic site(s) to annotate, refine and train on "
-                              "(comma-separated for several).")
+    train_site: list[str] = setting(factory=lambda: ["grugliasco"], help="Synthetic site(s) to annotate, refine "
+                                    "and train on.")
     companion_sites: int = setting(3, "Random sites drawn from the first training site's name (SITE2, SITE3, ...) "
                                    "trained on too: canopy seen in more than one vineyard's colours and light "
                                    "holds better on an unseen site (0: the named sites alone).")
@@ -72,20 +73,20 @@ class DemoConfig:
     bench_seconds: float = setting(3.0, "Seconds each benchmark row runs.")
     sim_trials: int = setting(1, "Closed-loop trials per world and seed.")
     sim_seeds: int = setting(10, "Seeds of the closed loop (worlds, starts, noise): its MAE is the mean +- std "
-                             "over them, since one seed's figure can be off by half.")
+                             "over them, since one seed's figure moves with the seed (docs/controller.md).")
     sim_row_length: float = setting(20.0, "Metres driven in each closed-loop trial.")
     layout_row_length: float = setting(10.0, "Metres driven in each trial of the layout table (every layout x "
                                        "controller x world, one trial each, with the network and true masks).")
-    realism: Literal["clean", "field", "photo"] = setting(
+    realism: Realism = setting(
         "field", "How the synthetic vineyard looks, for every stage: field (what footage has: leaves, sun and "
         "shadows, exposure, weeds, RealSense-like depth; docs/synthetic.md), photo (field with real rows' camera, "
         "lens and growth stages; docs/real_rows.md) or clean (the evenly lit world of the figures before "
         "2026-12-16).")
-    controller: Literal["spc", "segmin", "segmind"] = setting("spc", "Steering law of the control and closed-loop "
-                                                              "stages (docs/controller.md).")
-    few_shot_counts: str = setting("5,10,20", "Annotated frames of the test site the trained network is "
-                                   "fine-tuned on, comma-separated and increasing: the few-shot curve (each also "
-                                   "from scratch).")
+    controller: Controller = setting("spc", "Steering law of the control and closed-loop stages "
+                                     "(docs/controller.md).")
+    few_shot_counts: list[int] = setting(factory=lambda: [5, 10, 20], help="Annotated frames of the test site the "
+                                         "trained network is fine-tuned on, increasing: the few-shot curve (each "
+                                         "also from scratch).")
     few_shot_steps: int = setting(50, "Optimizer steps of each few-shot fine-tune (whole epochs of 200 images, so "
                                   "a multiple of 25 in batches of 8); the baseline, from scratch on all the test "
                                   "site's pool frames, runs 3x as many.")
@@ -98,7 +99,8 @@ class DemoConfig:
                                "order); the others are scored.")
 
     def __post_init__(self) -> None:
-        if not all(self.train_sites) or not self.test_site:
+        check_choices("demo", self)
+        if not self.train_site or not all(self.train_site) or not self.test_site:
             raise VinetrainError(f"demo: empty site name in train_site {self.train_site!r} / test_site "
                                  f"{self.test_site!r}")
         if self.test_site in self.train_sites:
@@ -116,23 +118,21 @@ class DemoConfig:
         at_least("demo", "sim_trials", self.sim_trials, 1)
         at_least("demo", "sim_seeds", self.sim_seeds, 1)
         at_least("demo", "bench_seconds", self.bench_seconds, 0.0)
-        check_realism("demo", self.realism)
         if self.epochs is not None:
             at_least("demo", "epochs", self.epochs, 1)
         self.few_shot_settings(batch=1)  # its checks, before any stage runs; the stage's batch is the training config's
 
     @classmethod
     def quick(cls, **changes: Any) -> DemoConfig:
-        """Tiny sizes that still run every stage (a test, or a first look): about half a minute on 2 cores."""
+        """Tiny sizes that still run every stage (a test, or a first look)."""
         tiny = {"frames": 2, "width": 160, "height": 120, "workers": 1, "epochs": 1, "finetune_epochs": 1,
                 "bench_seconds": 0.0, "sim_trials": 1, "sim_seeds": 1, "sim_row_length": 3.0,
-                "layout_row_length": 1.0, "few_shot_counts": "2", "few_shot_steps": 1}
+                "layout_row_length": 1.0, "few_shot_counts": [2], "few_shot_steps": 1}
         return cls(**{**tiny, **changes})
 
     @property
     def train_sites(self) -> list[str]:
-        named = [name.strip() for name in self.train_site.split(",")]
-        return named + [f"{named[0]}{k}" for k in range(2, 2 + self.companion_sites)]
+        return [*self.train_site, *(f"{self.train_site[0]}{k}" for k in range(2, 2 + self.companion_sites))]
 
     @property
     def is_quick(self) -> bool:
@@ -143,13 +143,10 @@ class DemoConfig:
         test block and a twentieth the gap (40 frames: 10 and 2, as scripts/few_shot.py); an epoch is 200 images
         or, when fewer, the images of the steps (a quick demo's one step); the goal is checked at the count
         nearest to the issue's 10 frames; pre-annotate's selection is not measured."""
-        try:
-            counts = [int(n) for n in self.few_shot_counts.split(",")]
-        except ValueError:
-            raise VinetrainError(f"demo: few_shot_counts = {self.few_shot_counts!r}: expected whole numbers, "
-                                 "comma-separated (e.g. 5,10,20)") from None
+        counts = self.few_shot_counts
         at_least("demo", "few_shot_steps", self.few_shot_steps, 1)
-        return FewShotSettings(counts=counts, select=min(counts, key=lambda n: abs(n - FewShotSettings.select)),
+        return FewShotSettings(counts=counts, select=min(counts, key=lambda n: abs(n - FewShotSettings.select),
+                                                          default=FewShotSettings.select),
                                draws=0, steps=self.few_shot_steps, baseline_steps=3 * self.few_shot_steps,
                                test_block=max(1, self.frames // 4), gap=self.frames // 20,
                                epoch_images=min(FewShotSettings.epoch_images, self.few_shot_steps * batch),
@@ -218,12 +215,13 @@ def _is_demo_results(path: Path) -> bool:
 # --- the stages ----------------------------------------------------------------------------------------------
 
 def _synth(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.core.run import RunOptions
     from vinetrain.synth import synth
 
     settings = SynthConfig(sites=[*config.train_sites, config.test_site], frames=config.frames, seed=config.seed,
                            width=config.width, height=config.height, realism=config.realism)
     def work(folder: Path) -> dict[str, Any]:
-        synth(folder, settings, overwrite=True)
+        synth(folder, settings, RunOptions(overwrite=True))
         return {"sites": settings.sites, "frames_per_site": 3 * settings.frames}
 
     stages.run("synth", dataclasses.asdict(settings), (), work)
@@ -232,17 +230,21 @@ def _synth(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 def _annotate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.annotations.annotate import annotate_refine
     from vinetrain.annotations.refine import RefineSettings
+    from vinetrain.annotations.settings import AnnotateSettings
     from vinetrain.core.metrics import mean_mask_iou
+    from vinetrain.core.run import RunOptions
+
+    again = RunOptions(overwrite=True)
 
     def work(folder: Path) -> dict[str, Any]:
         rough_iou, refined_iou, images = 0.0, 0.0, 0
         for name in config.train_sites:
             site = out / "synth" / name
             rows = annotate_refine(site / "via.json", site / "images", folder / "refined" / name,
-                                   workers=config.workers, overwrite=True)
+                                   AnnotateSettings(workers=config.workers), again)
             # The unrefined polygons too, only to measure what refinement gains against the synthetic truth.
-            annotate_refine(site / "via.json", site / "images", folder / "rough" / name, refine=False,
-                            overwrite=True)
+            annotate_refine(site / "via.json", site / "images", folder / "rough" / name,
+                            AnnotateSettings(refine=False), again)
             masks = [row["mask"] for row in rows]
             rough_iou += mean_mask_iou(folder / "rough" / name, site / "masks", masks) * len(rows)
             refined_iou += mean_mask_iou(folder / "refined" / name, site / "masks", masks) * len(rows)
@@ -254,16 +256,17 @@ def _annotate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 
 def _dataset(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
-    from vinetrain.dataset.build import build_dataset
+    from vinetrain.core.run import RunOptions
+    from vinetrain.dataset.build import DatasetSettings, build_dataset
 
     synth_root = out / "synth"
 
     def work(folder: Path) -> dict[str, Any]:
         sources = [_link_source(folder / "sources" / name, synth_root / name, out / "annotate" / "refined" / name)
                    for name in config.train_sites]
-        samples = build_dataset([*sources, synth_root / config.test_site], folder / "data",
-                                test_site=config.test_site, seed=config.seed, workers=config.workers,
-                                overwrite=True)
+        chosen = DatasetSettings(test_site=config.test_site, seed=config.seed, workers=config.workers)
+        samples = build_dataset([*sources, synth_root / config.test_site], folder / "data", chosen,
+                                RunOptions(overwrite=True))
         return {split: sum(s.split == split for s in samples) for split in ("train", "val", "test")}
 
     stages.run("dataset", {"seed": config.seed}, ("synth", "annotate"), work)
@@ -271,12 +274,14 @@ def _dataset(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 def _train(stages: Stages, config: DemoConfig, out: Path, train_config: Path) -> None:
     from vinetrain.core.config import load_config
+    from vinetrain.core.run import RunOptions
     from vinetrain.train.config import TrainConfig
     from vinetrain.train.loop import train
 
     def work(folder: Path) -> dict[str, Any]:
-        result = train(out / "dataset" / "data", folder / "run", train_config, {"epochs": config.epochs},
-                       overwrite=True, on_interrupt="run the demo again to redo the train stage")
+        result = train(out / "dataset" / "data", folder / "run",
+                       load_config(TrainConfig, train_config, {"epochs": config.epochs}), RunOptions(overwrite=True),
+                       on_interrupt="run the demo again to redo the train stage")
         network = load_config(TrainConfig, train_config).model
         return {"model": network, "epochs": result.epochs, "best_epoch": result.best_epoch, "stopped": result.stopped,
                 "images_per_second": result.images_per_s, "best": str(result.best)}
@@ -285,12 +290,13 @@ def _train(stages: Stages, config: DemoConfig, out: Path, train_config: Path) ->
 
 
 def _evaluate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.core.run import RunOptions
     from vinetrain.evaluate import EvaluateSettings, evaluate
 
     # The stage runs with the command's defaults (the test split); its code is in the fingerprint too (Stages.run).
     stages.run("evaluate", asdict(EvaluateSettings()), ("train",),
-               lambda folder: evaluate(out / "train" / "run" / "best.pt", out / "dataset" / "data", "test",
-                                       out=folder, overwrite=True).metrics)  # the stage's own folder
+               lambda folder: evaluate(out / "train" / "run" / "best.pt", out / "dataset" / "data",
+                                       run=RunOptions(overwrite=True), out=folder).metrics)  # the stage's own folder
 
 
 def _few_shot(stages: Stages, config: DemoConfig, out: Path, train_config: Path) -> None:
@@ -333,6 +339,7 @@ def _real_rows(stages: Stages, config: DemoConfig, out: Path, train_config: Path
 
 
 def _prune(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.core.run import RunOptions
     from vinetrain.evaluate import evaluate
     from vinetrain.prune.pruner import PruneSettings, prune
 
@@ -341,8 +348,8 @@ def _prune(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
                                  latency_runs=10 if config.is_quick else 100)
         folder.mkdir(parents=True, exist_ok=True)
         result = prune(out / "train" / "run" / "best.pt", folder / "pruned.pt", settings, out / "dataset" / "data",
-                       overwrite=True)
-        test = evaluate(result.path, out / "dataset" / "data", "test", out=folder / "evaluate").metrics
+                       RunOptions(overwrite=True))
+        test = evaluate(result.path, out / "dataset" / "data", out=folder / "evaluate").metrics
         return {**result.report, "test_iou": test["iou"], "test_pixel_accuracy": test["pixel_accuracy"]}
 
     stages.run("prune", {"finetune_epochs": config.finetune_epochs}, ("train",), work)
@@ -358,7 +365,8 @@ EXPORTS: dict[str, tuple[str, dict[str, Any]]] = {  # file name -> (source stage
 
 
 def _export(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
-    from vinetrain.evaluate import evaluate
+    from vinetrain.core.run import RunOptions
+    from vinetrain.evaluate import EvaluateSettings, evaluate
     from vinetrain.export.exporter import ExportSettings, export
 
     sources = {"train": out / "train" / "run" / "best.pt", "prune": out / "prune" / "pruned.pt"}
@@ -368,9 +376,9 @@ def _export(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
         results = {}
         for name, (source, keywords) in EXPORTS.items():
             exported = export(sources[source], folder / name, out / "dataset" / "data", ExportSettings(**keywords),
-                              overwrite=True)
-            test = evaluate(exported.path, out / "dataset" / "data", "test", out=folder / f"eval-{exported.path.stem}",
-                            n_overlays=0).metrics
+                              RunOptions(overwrite=True))
+            test = evaluate(exported.path, out / "dataset" / "data", EvaluateSettings(overlays=0),
+                            out=folder / f"eval-{exported.path.stem}").metrics
             results[name] = {"size_mb": exported.size_mb, "parity": exported.parity.as_dict(), "test_iou": test["iou"]}
             stages.console.print(f"{name}: {exported.size_mb:.2f} MB; {exported.parity.summary()}")
         return results
@@ -383,7 +391,7 @@ def _bench(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.bench.run import BenchSettings, bench
 
     def work(folder: Path) -> dict[str, Any]:
-        settings = BenchSettings(providers="cpu", runs=10 if config.is_quick else 200,
+        settings = BenchSettings(providers=["cpu"], runs=10 if config.is_quick else 200,
                                  warmup=2 if config.is_quick else 20, min_seconds=config.bench_seconds)
         rows = [row.as_dict() for row in bench([out / "export" / name for name in EXPORTS], settings,
                                                out / "train" / "run" / "best.pt", device="cpu")]
@@ -396,8 +404,8 @@ def _bench(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 
 def _control(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.control.run.table2 import control_eval, markdown
     from vinetrain.control.settings import SPCSettings
-    from vinetrain.control.table2 import control_eval, markdown
     from vinetrain.core.io import atomic_write_text
 
     def work(folder: Path) -> dict[str, Any]:
@@ -450,13 +458,14 @@ def _layouts(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 
 def _vegindex(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
+    from vinetrain.core.run import RunOptions
     from vinetrain.vegindex import VegindexSettings, vegindex
 
     def work(folder: Path) -> dict[str, Any]:
         images = out / "synth" / config.test_site / "images"
         picks = sorted(p.name for p in images.iterdir())[:: max(1, config.frames)][:3]
-        return {"rows": vegindex(out / "export" / "fp32.onnx", images, folder, overwrite=True, device="cpu",
-                                 only=picks)}
+        return {"rows": vegindex(out / "export" / "fp32.onnx", images, folder, VegindexSettings(),
+                                 RunOptions("cpu", overwrite=True), only=picks)}
 
     stages.run("vegindex", asdict(VegindexSettings()), ("export",), work)  # the command's default index
 

@@ -8,7 +8,7 @@ near-duplicate of a pool frame. Every fine-tune runs a set number of optimizer s
 chosen frames repeated to `epoch_images` images, so 5 frames get as much training as 50. The recipe runs without
 early stopping (a user with 10 frames has no others to validate on) and is scored after its last step.
 
-scripts/few_shot.py runs it from `vinetrain pretrain`'s network for the README (with pre-annotate's choice of
+scripts/few_shot.py runs it from `vinetrain pretrain`'s network for docs/results.md (with pre-annotate's choice of
 frames against random ones); the demo's few_shot stage runs it from the demo's own network. Every fine-tune's
 scores are kept in OUT/results/NAME.json and reused by a later run over the same OUT.
 """
@@ -28,14 +28,16 @@ import yaml
 from rich.console import Console
 
 from vinetrain.annotations.annotate import annotate_refine
+from vinetrain.annotations.settings import AnnotateSettings
 from vinetrain.core.config import at_least, find_config, in_range, load_config, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.figures import pyplot, write_figure
 from vinetrain.core.io import atomic_write_text, read_json, read_rgb, write_csv, write_json
 from vinetrain.core.progress import console as shared_console
-from vinetrain.dataset.build import build_dataset
+from vinetrain.core.run import RunOptions
+from vinetrain.dataset.build import DatasetSettings, build_dataset
 from vinetrain.dataset.layout import MANIFEST_COLUMNS, Sample, read_manifest
-from vinetrain.evaluate import evaluate
+from vinetrain.evaluate import EvaluateSettings, evaluate
 from vinetrain.preannotate import probabilities, select_frames, uncertainty
 from vinetrain.runtime.predictor import load_model
 from vinetrain.train.config import TrainConfig
@@ -120,7 +122,7 @@ class Site:
         self.realism: str = synth["realism"]
         refined = work / "refined"
         if not refined.is_dir():
-            annotate_refine(folder / "via.json", folder / "images", refined, workers=workers)
+            annotate_refine(folder / "via.json", folder / "images", refined, AnnotateSettings(workers=workers))
         source = work / "sources" / self.name  # the site as a user has it: images and refined masks
         if not (source / "manifest.csv").is_symlink():
             source.mkdir(parents=True, exist_ok=True)
@@ -130,7 +132,7 @@ class Site:
         self.refined_ds, self.truth_ds = work / "data" / "refined", work / "data" / "truth"
         for ds, src in ((self.refined_ds, source), (self.truth_ds, folder)):
             if not (ds / "manifest.csv").is_file():
-                build_dataset([src], ds, val=0.0, workers=workers, overwrite=True)
+                build_dataset([src], ds, DatasetSettings(val=0.0, workers=workers), RunOptions(overwrite=True))
         refined_samples = {s.id: s for s in read_manifest(self.refined_ds)}
         truth = read_manifest(self.truth_ds)
         self.pool: list[Sample] = []
@@ -214,7 +216,7 @@ def fine_tune(out: Path, name: str, site: SiteData, chosen: Sequence[Sample], pr
                   pretrained=str(pretrained) if pretrained is not None else "none",
                   **({"lr": settings.pretrained_lr} if pretrained is not None else {}))
     config = atomic_write_text(out / "configs" / f"{name}.yaml", yaml.safe_dump(recipe, sort_keys=False))
-    result = train(data, out / "runs" / name, config, overwrite=True)
+    result = train(data, out / "runs" / name, load_config(TrainConfig, config), RunOptions(overwrite=True))
     scores = score(out, name, result.last, data)
     scores.update(frames=[s.id for s in chosen], steps=steps, minutes=round((time.perf_counter() - start) / 60, 2))
     write_json(cached, scores)
@@ -222,7 +224,8 @@ def fine_tune(out: Path, name: str, site: SiteData, chosen: Sequence[Sample], pr
 
 
 def score(out: Path, name: str, model: Path, data: Path) -> dict:
-    metrics = evaluate(model, data, out=out / "eval" / name, n_overlays=0, overwrite=True).metrics
+    metrics = evaluate(model, data, EvaluateSettings(overlays=0), RunOptions(overwrite=True),
+                       out=out / "eval" / name).metrics
     return {"iou": round(metrics["iou"], 4), "pixel_accuracy": round(metrics["pixel_accuracy"], 4)}
 
 

@@ -24,7 +24,8 @@ from vinetrain.control.spc import SPCController
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import atomic_write_text, read_mask, read_rgb, write_json
 from vinetrain.core.progress import console
-from vinetrain.dataset.build import build_dataset
+from vinetrain.core.run import RunOptions
+from vinetrain.dataset.build import DatasetSettings, build_dataset
 from vinetrain.dataset.layout import Sample, read_manifest
 from vinetrain.experiments.few_shot import FewShotSettings, fine_tune, run_data, score, spread
 from vinetrain.runtime.predictor import load_model
@@ -47,7 +48,7 @@ class RealSite:
 def load_site(folder: Path, out: Path) -> RealSite:
     built = out / "data" / "real"
     if not (built / "manifest.csv").is_file():
-        build_dataset([folder], built, val=0.0, overwrite=True)
+        build_dataset([folder], built, DatasetSettings(val=0.0), RunOptions(overwrite=True))
     samples = sorted(read_manifest(built), key=lambda sample: sample.id)
     if len(samples) < 2:
         raise VinetrainError(f"{folder}: {len(samples)} labelled frame(s); the real-frame variant needs at least 2")

@@ -20,6 +20,7 @@ from vinetrain import __version__
 from vinetrain.core import paper
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import atomic_write_bytes, check_data_folder, check_outputs, require_suffix
+from vinetrain.core.run import RunOptions
 from vinetrain.export import graph, parity, precision
 from vinetrain.export.inference import inference_form
 from vinetrain.export.metadata import set_metadata, sha256_of
@@ -44,10 +45,10 @@ def rejected_path(out: Path) -> Path:
 
 
 def export(checkpoint: str | Path, out: str | Path, data: str | Path | None = None,
-           settings: ExportSettings = ExportSettings(), overwrite: bool = False) -> ExportResult:
+           settings: ExportSettings = ExportSettings(), run: RunOptions | None = None) -> ExportResult:
     """Export checkpoint `checkpoint` to the ONNX file `out`; `data` (a DS) gives parity and calibration frames."""
     checkpoint, out = Path(checkpoint), Path(out)
-    _check_paths(checkpoint, out, data, settings, overwrite)
+    _check_paths(checkpoint, out, data, settings, (run or RunOptions()).overwrite)
     state, model, input_size = load_network(checkpoint)
     threshold = checkpoint_threshold(state)
     # Training and validation frames only: the test site stays unseen by calibration, so that an INT8 file's

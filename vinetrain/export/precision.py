@@ -27,8 +27,8 @@ import onnx
 from onnx import helper, numpy_helper
 
 from vinetrain.export.graph import INPUT
+from vinetrain.export.settings import Fp16Mode
 
-Fp16Mode = Literal["weights", "full", "auto"]
 # Tensors this small are constants (normalisation mean and std, resize scales, biases of the 1-class
 # classifiers), not weights: halving them saves nothing and would shift the input normalisation.
 MIN_FP16_ELEMENTS = 16

@@ -6,13 +6,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from vinetrain.core.config import at_least, one_of, setting
+from vinetrain.core.config import at_least, check_choices, setting
 from vinetrain.core.errors import VinetrainError
 
 MIN_OPSET = 13  # Resize with sizes, the form the head's bilinear upsampling needs
 MAX_OPSET = 20  # the newest the TorchScript exporter writes in this torch
-FP16_MODES = ("weights", "full", "auto")
-QUANTIZERS = ("onnxruntime", "nncf")
+Fp16Mode = Literal["weights", "full", "auto"]  # the one declaration of the choice (vinetrain.export.precision)
 
 
 def check_opset(opset: int) -> None:
@@ -26,7 +25,7 @@ SOURCE = "export settings"
 @dataclass(frozen=True)
 class ExportSettings:
     fp16: bool = setting(False, "Store the weights in float16 (see --fp16-mode).")
-    fp16_mode: Literal["weights", "full", "auto"] = setting(
+    fp16_mode: Fp16Mode = setting(
         "auto", "weights: float16 storage, float32 compute (a CPU runs at FP32 speed, the file halves); full: "
         "float16 compute for GPUs; auto: weights for --target cpu, full for cuda.")
     int8: bool = setting(False, "Static INT8 quantization calibrated on --data frames (beyond the paper).")
@@ -44,11 +43,9 @@ class ExportSettings:
     def __post_init__(self) -> None:
         if self.fp16 and self.int8:
             raise VinetrainError(f"{SOURCE}: choose --fp16 or --int8, not both")
-        one_of(SOURCE, "quantizer", self.quantizer, QUANTIZERS)
+        check_choices(SOURCE, self)
         if self.quantizer != "onnxruntime" and not self.int8:
             raise VinetrainError(f"{SOURCE}: quantizer = {self.quantizer!r} quantizes INT8 exports; add --int8")
-        one_of(SOURCE, "fp16_mode", self.fp16_mode, FP16_MODES)
-        one_of(SOURCE, "target", self.target, ("cpu", "cuda"))
         check_opset(self.opset)
         at_least(SOURCE, "frames", self.frames, 1)
 

@@ -16,7 +16,6 @@ The frame number counts colour frames in header stamp order from 0, so a frame c
 from __future__ import annotations
 
 import contextlib
-import math
 import tempfile
 import warnings
 from collections.abc import Iterator
@@ -28,13 +27,14 @@ import numpy as np
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import refuse_overlap, staged_dir, write_csv, write_depth, write_rgb
 from vinetrain.core.progress import track
+from vinetrain.core.run import RunOptions
 from vinetrain.core.site import UNKNOWN_ORIENTATION, Site
 from vinetrain.frames.bag_reader import BagReader, Topic, choose_topics, open_bag, refuse_unaligned
 from vinetrain.frames.messages import decode_colour, decode_depth
 from vinetrain.frames.pairing import Job, match, nearest_skew_ms, paired
+from vinetrain.frames.settings import ExtractSettings
 
 MANIFEST_COLUMNS = ("file", "site", "orientation", "sequence_index", "stamp_ns", "depth_skew_ms")
-FORMATS = ("jpg", "png")
 
 
 def is_bag(path: str | Path) -> bool:
@@ -50,30 +50,23 @@ def bag_stem(bag: Path) -> str:
     return bag.name if bag.is_dir() else bag.stem
 
 
-def extract_bag(
-    bag: str | Path,
-    out: str | Path,
-    rgb_topic: str | None = None,
-    depth_topic: str | None = None,
-    every: int = 1,
-    max_skew_ms: float = 50,
-    overwrite: bool = False,
-    image_format: str = "jpg",
-) -> list[dict]:
-    """Write one colour frame in `every` of `bag` with the depth frame nearest in time into `out`.
+def extract_bag(bag: str | Path, out: str | Path, settings: ExtractSettings | None = None,
+                run: RunOptions | None = None) -> list[dict]:
+    """Write one colour frame in the settings' `every` of `bag` with the depth frame nearest in time into `out`.
 
     Colour frames go in header stamp order; each is paired with the depth frame of the nearest header stamp, and
     skipped (counted in a warning) when that one is more than `max_skew_ms` away. Depth must be aligned to colour
     (same size). Returns the manifest rows, in sequence order.
     """
+    settings, overwrite = settings or ExtractSettings(), (run or RunOptions()).overwrite
     bag, out = Path(bag), Path(out)
-    _check_options(bag, every, max_skew_ms, image_format)
+    _check_exists(bag)
     refuse_overlap(out, [bag])
     with open_bag(bag) as reader:
-        colour, depth = choose_topics(reader, rgb_topic, depth_topic)
-        jobs, skipped, total = _plan(reader, colour, depth, every, max_skew_ms)
-        rows = _write(out, reader, colour, depth, jobs, image_format, overwrite)
-    _warn_skipped(bag, skipped, total, max_skew_ms)
+        colour, depth = choose_topics(reader, settings.rgb_topic, settings.depth_topic)
+        jobs, skipped, total = _plan(reader, colour, depth, settings.every, settings.max_skew_ms)
+        rows = _write(out, reader, colour, depth, jobs, settings.format, overwrite)
+    _warn_skipped(bag, skipped, total, settings.max_skew_ms)
     return rows
 
 
@@ -83,15 +76,9 @@ def _warn_skipped(bag: Path, skipped: int, total: int, max_skew_ms: float) -> No
                       "ms of their stamp (--max-skew-ms)", VinetrainWarning, stacklevel=3)
 
 
-def _check_options(bag: Path, every: int, max_skew_ms: float, image_format: str) -> None:
+def _check_exists(bag: Path) -> None:
     if not bag.exists():
         raise VinetrainError(f"{bag}: bag not found")
-    if every < 1:
-        raise VinetrainError(f"--every must be at least 1, got {every}")
-    if not (math.isfinite(max_skew_ms) and max_skew_ms >= 0):
-        raise VinetrainError(f"--max-skew-ms must be a duration of 0 or more milliseconds, got {max_skew_ms!r}")
-    if image_format not in FORMATS:
-        raise VinetrainError(f"--format must be one of {', '.join(FORMATS)}, got {image_format!r}")
 
 
 def _plan(reader: BagReader, colour: Topic, depth: Topic, every: int,
@@ -166,7 +153,8 @@ def bag_frames(bag: str | Path, max_skew_ms: float = 50,
     frame, the default topics of `vinetrain extract-frames`): ((name, RGB, depth in metres) in stamp order, how
     many). Nothing is written, so the frames are exactly the bag's, with no JPEG round trip, for `control`."""
     bag = Path(bag)
-    _check_options(bag, every, max_skew_ms, FORMATS[0])
+    ExtractSettings(every=every, max_skew_ms=max_skew_ms)  # a reader, not a stage: the one place of these checks
+    _check_exists(bag)
     with open_bag(bag) as reader:
         colour, depth = choose_topics(reader, None, None)
         jobs, skipped, total = _plan(reader, colour, depth, every, max_skew_ms)
@@ -188,5 +176,5 @@ def extracted(bag: str | Path) -> Iterator[Site]:
     a command that takes a site: `control`, `control-eval`."""
     with tempfile.TemporaryDirectory(prefix="vinetrain-bag-") as folder:
         site = Site(Path(folder) / bag_stem(Path(bag)))
-        extract_bag(bag, site.root)
+        extract_bag(bag, site.root, ExtractSettings(every=1))
         yield site

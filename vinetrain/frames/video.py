@@ -13,12 +13,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vinetrain.core import paper
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import refuse_overlap, staged_dir, write_rgb
 from vinetrain.core.progress import track
-
-FORMATS = ("jpg", "png")
+from vinetrain.core.run import RunOptions
+from vinetrain.frames.settings import ExtractSettings
 
 
 def frame_stem(video: Path, index: int) -> str:
@@ -62,21 +61,14 @@ def kept_count(video: Path, every: int) -> int | None:
     return -(-count // every) if count > 0 else None
 
 
-def extract_frames(
-    videos: Sequence[str | Path],
-    out: str | Path,
-    every: int = paper.FRAME_STRIDE,
-    image_format: str = "jpg",
-    overwrite: bool = False,
-) -> list[Path]:
+def extract_frames(videos: Sequence[str | Path], out: str | Path, settings: ExtractSettings | None = None,
+                   run: RunOptions | None = None) -> list[Path]:
     """Write frames 0, every, 2 * every, ... of each video into `out`; returns the written paths."""
+    settings, overwrite = settings or ExtractSettings(), (run or RunOptions()).overwrite
+    every, image_format = settings.every, settings.format
     files = [Path(v) for v in videos]
     if not files:
         raise VinetrainError("no video given")
-    if every < 1:
-        raise VinetrainError(f"--every must be at least 1, got {every}")
-    if image_format not in FORMATS:
-        raise VinetrainError(f"--format must be one of {', '.join(FORMATS)}, got {image_format!r}")
     stems: dict[str, Path] = {}
     for video in files:
         if video.is_dir():

@@ -14,10 +14,12 @@ import torch
 from rich.table import Table
 from torch import nn
 
+from vinetrain.core.config import load_config
 from vinetrain.core.device import resolve_device
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_data_folder, check_outputs, require_suffix, write_json
 from vinetrain.core.progress import console
+from vinetrain.core.run import RunOptions
 from vinetrain.dataset.segmentation import SegmentationDataset
 from vinetrain.evaluate import score_images
 from vinetrain.export import graph
@@ -38,10 +40,12 @@ class PruneResult:
 
 
 def prune(checkpoint: str | Path, out: str | Path, settings: PruneSettings = PruneSettings(),
-          data: str | Path | None = None, overwrite: bool = False, device: str = "auto") -> PruneResult:
-    """Prune checkpoint `checkpoint` into `out` (a .pt checkpoint); `data` (a DS) for fine-tuning and val IoU."""
+          data: str | Path | None = None, run: RunOptions | None = None) -> PruneResult:
+    """Prune checkpoint `checkpoint` into `out` (a .pt checkpoint); `data` (a DS) for fine-tuning and val IoU. The
+    run options' device is the fine-tuning's."""
+    run = run or RunOptions()
     checkpoint, out = Path(checkpoint), Path(out)
-    _check_paths(checkpoint, out, data, settings, overwrite)
+    _check_paths(checkpoint, out, data, settings, run.overwrite)
     state, original, input_size = load_network(checkpoint)
     threshold = checkpoint_threshold(state)
 
@@ -58,7 +62,7 @@ def prune(checkpoint: str | Path, out: str | Path, settings: PruneSettings = Pru
     rows: list[dict] = []
     if settings.finetune_epochs:
         assert data is not None  # _check_paths refused fine-tuning without data
-        model, rows = _finetune(pruned, state, data, out, settings, device)
+        model, rows = _finetune(pruned, state, data, out, settings, run.device)
         if settings.method == "unstructured":
             _reapply_zeros(model, zeros)
         pruned = _as_checkpoint(model, state, settings, checkpoint, rows)
@@ -188,6 +192,7 @@ def _as_checkpoint(model: nn.Module, source: dict[str, Any], settings: PruneSett
 
 def _finetune(pruned: dict[str, Any], source: dict[str, Any], data: str | Path, out: Path,
               settings: PruneSettings, device: str) -> tuple[nn.Module, list[dict]]:
+    from vinetrain.train.config import TrainConfig
     from vinetrain.train.loop import train
 
     config = dict(source.get("config", {}))
@@ -197,8 +202,8 @@ def _finetune(pruned: dict[str, Any], source: dict[str, Any], data: str | Path, 
     run = finetune_run(out)
     with tempfile.TemporaryDirectory(prefix="vinetrain-prune-") as folder:
         start = save_checkpoint(Path(folder) / "pruned.pt", pruned)
-        result = train(data, run, overrides={k: v for k, v in overrides.items() if v is not None}, device=device,
-                       overwrite=True, start_from=start,
+        result = train(data, run, load_config(TrainConfig, overrides=overrides), RunOptions(device, overwrite=True),
+                       start_from=start,
                        on_interrupt=f"fine-tuning stopped and {out} was not written; run the command again to prune "
                        "and fine-tune from the start")
     best = load_checkpoint(result.best)

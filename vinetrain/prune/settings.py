@@ -5,11 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from vinetrain.core.config import in_range, one_of, setting
+from vinetrain.core.config import check_choices, in_range, setting
 from vinetrain.core.errors import VinetrainError
 
 SOURCE = "prune settings"
-METHODS = ("structured", "unstructured")
 
 
 @dataclass(frozen=True)
@@ -27,7 +26,7 @@ class PruneSettings:
     latency_runs: int = setting(100, "ONNX Runtime runs timed for the report's latency (0: skip).")
 
     def __post_init__(self) -> None:
-        one_of(SOURCE, "method", self.method, METHODS)
+        check_choices(SOURCE, self)
         in_range(SOURCE, "ratio", self.ratio, 0.0, 1.0, low_open=True, high_open=True)
         if self.finetune_epochs < 0 or self.round_to < 1 or self.latency_runs < 0:
             raise VinetrainError(f"{SOURCE}: finetune_epochs and latency_runs must be >= 0 and round_to >= 1 "

@@ -9,9 +9,10 @@ run without torch (the runtime install, `pip install vinetrain`); checkpoints ne
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from importlib.util import find_spec
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol, get_args
 
 import numpy as np
 
@@ -23,9 +24,12 @@ from vinetrain.runtime.metadata import onnx_threshold, session_metadata, warn_fo
 from vinetrain.runtime.model_checks import check_model
 from vinetrain.runtime.sessions import available_providers, onnx_providers, ort_session
 
-# --runtime: where an ONNX file runs (checkpoints run in PyTorch), and for OpenVINO the precision of its float ops;
-# auto: the fastest installed one that computes what the file was checked to compute (resolve_runtime)
-RUNTIMES = ("auto", "onnxruntime", "openvino", "openvino-bf16")
+# The engines an ONNX file runs in (checkpoints run in PyTorch): what `bench` compares.
+Engine = Literal["onnxruntime", "openvino"]
+# --runtime: an engine, for OpenVINO the precision of its float ops, or auto: the fastest installed one that
+# computes what the file was checked to compute (resolve_runtime). The one declaration of the choice.
+Runtime = Literal["auto", Engine, "openvino-bf16"]
+RUNTIMES: tuple[Runtime, ...] = get_args(Runtime)
 OPENVINO_PRECISIONS = {"openvino": "fp32", "openvino-bf16": "bf16"}
 
 
@@ -90,19 +94,35 @@ def resolve_runtime(runtime: str, device: str, path: Path) -> str:
     return "openvino"
 
 
-def load_model(path: str | Path, device: str = "auto", runtime: str = "onnxruntime",
+@dataclass(frozen=True)
+class ModelSpec:
+    """Which model runs, and how: a vinetrain checkpoint (.pt) or an ONNX file (.onnx); the device; `runtime`
+    (RUNTIMES: ONNX files in ONNX Runtime, or in OpenVINO on the CPU with float ops in fp32 or bf16); `threads`,
+    the runtime's CPU threads (None: its default, one per core; for a checkpoint, PyTorch's, which is
+    process-wide). Checked when made, so that a command refuses a bad one before any work."""
+
+    path: Path
+    device: str = "auto"
+    runtime: str = "onnxruntime"
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "path", Path(self.path))
+        check_device_name(self.device)
+        check_runtime(self.runtime, self.device, self.path)
+        if self.threads is not None and self.threads < 1:
+            raise VinetrainError(f"--threads {self.threads}: give 1 or more CPU threads, or leave it unset (the "
+                                 "runtime's default)")
+
+
+def load_model(model: ModelSpec | str | Path, device: str = "auto", runtime: str = "onnxruntime",
                threads: int | None = None) -> Predictor:
-    """A Predictor for a vinetrain checkpoint (.pt) or an ONNX file (.onnx), refused with VinetrainError
-    before any frame when it is not what its suffix says or does not fit the pipeline. `runtime` (RUNTIMES) runs
-    ONNX files in ONNX Runtime or in OpenVINO on the CPU (float ops in fp32 or bf16). `threads`: the runtime's
-    CPU threads (None: its default, one per core; for a checkpoint, PyTorch's, which is process-wide)."""
-    path = Path(path)
-    check_device_name(device)
-    check_runtime(runtime, device, path)
-    runtime = resolve_runtime(runtime, device, path)
-    if threads is not None and threads < 1:
-        raise VinetrainError(f"--threads {threads}: give 1 or more CPU threads, or leave it unset (the runtime's "
-                             "default)")
+    """A Predictor for `model` (a ModelSpec; a path with `device`, `runtime` and `threads` makes one), refused
+    with VinetrainError before any frame when the file is not what its suffix says or does not fit the
+    pipeline."""
+    spec = model if isinstance(model, ModelSpec) else ModelSpec(Path(model), device, runtime, threads)
+    path, device, threads = spec.path, spec.device, spec.threads
+    runtime = resolve_runtime(spec.runtime, device, path)
     if path.suffix.lower() == ".onnx":
         if not path.is_file():
             raise VinetrainError(f"{path}: ONNX file not found")

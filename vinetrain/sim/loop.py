@@ -22,25 +22,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import ClassVar, Literal, get_args
 
 import numpy as np
 
-from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.run.pipeline import FramePipeline
 from vinetrain.control.settings import SPCSettings
+from vinetrain.control.spc import FaultPolicy
 from vinetrain.core import paper
-from vinetrain.core.config import at_least, in_range, one_of, setting
+from vinetrain.core.config import at_least, in_range, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.progress import track
 from vinetrain.runtime.predictor import Predictor
 from vinetrain.sim import robot
 from vinetrain.synth import Wobble
 from vinetrain.world import Motion, Pose, World, make_world, render
-from vinetrain.world.field import REALISM
-from vinetrain.world.overhead import LAYOUTS
+from vinetrain.world.field import Realism
+from vinetrain.world.overhead import Layout
 
 SOURCE = "simulation settings"
-WORLDS = ("straight", "curved")
+RowShape = Literal["straight", "curved"]
+WORLDS: tuple[RowShape, ...] = get_args(RowShape)
 START_A_M = 8.0  # far enough into the rows that the camera looks down a corridor
 
 
@@ -48,12 +50,11 @@ START_A_M = 8.0  # far enough into the rows that the camera looks down a corrido
 class SimConfig(SPCSettings):
     """The world, the robot and, from SPCSettings, the controller's parameters (the same as `control`'s)."""
 
-    world: Literal["straight", "curved"] = setting("straight", "straight or curved rows.")
-    layout: Literal["vsp", "pergola", "orchard"] = setting("vsp", "Row layout: vsp (open rows, sky over the "
-                                                           "corridor), pergola or orchard (the canopy closes "
-                                                           "overhead: SPC finds no corridor, use --controller "
-                                                           "segmin or segmind).")
-    realism: Literal["clean", "field", "photo"] = setting(
+    source: ClassVar[str] = SOURCE
+    world: RowShape = setting("straight", "straight or curved rows.")
+    layout: Layout = setting("vsp", "Row layout: vsp (open rows, sky over the corridor), pergola or orchard (the "
+                             "canopy closes overhead: SPC finds no corridor, use --controller segmin or segmind).")
+    realism: Realism = setting(
         "clean", "How the world looks: clean, field (what footage has: leaves, sun and shadows, exposure, weeds, "
         "RealSense-like depth, motion blur; docs/synthetic.md) or photo (field with real rows' camera, lens and "
         "growth stages; docs/real_rows.md).")
@@ -73,15 +74,11 @@ class SimConfig(SPCSettings):
     turn_noise: float = setting(0.02, "Actuation noise: standard deviation of the turn rate, rad/s.")
     bump_deg: float = setting(1.0, "Terrain pitch and roll of the camera, degrees.")
     time_limit_factor: float = setting(4.0, "A trial fails after row_length / v_max times this many seconds.")
-    on_fault: Literal["stop", "hold"] = setting("hold", "On a frame without a corridor: hold the last command, or "
-                                                "stop (a stopped robot sees the same frame again and may stay).")
+    on_fault: FaultPolicy = setting("hold", "On a frame without a corridor: hold the last command, or stop (a "
+                                    "stopped robot sees the same frame again and may stay).")
 
     def __post_init__(self) -> None:
-        super().__post_init__()
-        one_of(SOURCE, "world", self.world, WORLDS)
-        one_of(SOURCE, "layout", self.layout, LAYOUTS)
-        one_of(SOURCE, "realism", self.realism, REALISM)
-        one_of(SOURCE, "on_fault", self.on_fault, ("stop", "hold"))
+        super().__post_init__()  # and the choices of every field, from their types
         at_least(SOURCE, "trials", self.trials, 1)
         at_least(SOURCE, "seeds", self.seeds, 1)
         in_range(SOURCE, "row_length", self.row_length, 1.0, 100.0)

@@ -4,8 +4,8 @@
     print(markdown(rows))
 
 One row per (layout, controller, world, masks): MAE to the midline (mean +- std over seeds), trials completed and
-the fault rate, as `vinetrain simulate` reports each. The demo's report and the README's table come from here, so
-the two say the same thing about which controller each layout needs.
+the fault rate, as `vinetrain simulate` reports each. The demo's report and the table in docs/controller.md come
+from here, so the two say the same thing about which controller each layout needs.
 """
 
 from __future__ import annotations
@@ -14,20 +14,19 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from itertools import product
 
-from vinetrain.control.spc import CONTROLLERS
+from vinetrain.control.spc import CONTROLLERS, Controller
 from vinetrain.core.errors import VinetrainError
 from vinetrain.runtime.predictor import Predictor
-from vinetrain.sim.loop import SimConfig, simulate
-from vinetrain.world.overhead import LAYOUTS
+from vinetrain.sim.loop import WORLDS, RowShape, SimConfig, simulate
+from vinetrain.world.overhead import LAYOUTS, Layout
 
-WORLDS = ("straight", "curved")
 MASKS = ("network", "true")  # what the controller steers on: the network's masks, or the renderer's (oracle)
 COLUMNS = ("layout", "controller", "world", "masks", "mae_m", "mae_std_m", "completed", "trials", "fault_rate")
 
 
 def closed_loop_matrix(predictor: Predictor | None, base: SimConfig = SimConfig(),
-                       layouts: Sequence[str] = LAYOUTS, controllers: Sequence[str] = CONTROLLERS,
-                       worlds: Sequence[str] = WORLDS, masks: Sequence[str] = MASKS,
+                       layouts: Sequence[Layout] = LAYOUTS, controllers: Sequence[Controller] = CONTROLLERS,
+                       worlds: Sequence[RowShape] = WORLDS, masks: Sequence[str] = MASKS,
                        done: Callable[[dict], None] | None = None) -> list[dict]:
     """`base` at each layout x controller x world, on the network's masks (`predictor`) and on the true masks,
     as `masks` asks; `done` is called with each row as it is measured (progress)."""
@@ -36,8 +35,7 @@ def closed_loop_matrix(predictor: Predictor | None, base: SimConfig = SimConfig(
     rows = []
     sources = [(name, predictor if name == "network" else None) for name in MASKS if name in masks]
     for layout, controller, world in product(layouts, controllers, worlds):
-        # The choices come from their tuples, typed str until each is declared once (issue 33).
-        config = replace(base, layout=layout, controller=controller, world=world)  # type: ignore[arg-type]
+        config = replace(base, layout=layout, controller=controller, world=world)
         for masks_name, model in sources:
             summary = simulate(model, config).summary()
             row = {"layout": layout, "controller": controller, "world": world, "masks": masks_name,

@@ -3,13 +3,12 @@ defaults are the paper's."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 from vinetrain.core import paper
-from vinetrain.core.config import at_least, from_mapping, in_range, load_config, one_of, setting
+from vinetrain.core.config import SettingsInput, at_least, check_choices, from_mapping, in_range, one_of, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.model import DEFAULT_MODEL, MODEL_NAMES
 
@@ -48,9 +47,10 @@ class TrainConfig:
     max_minutes: float | None = setting(None, "Wall-clock budget of one invocation: no epoch starts that would "
                                         "end past it.")
     amp: bool = setting(True, "Mixed precision on CUDA (ignored on the CPU).")
-    channels_last: bool = setting(True, "NHWC tensors: faster convs on CUDA and, for this network, ~2x on CPU.")
+    channels_last: bool = setting(True, "NHWC tensors: faster convs on CUDA and, for this network, on CPU too.")
 
     def __post_init__(self) -> None:
+        check_choices(SOURCE, self)
         one_of(SOURCE, "model", self.model, list(MODEL_NAMES))
         for name in ("epochs", "batch_size", "patience"):
             at_least(SOURCE, name, getattr(self, name), 1)
@@ -67,12 +67,18 @@ class TrainConfig:
             in_range(SOURCE, "max_minutes", self.max_minutes, 0.0, float("inf"), low_open=True)
 
 
-def resolve_config(config: str | Path | None, overrides: Mapping[str, Any] | None,
+def resolve_config(settings: TrainConfig | SettingsInput | None,
                    resume: str | Path | None) -> tuple[TrainConfig, dict[str, Any] | None]:
-    """The job's TrainConfig and, when resuming, the checkpoint it continues from."""
+    """The job's TrainConfig and, when resuming, the checkpoint it continues from. A resumed run keeps its own
+    config, changed only where `settings`, then a SettingsInput (what a command was given), says so."""
     if resume is None:
-        return load_config(TrainConfig, config, overrides), None
-    if config is not None:
+        if isinstance(settings, SettingsInput):
+            return settings.build(), None
+        return settings if settings is not None else TrainConfig(), None
+    if isinstance(settings, TrainConfig):
+        raise VinetrainError("resume: a resumed run keeps its own config; give only the settings to change (a "
+                             "SettingsInput of TrainConfig)")
+    if settings is not None and settings.path is not None:
         raise VinetrainError("--config with --resume: a resumed run keeps its own config; override single options")
     # Here, not at the top: the settings are read where torch is not installed (the CLI builds its options).
     from vinetrain.model.checkpoint import load_checkpoint
@@ -81,7 +87,7 @@ def resolve_config(config: str | Path | None, overrides: Mapping[str, Any] | Non
         raise VinetrainError(f"--resume {resume}: a pretraining job's folder, not a run folder of `vinetrain "
                              f"train`; continue it with `vinetrain pretrain --out {resume} --resume`")
     checkpoint = load_checkpoint(Path(resume) / "last.pt")
-    given = {k: v for k, v in (overrides or {}).items() if v is not None}
+    given = {k: v for k, v in (settings.overrides if settings is not None else {}).items() if v is not None}
     stored_model = checkpoint["config"].get("model")
     if given.get("model", stored_model) != stored_model:
         raise VinetrainError(f"--resume {resume}: the run trains {stored_model!r}; it cannot switch models")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,12 +19,13 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
-from vinetrain.core.config import to_dict
+from vinetrain.core.config import SettingsInput, to_dict
 from vinetrain.core.device import resolve_device
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_outputs, write_csv
 from vinetrain.core.metrics import per_image_scores
 from vinetrain.core.parallel import free_cores, usable_cores
+from vinetrain.core.run import RunOptions
 from vinetrain.model.checkpoint import apply_channel_spec, load_checkpoint, restore_model, save_checkpoint
 from vinetrain.model.pretrained import init_weights
 from vinetrain.model.registry import build_model
@@ -66,19 +66,21 @@ class NonFiniteLoss(Exception):
     pass
 
 
-def train(data: str | Path | None, out: str | Path | None = None, config: str | Path | None = None,
-          overrides: Mapping[str, Any] | None = None, device: str = "auto", resume: str | Path | None = None,
-          overwrite: bool = False, start_from: str | Path | None = None,
+def train(data: str | Path | None, out: str | Path | None = None, settings: TrainConfig | SettingsInput | None = None,
+          run: RunOptions | None = None, *, resume: str | Path | None = None, start_from: str | Path | None = None,
           on_interrupt: str | None = None) -> TrainResult:
     """Train a segmenter on DS `data` into the run folder `out` (or continue the run folder `resume`).
 
-    `config` is a YAML file of TrainConfig keys and `overrides` a dict of keys that replace it (None values are
-    ignored). `start_from` is a checkpoint whose weights (and pruned shape) the run starts from instead of
-    `pretrained`: how pruning fine-tunes. `on_interrupt` tells the user what to do after Ctrl-C (default: resume
-    with --resume, which only `vinetrain train` has). Under torchrun each process calls this; only the first
-    writes files.
+    `settings`: the TrainConfig (default: the paper's); a SettingsInput (a config file and the values that
+    replace its, as a command is given them) is built here, on a resumed run's own config when resuming.
+    `start_from` is a checkpoint whose weights (and pruned shape) the run starts from instead of `pretrained`:
+    how pruning fine-tunes. `on_interrupt` tells the user what to do after Ctrl-C (default: resume with --resume,
+    which only `vinetrain train` has). Under torchrun each process calls this; only the first writes files.
     """
-    cfg, checkpoint = resolve_config(config, overrides, resume)
+    run = run or RunOptions()
+    device, overwrite = run.device, run.overwrite
+    config = settings.path if isinstance(settings, SettingsInput) else None
+    cfg, checkpoint = resolve_config(settings, resume)
     initial = load_checkpoint(start_from) if start_from is not None and resume is None else None
     if initial is not None and initial["arch"] != cfg.model:
         raise VinetrainError(f"{start_from}: a {initial['arch']!r} checkpoint cannot start a {cfg.model!r} run")

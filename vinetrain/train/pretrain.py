@@ -30,6 +30,7 @@ import yaml
 from vinetrain.core import paper
 from vinetrain.core.config import (
     at_least,
+    check_choices,
     dump_yaml,
     find_config,
     from_mapping,
@@ -41,11 +42,12 @@ from vinetrain.core.config import (
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import atomic_write_bytes, atomic_write_text, check_outputs, mark_output, write_json
 from vinetrain.core.progress import console
-from vinetrain.dataset.build import build_dataset, validation_count
+from vinetrain.core.run import RunOptions
+from vinetrain.dataset.build import DatasetSettings, build_dataset, validation_count
 from vinetrain.synth import SynthConfig, synth
 from vinetrain.train.config import PRETRAIN_SETTINGS_FILE, TrainConfig
-from vinetrain.world.field import check_realism
-from vinetrain.world.overhead import check_layout
+from vinetrain.world.field import Realism
+from vinetrain.world.overhead import Layout
 
 SOURCE = "pretrain settings"
 SETTINGS_FILE = PRETRAIN_SETTINGS_FILE
@@ -56,13 +58,13 @@ class PretrainSettings:
     sites: int = setting(48, "Random sites to render (named pretrain-NN, drawn from the name and the seed): each "
                          "draws its own camera, lens, growth stage, colours and light.")
     frames: int = setting(6, "Frames per site and camera orientation (centre, left, right).")
-    realism: list[str] = setting(help="Looks the sites are spread over: clean, field, photo (the look of real rows' "
-                                 "footage, the one that transfers to real frames: docs/real_rows.md).",
-                                 factory=lambda: ["photo"])
-    layouts: list[str] = setting(help="Row layouts the sites are spread over: vsp, pergola, orchard.",
-                                 factory=lambda: ["vsp"])
-    width: int = setting(320, "Rendered frame width in pixels (the data set is 224x224, so 640x480 would cost 3x "
-                         "the rendering for little).")
+    realism: list[Realism] = setting(help="Looks the sites are spread over: clean, field, photo (the look of real "
+                                     "rows' footage, the one that transfers to real frames: docs/real_rows.md).",
+                                     factory=lambda: ["photo"])
+    layouts: list[Layout] = setting(help="Row layouts the sites are spread over: vsp, pergola, orchard.",
+                                    factory=lambda: ["vsp"])
+    width: int = setting(320, "Rendered frame width in pixels (the data set is 224x224, so larger frames cost "
+                         "rendering time for little).")
     height: int = setting(240, "Rendered frame height in pixels.")
     seed: int = setting(0, "Seed of the sites, the drives, the validation draw and the training.")
     recipe: str = setting("train_demo", "Training config (a YAML file or a bundled name) the network is trained "
@@ -77,17 +79,17 @@ class PretrainSettings:
                                "is less sure.")
 
     def __post_init__(self) -> None:
+        check_choices(SOURCE, self)
         at_least(SOURCE, "sites", self.sites, 1)
         at_least(SOURCE, "frames", self.frames, 1)
         at_least(SOURCE, "epochs", self.epochs, 1)
         in_range(SOURCE, "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
         in_range(SOURCE, "width", self.width, 16, 4096)
         in_range(SOURCE, "height", self.height, 16, 4096)
-        for name, values, check in (("realism", self.realism, check_realism), ("layouts", self.layouts, check_layout)):
+        for name in ("realism", "layouts"):
+            values = getattr(self, name)
             if not values or len(set(values)) != len(values):
                 raise VinetrainError(f"{SOURCE}: {name} = {values!r}: list each choice once, at least one")
-            for value in values:
-                check(SOURCE, value)
         if self.threads is not None:
             at_least(SOURCE, "threads", self.threads, 0)
         if self.max_minutes is not None:
@@ -101,11 +103,11 @@ class PretrainResult:
     summary: dict[str, Any]  # what OUT/pretrain.json holds
 
 
-def site_groups(settings: PretrainSettings) -> dict[tuple[str, str], list[str]]:
+def site_groups(settings: PretrainSettings) -> dict[tuple[Realism, Layout], list[str]]:
     """(realism, layout) -> the names of its sites: site i goes to the i-th pair in turn, so every pair gets
     sites as soon as there are as many sites as pairs, and the pairs differ by at most one site."""
     pairs = [(realism, layout) for realism in settings.realism for layout in settings.layouts]
-    groups: dict[tuple[str, str], list[str]] = {pair: [] for pair in pairs}
+    groups: dict[tuple[Realism, Layout], list[str]] = {pair: [] for pair in pairs}
     for index in range(settings.sites):
         groups[pairs[index % len(pairs)]].append(f"pretrain-{index:02d}")
     return {pair: names for pair, names in groups.items() if names}
@@ -127,8 +129,8 @@ def stored_settings(out: Path) -> PretrainSettings:
     return from_mapping(PretrainSettings, yaml.safe_load(path.read_text(encoding="utf-8")), str(path))
 
 
-def pretrain(out: str | Path, settings: PretrainSettings | None = None, device: str = "auto",
-             resume: bool = False, overwrite: bool = False) -> PretrainResult:
+def pretrain(out: str | Path, settings: PretrainSettings | None = None, run: RunOptions | None = None, *,
+             resume: bool = False) -> PretrainResult:
     """Render, build and train as the module's docstring says; `resume` continues the job in `out` with its own
     settings (`settings` must then be None)."""
     # Here, not at the top: the CLI builds its options from PretrainSettings where torch is not installed.
@@ -136,6 +138,8 @@ def pretrain(out: str | Path, settings: PretrainSettings | None = None, device: 
     from vinetrain.train import distributed
     from vinetrain.train.loop import train
 
+    run = run or RunOptions()
+    device, overwrite = run.device, run.overwrite
     out = Path(out)
     if resume:
         if settings is not None:
@@ -169,11 +173,11 @@ def pretrain(out: str | Path, settings: PretrainSettings | None = None, device: 
             raise
         distributed.barrier(context)
         start = time.perf_counter()
-        run = out / "run"
-        resumed = (run / "last.pt").is_file()  # a resumed job whose training had started
-        result = train(out / "dataset", run, None if resumed else out / "train.yaml", device=device,
-                       resume=run if resumed else None,
-                       on_interrupt=hint)
+        run_folder = out / "run"
+        resumed = (run_folder / "last.pt").is_file()  # a resumed job whose training had started
+        result = train(out / "dataset", run_folder,
+                       None if resumed else load_config(TrainConfig, out / "train.yaml"), RunOptions(device),
+                       resume=run_folder if resumed else None, on_interrupt=hint)
         minutes["train"] = (time.perf_counter() - start) / 60
         if not context.is_main:
             return PretrainResult(out, out / "pretrained.pt", {})
@@ -217,10 +221,8 @@ def _render(out: Path, settings: PretrainSettings, context: Any, minutes: dict[s
             continue
         start = time.perf_counter()
         console.print(f"rendering {len(names)} {realism} {layout} site(s) into {folder}")
-        # realism and layout are the settings' checked choices, typed str until they are declared once (issue 33).
         synth(folder, SynthConfig(sites=names, frames=settings.frames, seed=settings.seed, width=settings.width,
-                                  height=settings.height, realism=realism, layout=layout),  # type: ignore[arg-type]
-              overwrite=True)
+                                  height=settings.height, realism=realism, layout=layout), RunOptions(overwrite=True))
         minutes[f"render {realism}-{layout}"] = (time.perf_counter() - start) / 60
     distributed.barrier(context)
     return sources
@@ -232,5 +234,5 @@ def _build(out: Path, sources: list[Path], settings: PretrainSettings, minutes: 
     start = time.perf_counter()
     console.print(f"building the {paper.INPUT_SIZE}x{paper.INPUT_SIZE} data set of {len(sources)} sites from "
                   "their true masks")
-    build_dataset(sources, out / "dataset", seed=settings.seed, overwrite=True)
+    build_dataset(sources, out / "dataset", DatasetSettings(seed=settings.seed), RunOptions(overwrite=True))
     minutes["dataset"] = (time.perf_counter() - start) / 60

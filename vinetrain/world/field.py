@@ -9,6 +9,7 @@ camera's faults in `sensor`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import cv2
 import numpy as np
@@ -16,7 +17,9 @@ import numpy as np
 from vinetrain.core.config import one_of
 from vinetrain.world.noise import leaf_cells, periodic_noise_1d, sample, tileable_noise
 
-REALISM = ("clean", "field", "photo")  # photo: vinetrain.world.photo, field plus real rows' look
+# How the world looks, the one declaration of the choice (photo: vinetrain.world.photo, field plus real rows' look)
+Realism = Literal["clean", "field", "photo"]
+REALISM: tuple[Realism, ...] = get_args(Realism)
 
 LEAF_TEXTURE = 512
 LEAF_TEXEL_M = 0.01  # 40 leaves across 5.12 m: vine leaves about 13 cm wide

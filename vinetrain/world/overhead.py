@@ -17,7 +17,7 @@ rows behind it, and the rows in front of it hide it, by the same z-depth test as
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -28,7 +28,8 @@ from vinetrain.world.field import MAX_HEIGHT_M
 from vinetrain.world.geometry import Overhead, RowStyle
 from vinetrain.world.noise import sample
 
-LAYOUTS = ("vsp", "pergola", "orchard")
+Layout = Literal["vsp", "pergola", "orchard"]  # the one declaration of the choice
+LAYOUTS: tuple[Layout, ...] = get_args(Layout)
 # Room above the tallest canopy top for the field level's ragged outline and shoots: the candidate pixels of a
 # row reach MAX_HEIGHT_M (field) or MAX_PLANT_HEIGHT (clean) plus the layout's height gain.
 FIELD_MARGIN_M = 0.45

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,7 +13,7 @@ from vinetrain.world.field import FieldScene, check_realism, make_field
 from vinetrain.world.geometry import Layout, make_layout
 from vinetrain.world.noise import tileable_noise
 from vinetrain.world.overhead import DEFAULT_ROWS, layout_geometry
-from vinetrain.world.photo import PhotoScene, make_photo, photo_appearance, photo_camera, photo_skyline
+from vinetrain.world.photo import PhotoScene, make_photo, photo_appearance, photo_camera, photo_foliage, photo_skyline
 
 TEXTURE_SIZE = 256
 
@@ -24,6 +25,8 @@ class Textures:
     ground: np.ndarray  # grass patches
     grain: np.ndarray  # fine soil and bark grain
     clouds: np.ndarray
+    # The photo level's labels: the clumps with the holes an annotator's polygon closes filled (see render).
+    outlined_clumps: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -100,5 +103,7 @@ def make_world(
     if realism == "photo":
         assert scene is not None  # the photo level is the field level and more
         scene, photo = photo_skyline(photo_rng, scene), make_photo(photo_rng)
+        foliage, outlined = photo_foliage(photo_rng, textures.clumps)
+        textures = dataclasses.replace(textures, clumps=foliage, outlined_clumps=outlined)
     return World(name=site, layout=rows, appearance=appearance, camera=camera or Camera(), textures=textures,
                  field=scene, photo=photo)

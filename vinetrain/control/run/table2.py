@@ -7,7 +7,7 @@ w_z, and the fault rate. v_x and w_z are the control law's raw outputs, before t
 and smooths over about 1 / alpha = 10 frames, so on short drives its ramp-up would dominate the means. Without
 a model (`model=None`, the CLI's `--oracle`) the site's true masks (masks/) stand for the network: the controller's
 own Table II. Depth frames pair with the images by name and a site without depth/ is warned of, as in `control`
-(`vinetrain.control.inputs`).
+(`vinetrain.control.run.inputs`).
 
 JSON: {"settings": {the controller's settings and the threshold used; `--config` takes the file back},
 "centre" | "left" | "right": {abscissa_mean, abscissa_std, v_x_mean, v_x_std, w_z_mean, w_z_std, fault_rate,
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vinetrain.control.inputs import paired_depth, read_single_channel_mask, warn_no_depth
-from vinetrain.control.pipeline import FramePipeline
+from vinetrain.control.run.inputs import paired_depth, read_single_channel_mask, warn_no_depth
+from vinetrain.control.run.pipeline import FramePipeline
 from vinetrain.control.settings import SPCSettings
 from vinetrain.control.spc import Command
 from vinetrain.core import paper

@@ -7,7 +7,7 @@
 at included): saved as a file, `--config` takes them back, so a drive is replayed exactly.
 
 Frames are taken in name order (images in a folder) or in order (a video); depth frames, when given, pair with
-the colour frames (or masks) by name and must be of the same size (`vinetrain.control.inputs`).
+the colour frames (or masks) by name and must be of the same size (`vinetrain.control.run.inputs`).
 """
 
 from __future__ import annotations
@@ -23,9 +23,15 @@ from typing import Any
 
 import numpy as np
 
-from vinetrain.control.inputs import check_camera_frame, listed, paired_depth, read_single_channel_mask, warn_no_depth
-from vinetrain.control.loop_times import LoopTimes
-from vinetrain.control.pipeline import FramePipeline, PreparedFrame
+from vinetrain.control.run.inputs import (
+    check_camera_frame,
+    listed,
+    paired_depth,
+    read_single_channel_mask,
+    warn_no_depth,
+)
+from vinetrain.control.run.loop_times import LoopTimes
+from vinetrain.control.run.pipeline import FramePipeline, PreparedFrame
 from vinetrain.control.settings import ControlSettings
 from vinetrain.control.spc import Command
 from vinetrain.core.config import record_comment
