@@ -42,6 +42,7 @@ from vinetrain.core.metrics import mean_mask_iou
 from vinetrain.core.progress import console
 from vinetrain.core.run import RunOptions
 from vinetrain.dataset.build import DatasetSettings, build_dataset
+from vinetrain.demo.results import dump
 from vinetrain.demo.stages import DemoConfig, run_stages
 from vinetrain.evaluate import EvaluateSettings, evaluate
 from vinetrain.train.config import TrainConfig
@@ -143,10 +144,10 @@ def main() -> None:
     atomic_write_text(train_config, yaml.safe_dump(recipe, sort_keys=False))
     config = DemoConfig(realism=args.realism, epochs=args.epochs, frames=args.frames, train_config=str(train_config))
     base = args.out / "base"
-    results = run_stages(base, config, overwrite=False, console=console, last="evaluate")
+    stages = run_stages(base, config, overwrite=False, console=console, last="evaluate")
     _, base_mask_iou = masks_of("base", base, config, args.out)
-    minutes = results["seconds_per_stage"]["train"] / 60
-    rows = [row("base", results["evaluate"], base_mask_iou, minutes)] if "base" in chosen else []
+    minutes = stages.seconds["train"] / 60
+    rows = [row("base", dump(stages.results["evaluate"]), base_mask_iou, minutes)] if "base" in chosen else []
     data = base / "dataset" / "data"
     best = base / "train" / "run" / "best.pt"
     for variant in chosen:

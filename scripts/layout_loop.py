@@ -16,7 +16,7 @@ from pathlib import Path
 
 from vinetrain.core.io import atomic_write_text, write_json
 from vinetrain.core.progress import console
-from vinetrain.runtime.predictor import load_model
+from vinetrain.runtime.predictor import ModelSpec
 from vinetrain.sim.loop import SimConfig
 from vinetrain.sim.matrix import MASKS, closed_loop_matrix, markdown
 
@@ -30,6 +30,7 @@ def main() -> int:
     parser.add_argument("--row-length", type=float, default=20.0)
     parser.add_argument("--masks", default="network,true", help="network, true or both (comma-separated)")
     parser.add_argument("--out", type=Path, default=Path("runs/layout-loop"))
+    parser.add_argument("--workers", type=int, default=0, help="processes (0: every core)")
     args = parser.parse_args()
     masks = args.masks.split(",")
     if not set(masks) <= set(MASKS) or not masks:
@@ -37,14 +38,14 @@ def main() -> int:
     if "network" in masks and not args.model.is_file():
         parser.error(f"--model {args.model}: file not found (run `make demo` first)")
     base = SimConfig(trials=args.trials, seeds=args.seeds, realism=args.realism, row_length=args.row_length)
-    predictor = load_model(args.model, "cpu") if "network" in masks else None
+    model = ModelSpec(args.model, "cpu") if "network" in masks else None
 
     def done(row: dict) -> None:
         console.print(f"{row['layout']:8s} {row['controller']:8s} {row['world']:8s} {row['masks']:8s} "
                       f"MAE {row['mae_m']:.3f} m, {row['completed']}/{row['trials']}, "
                       f"faults {100 * row['fault_rate']:.1f}%")
 
-    rows = closed_loop_matrix(predictor, base, masks=masks, done=done)
+    rows = closed_loop_matrix(model, base, masks=masks, workers=args.workers, done=done)
     write_json(args.out / "matrix.json", {"model": str(args.model), "settings": vars(args) | {
         "model": str(args.model), "out": str(args.out)}, "rows": rows})
     table = markdown(rows)

@@ -43,10 +43,10 @@ def main() -> None:
         config = DemoConfig(train_site=train_site.split("+"), test_site=test_site,
                             train_config=args.train_config, frames=args.frames,
                             companion_sites=args.companion_sites)
-        results = run_stages(out, config, overwrite=False, console=console, last="evaluate")
-        metrics, train = results["evaluate"], results["train"]
-        table.add_row(train_site, test_site, f"{metrics['iou']:.3f}", f"{metrics['pixel_accuracy']:.1%}",
-                      str(train["epochs"]), f"{results['seconds_per_stage']['train'] / 60:.1f}")
+        stages = run_stages(out, config, overwrite=False, console=console, last="evaluate")
+        metrics, train = stages.results["evaluate"], stages.results["train"]
+        table.add_row(train_site, test_site, f"{metrics.iou:.3f}", f"{metrics.pixel_accuracy:.1%}",
+                      str(train.epochs), f"{stages.seconds['train'] / 60:.1f}")
         console.print(table)
 
 

@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from extrafixture import require
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
@@ -18,20 +19,7 @@ from vinetrain.frames.bags import MANIFEST_COLUMNS, extract_bag, is_bag
 from vinetrain.frames.pairing import Job, match, paired
 from vinetrain.frames.settings import ExtractSettings
 
-
-def _install_rosbags() -> None:
-    """The optional `bags` extra is not in the dev install: get it from the package index when it is missing."""
-    import importlib.util
-    import subprocess
-
-    if importlib.util.find_spec("rosbags") is None:
-        subprocess.run([sys.executable, "-m", "pip", "install", "-q", "rosbags>=0.11"], capture_output=True,
-                       timeout=600)
-
-
-_install_rosbags()
-pytest.importorskip("rosbags", reason="reading bags needs the optional rosbags package, which could not be "
-                    "installed here: pip install 'vinetrain[bags]'")
+require("bags")
 
 from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
 from rosbags.rosbag2 import StoragePlugin  # noqa: E402

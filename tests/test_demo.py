@@ -20,6 +20,7 @@ from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_csv, read_json
 from vinetrain.dataset.layout import read_manifest
 from vinetrain.demo.report import data_uri
+from vinetrain.demo.results import dump, load_results
 from vinetrain.demo.stages import EXPORTS, DemoConfig, demo
 from vinetrain.model.checkpoint import load_checkpoint
 
@@ -39,7 +40,8 @@ def demo_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("demo")
     # With real labelled frames the real_rows stage runs too (4 frames here: fine-tuned on 2, scored on 2).
     config = DemoConfig.quick(companion_sites=COMPANIONS, real=str(real_folder(root / "real", 4)), real_frames=2)
-    return root / "out", demo(root / "out", config), config
+    # The results in their JSON form: what results.json, and each stage's own files, are checked against below.
+    return root / "out", dump(demo(root / "out", config)), config
 
 
 def test_every_stage_leaves_its_output(demo_run):
@@ -53,6 +55,7 @@ def test_every_stage_leaves_its_output(demo_run):
         assert (out / path).is_file(), path
     results = json.loads(json.dumps(results))
     assert read_json(out / "results.json") == results
+    assert dump(load_results(out / "results.json")) == results
     for stage in STAGES:
         assert re.fullmatch("[0-9a-f]{64}", read_json(out / stage / "stage.json")["fingerprint"]), stage
     # Each stage's own files hold the figures the results show.

@@ -9,14 +9,18 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
+import pytest
 from rich.console import Console
 
 import vinetrain
+from vinetrain.core.errors import VinetrainError
 from vinetrain.demo.cache import Stages
 from vinetrain.demo.fingerprint import code_hash, installed_version
+from vinetrain.demo.results import SynthResult
 
 ROOT = Path(__file__).resolve().parent.parent
 console = Console(quiet=True)
+RUNS = {"synth": dict[str, int]}  # the result type of the counting stage below, in place of the demo's synth's
 
 
 def _counting_stage(stages: Stages, calls: list[str]) -> dict:
@@ -29,13 +33,13 @@ def _counting_stage(stages: Stages, calls: list[str]) -> dict:
 
 def test_an_unchanged_stage_is_reused_and_an_upgrade_redoes_it(tmp_path, monkeypatch):
     calls: list[str] = []
-    assert _counting_stage(Stages(tmp_path, False, console), calls) == {"runs": 1}
-    assert _counting_stage(Stages(tmp_path, False, console), calls) == {"runs": 1} and calls == ["synth"]
+    assert _counting_stage(Stages(tmp_path, False, console, RUNS), calls) == {"runs": 1}
+    assert _counting_stage(Stages(tmp_path, False, console, RUNS), calls) == {"runs": 1} and calls == ["synth"]
     # What pip installed says which vinetrain runs, whatever the source's __version__ says.
     monkeypatch.setattr(metadata, "version", lambda name: "0.2.0" if name == "vinetrain" else "")
     assert vinetrain.__version__ != "0.2.0"
-    assert _counting_stage(Stages(tmp_path, False, console), calls) == {"runs": 2}
-    assert _counting_stage(Stages(tmp_path, False, console), calls) == {"runs": 2} and len(calls) == 2
+    assert _counting_stage(Stages(tmp_path, False, console, RUNS), calls) == {"runs": 2}
+    assert _counting_stage(Stages(tmp_path, False, console, RUNS), calls) == {"runs": 2} and len(calls) == 2
 
 
 def test_the_version_is_the_installed_packages_or_the_sources_when_not_installed(monkeypatch):
@@ -93,3 +97,14 @@ def test_a_code_change_redoes_the_stages_that_run_that_code_and_no_other(tmp_pat
     with (source / "vinetrain" / "core" / "errors.py").open("a") as module:
         module.write("\nCHANGED = True\n")
     assert all(old != new for old, new in zip(after.values(), _stage_hashes(source).values(), strict=True))
+
+
+def test_a_record_of_another_result_type_is_redone_and_a_result_not_of_the_type_is_refused(tmp_path):
+    calls: list[str] = []
+    _counting_stage(Stages(tmp_path, False, console, RUNS), calls)
+    # Same code, settings and inputs, but the demo's synth type now: the record does not read as one, so the stage
+    # runs again rather than being reused, and its result, not a SynthResult either, fails with the stage named.
+    with pytest.raises(VinetrainError, match=r"demo stage 'synth' failed: the synth stage's result: not the "
+                                             r"SynthResult this vinetrain writes; unknown runs; lacks sites"):
+        _counting_stage(Stages(tmp_path, False, console, {"synth": SynthResult}), calls)
+    assert calls == ["synth", "synth"]

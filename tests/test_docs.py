@@ -1,7 +1,9 @@
 """The documentation against the code.
 
 (a) every `vinetrain CMD ...` command line in README.md, docs/*.md and data/README.md (code blocks and inline
-    code) names an existing command and only options that command has;
+    code) names an existing command and only options that command has, and no more positional words than its
+    visible arguments (the model is `--model` on every command, synth's folder `--out`: the old positional
+    spellings, kept hidden for scripts, are not taught);
 (b) docs/settings.md is what scripts/settings_reference.py generates now;
 (c) every relative link in those pages points to an existing file of the repository (and, for a link with an
     anchor, to an existing heading).
@@ -13,7 +15,9 @@ from __future__ import annotations
 
 import bisect
 import importlib.util
+import math
 import re
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
@@ -42,20 +46,53 @@ def rel(path: Path) -> str:
     return str(path.relative_to(ROOT))
 
 
+@dataclass(frozen=True)
+class Command:
+    options: frozenset[str]  # long, short, --no- forms and --help
+    flags: frozenset[str]  # those of them that take no value
+    arguments: float  # positional words it takes: its visible arguments (inf for a list); hidden ones not counted
+
+
 @cache
-def cli() -> tuple[dict[str, set[str]], set[str]]:
-    """Each command's options (long, short, --no- forms and --help), and the root command's options."""
+def cli() -> tuple[dict[str, Command], Command]:
+    """Each command's options and arguments, and the root command's."""
     group = typer.main.get_command(vinetrain.cli.app)
 
-    def options(command) -> set[str]:  # noqa: ANN001
-        found = {"--help"}
-        for sub in getattr(command, "commands", {}).values():  # a group (`vinetrain data get`): its commands'
-            found |= options(sub)
+    def describe(command) -> Command:  # noqa: ANN001
+        options, flags = {"--help"}, {"--help"}
+        subcommands = getattr(command, "commands", {})
+        arguments = math.inf if subcommands else 0  # a group (`vinetrain data get`): its commands' options
+        for sub in subcommands.values():
+            found = describe(sub)
+            options |= found.options
+            flags |= found.flags
         for param in command.params:
-            found.update(o for o in [*param.opts, *getattr(param, "secondary_opts", [])] if o.startswith("-"))
-        return found
+            names = [o for o in [*param.opts, *getattr(param, "secondary_opts", [])] if o.startswith("-")]
+            options.update(names)
+            if getattr(param, "is_flag", False) or getattr(param, "count", False):
+                flags.update(names)
+            if param.param_type_name == "argument" and not getattr(param, "hidden", False):
+                arguments += math.inf if param.nargs == -1 else param.nargs
+        return Command(frozenset(options), frozenset(flags), arguments)
 
-    return {name: options(command) for name, command in group.commands.items()}, options(group)
+    return {name: describe(command) for name, command in group.commands.items()}, describe(group)
+
+
+def positional_words(rest: str, command: Command) -> list[str]:
+    """The words of a command line that are neither an option nor an option's value: `[--x V]` (an optional part)
+    and `(--a A / --b)` (one of them) read as `--x V` and `--a A --b`; `...` (and more) and ROS remappings
+    (`_v_max:=0.5`, which ros-node hands to ROS) left out."""
+    words, value_next = [], False
+    for word in (w.strip("[]()") for w in rest.split()):
+        if not word or set(word) <= {".", "/", "|"} or ":=" in word:
+            continue
+        if value_next:
+            value_next = False
+        elif word.startswith("-"):
+            value_next = "=" not in word and word not in command.flags
+        else:
+            words.append(word)
+    return words
 
 
 def split_page(path: Path) -> tuple[list[tuple[int, str]], list[tuple[int, str]]]:
@@ -107,14 +144,16 @@ def check_command(text: str) -> str | None:
     name, rest = match.group(1), match.group(2)
     rest = SHELL_SEPARATOR.split(" " + rest, maxsplit=1)[0]
     name = name.strip("`'\",.:;)")
+    command = None
     if name.startswith("-"):  # `vinetrain --version`
-        allowed, rest, where = root_options, f"{name} {rest}", "vinetrain"
+        allowed, rest, where = root_options.options, f"{name} {rest}", "vinetrain"
     elif name.isupper():  # a placeholder: `vinetrain COMMAND --help` takes only what every command takes
-        allowed, where = set.intersection(*commands.values()), f"every command ({name})"
+        allowed, where = frozenset.intersection(*(c.options for c in commands.values())), f"every command ({name})"
     elif name not in commands:
         return f"`vinetrain {name}` is not a command (commands: {', '.join(sorted(commands))})"
     else:
-        allowed, where = commands[name], f"vinetrain {name}"
+        command, where = commands[name], f"vinetrain {name}"
+        allowed = command.options
     unknown = []
     for option in OPTION.findall(rest):
         option = option.split("=", 1)[0]
@@ -122,6 +161,9 @@ def check_command(text: str) -> str | None:
             unknown.append(option)
     if unknown:
         return f"`{where}` has no option {', '.join(unknown)}"
+    if command is not None and len(words := positional_words(rest, command)) > command.arguments:
+        return (f"`{where}` takes {command.arguments:g} positional argument(s), not {len(words)} "
+                f"({' '.join(words)}): the model is given as --model, synth's folder as --out")
     return None
 
 
@@ -236,13 +278,22 @@ def test_relative_links_resolve() -> None:
     "vinetrain export ckpt.pt -o m.onnx --profile",
     "vinetrain train --data ds --out r --no-such-option 3",
     "vinetrain COMMAND --out x",
+    "vinetrain export ckpt.pt -o m.onnx",  # the old spellings, which still run but are not taught
+    "vinetrain predict m.onnx frames --out look",
+    "vinetrain synth data/synth --frames 4",
+    "vinetrain evaluate [MODEL] --data ds",
 ])
 def test_check_command_finds_wrong_lines(text: str) -> None:
     assert check_command(text) is not None
 
 
 @pytest.mark.parametrize("text", [
-    "vinetrain export ckpt.pt -o m.onnx --data ds --fp16 --no-optimize",
+    "vinetrain export --model ckpt.pt -o m.onnx --data ds --fp16 --no-optimize",
+    "vinetrain export -m ckpt.pt -o m.onnx [--fp16 [--fp16-mode weights]] [--data DS ...]",
+    "vinetrain predict --model m.onnx frames --out look --video look/o.mp4",
+    "vinetrain synth --out data/synth --frames 4 --video",
+    "vinetrain bench a.onnx b.onnx --torch best.pt --runtime=openvino",
+    "vinetrain data get aghi2021 --out data/aghi",
     "vinetrain train --data ds --out r --set epochs=5 --config train_paper",
     "vinetrain COMMAND --help",
     "vinetrain --version",

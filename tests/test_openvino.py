@@ -2,23 +2,19 @@
 export's parity limits, the HSigmoid rewrite, NNCF's INT8 export, `bench --runtime openvino` giving FP32, bf16 and
 INT8 rows with parity and test IoU, and the controller commands running their model there.
 
-`make test` installs `.[train,dev]` only, so the first test that needs OpenVINO installs the extra's packages
-into this environment (as tests/test_runtime_install.py installs from the package index), and the tests skip
-with the reason where pip cannot. Bad options need no OpenVINO and are checked first.
+`make test` installs `.[train,dev]` only: where OpenVINO is missing, the tests that need it skip here and
+tests/test_extras.py runs this file in a virtual environment that pip installs the extra into. Bad options need
+no OpenVINO and are checked first.
 """
 
 from __future__ import annotations
 
-import importlib
-import subprocess
-import sys
-
 import numpy as np
 import onnx
 import pytest
-import tomllib
-from conftest import ROOT, Trained
+from conftest import Trained
 from dsfixture import train_small
+from extrafixture import require
 from test_bad_input import check_clean_failure
 from test_export import int8_weight_range
 from typer.testing import CliRunner
@@ -60,20 +56,9 @@ def test_bad_runtime_options_fail_cleanly(args, fragment, exported, confident, t
 
 
 @pytest.fixture(scope="session")
-def openvino_extra():
-    """openvino and nncf, installed here from the package index when missing (the versions of the extra)."""
-    wanted = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["openvino"]
-    try:
-        import nncf  # noqa: F401
-        import openvino  # noqa: F401
-    except ImportError:
-        done = subprocess.run([sys.executable, "-m", "pip", "install", "-q", *wanted], capture_output=True,
-                              text=True, timeout=900)
-        if done.returncode != 0:
-            pytest.skip(f"OpenVINO tests need {' '.join(wanted)}, which pip could not install: "
-                        f"{done.stderr.strip().splitlines()[-1:]}")
-        importlib.invalidate_caches()
-    return wanted
+def openvino_extra() -> None:
+    """openvino and nncf, the `openvino` extra: the test skips where this environment lacks them."""
+    require("openvino")
 
 
 @pytest.fixture(scope="module")

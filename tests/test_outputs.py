@@ -242,10 +242,11 @@ def test_a_failed_stage_stays_the_demos_to_redo(tmp_path):
         (folder / "half.txt").write_text("half done")
         raise VinetrainError("no luck")
 
+    done = {"synth": dict[str, bool]}  # the result type of the stand-in synth stage
     with pytest.raises(VinetrainError, match="demo stage 'synth' failed: no luck"):
-        Stages(tmp_path, False, console).run("synth", {}, (), fails)
+        Stages(tmp_path, False, console, done).run("synth", {}, (), fails)
     refuse_foreign([tmp_path / "synth"])  # its stage.json says it is the demo's, though it has no result
-    result = Stages(tmp_path, False, console).run("synth", {}, (), lambda folder: {"done": True})
+    result = Stages(tmp_path, False, console, done).run("synth", {}, (), lambda folder: {"done": True})
     assert result == {"done": True} and not (tmp_path / "synth" / "half.txt").exists()
     write_json(tmp_path / "mine" / "notes.json", {})
     (tmp_path / "mine" / RECORD).unlink(missing_ok=True)

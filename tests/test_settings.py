@@ -261,3 +261,27 @@ def test_every_commands_choices_are_checked_when_its_settings_are_built_in_pytho
                 cls(**{field.name: "nonsense"})
             checked += 1
     assert checked >= 20, checked  # runtime, controller and on_fault of several commands, export's, train's, ...
+
+
+def test_models_splits_indices_and_runtimes_are_literals_whose_choices_the_name_lists_are(tmp_path):
+    """train's model, evaluate's split, vegindex's index and a ModelSpec's runtime are each one Literal: the
+    lists of names are read from it, and a value outside it is refused from it (the test above)."""
+    import typing
+
+    from vinetrain.dataset.layout import SPLITS, Split
+    from vinetrain.evaluate import EvaluateSettings
+    from vinetrain.model import MODEL_NAMES, ModelName
+    from vinetrain.model.registry import MODELS
+    from vinetrain.runtime.predictor import RUNTIMES, ModelSpec, Runtime
+    from vinetrain.train.config import TrainConfig
+    from vinetrain.vegindex import INDICES, LABELS, Index, VegindexSettings
+
+    for cls, name, declared in ((TrainConfig, "model", ModelName), (EvaluateSettings, "split", Split),
+                                (VegindexSettings, "index", Index), (ModelSpec, "runtime", Runtime)):
+        assert typing.get_type_hints(cls)[name] == declared, cls
+    assert MODEL_NAMES == tuple(MODELS) == ("paper", "paper-fine", "lraspp")
+    assert SPLITS == ("train", "val", "test") and INDICES == tuple(LABELS) == ("gr", "exg", "vari", "gli")
+    with pytest.raises(VinetrainError, match=re.escape("model spec: runtime = 'tflite' is not one of auto, "
+                                                       "onnxruntime, openvino, openvino-bf16")):
+        ModelSpec(tmp_path / "m.onnx", "cpu", "tflite")  # type: ignore[arg-type]
+    assert RUNTIMES == typing.get_args(Runtime) and ModelSpec(tmp_path / "m.onnx", runtime="openvino").device == "auto"

@@ -176,6 +176,15 @@ def test_the_layout_matrix_runs_each_combination_as_simulate_does_and_tabulates_
         closed_loop_matrix(None, base, masks=("network",))
 
 
+def test_runs_in_two_processes_give_what_they_give_one_after_the_other():
+    from vinetrain.sim.loop import simulate_all
+
+    jobs = [(None, SimConfig(trials=1, row_length=2.0, world=world)) for world in ("straight", "curved")]
+    apart, together = simulate_all(jobs, workers=2), [simulate(None, config) for _, config in jobs]
+    assert [r.summary() for r in apart] == [r.summary() for r in together]
+    assert [r.config.world for r in apart] == ["straight", "curved"]
+
+
 def test_a_robot_that_completes_no_row_gets_no_mae_beside_the_paper_s(tmp_path):
     """Issue 32, item 16: under a pergola SPC finds no corridor and the robot never starts; its tiny "MAE" was
     printed beside the paper's as if it had driven. And a speed no Jackal reaches is refused."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 
@@ -114,6 +115,15 @@ def test_same_seed_same_bytes(tmp_path):
         synth(tmp_path / "three", SynthConfig(sites=["grugliasco", "z"], frames=2, seed=6, width=96, height=72))
     )
     assert other["z/images/z_centre_0000.jpg"] != first["z/images/z_centre_0000.jpg"]
+
+
+def test_two_workers_write_the_same_files_as_one(tmp_path):
+    config = SynthConfig(sites=["grugliasco", "z"], frames=2, seed=5, width=96, height=72, realism="field")
+    one = tree_digest(synth(tmp_path / "one", config))
+    two = tree_digest(synth(tmp_path / "two", dataclasses.replace(config, workers=2)))
+    del one["synth.json"], two["synth.json"]  # it records the settings, workers among them
+    assert one == two and len(one) > 3 * 2 * 2 * 3
+    assert read_json(tmp_path / "two" / "synth.json")["workers"] == 2
 
 
 def test_depth_png_holds_millimetres(tmp_path):

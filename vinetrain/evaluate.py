@@ -20,7 +20,7 @@ from rich.console import Console
 from rich.table import Table
 
 from vinetrain.core import paper
-from vinetrain.core.config import at_least, in_range, one_of, setting
+from vinetrain.core.config import at_least, check_choices, in_range, setting
 from vinetrain.core.errors import VinetrainError, VinetrainWarning
 from vinetrain.core.io import check_outputs, staged_dir, write_csv, write_json, write_rgb
 from vinetrain.core.metrics import mask_scores, summarize
@@ -29,26 +29,26 @@ from vinetrain.core.progress import console as shared_console
 from vinetrain.core.progress import track
 from vinetrain.core.run import RunOptions
 from vinetrain.dataset.labelled import LabelledFolder, pair_folders
+from vinetrain.dataset.layout import Split
 from vinetrain.dataset.split import SplitImages
 from vinetrain.runtime.postprocess import full_size_mask
 from vinetrain.runtime.predictor import Predictor, load_model
 from vinetrain.runtime.preprocess import to_network_input
 
 OVERLAY_COLOURS = {"tp": (0, 200, 0), "fp": (230, 0, 0), "fn": (0, 90, 255), "ignored": (128, 128, 128)}
-SPLITS = ("train", "val", "test")
 SOURCE = "evaluate settings"
 
 
 @dataclass(frozen=True)
 class EvaluateSettings:
-    split: str = setting("test", "train, val or test (test: the held-out site).")
+    split: Split = setting("test", "The split to score (test: the held-out site).")
     threshold: float | None = setting(None, "Threshold on the sigmoid output (unset: the model's own, from training "
                                       f"or the ONNX file's metadata; the paper's {paper.SEG_THRESHOLD}).")
     batch_size: int = setting(16, "Images per inference.")
     overlays: int = setting(3, "Overlays written of the best and of the worst frames each.")
 
     def __post_init__(self) -> None:
-        one_of(SOURCE, "split", self.split, SPLITS)
+        check_choices(SOURCE, self)
         if self.threshold is not None:
             in_range(SOURCE, "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
         at_least(SOURCE, "batch_size", self.batch_size, 1)

@@ -22,6 +22,7 @@ from vinetrain.core.config import at_least, check_choices, in_range, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.figures import write_video
 from vinetrain.core.io import check_outputs, staged_dir, write_csv, write_depth, write_json, write_mask, write_rgb
+from vinetrain.core.parallel import map_ordered
 from vinetrain.core.progress import track
 from vinetrain.core.run import RunOptions
 from vinetrain.world import Motion, Pose, World, make_world, render
@@ -53,6 +54,8 @@ class SynthConfig:
     heading_amplitude_deg: float = setting(2.0, "Heading noise along a drive, degrees.")
     bump_amplitude_deg: float = setting(1.0, "Terrain pitch and roll of the camera, degrees.")
     jpeg_quality: int = setting(92, "JPEG quality of the RGB frames.")
+    workers: int = setting(1, "Processes rendering the drives (one per site and camera orientation; 0: all "
+                           "cores). The frames are the same for any number.")
     realism: Realism = setting(
         "clean", "How hard the world is to see: 'clean' (even light, clean sky and ground, exact depth) or 'field' "
         "(leaves, hard sun and shadows, auto-exposure, weeds, tracks, trees past the rows, RealSense-like depth, "
@@ -74,6 +77,7 @@ class SynthConfig:
             if not site or any(c in site for c in "/\\") or site.startswith("."):
                 raise VinetrainError(f"{source}: site name {site!r} cannot be used as a folder name")
         at_least(source, "frames", self.frames, 1)
+        at_least(source, "workers", self.workers, 0)
         in_range(source, "width", self.width, 16, 4096)
         in_range(source, "height", self.height, 16, 4096)
         # Beyond these the drive leaves its corridor or the camera looks at the sky or into the ground.
@@ -167,65 +171,75 @@ def frame_name(site: str, orientation: str, index: int) -> str:
 
 
 def synth(out: str | Path, config: SynthConfig, run: RunOptions | None = None) -> Path:
-    """Write the synthetic data set of `config` to `out` (layout in data/README.md); returns `out`."""
+    """Write the synthetic data set of `config` to `out` (layout in data/README.md); returns `out`.
+
+    The drives (one per site and camera orientation) render in `config.workers` processes; every frame is a pure
+    function of the config, so the files are the same for any number of workers.
+    """
     out = Path(out)
     jobs = [(site, orientation) for site in config.sites for orientation in paper.ORIENTATIONS]
     try:
-        worlds = {
-            site: make_world(
-                site,
-                config.seed,
-                curve_radius=config.curve_radius,
-                length=drive_length(config.frames) + 2 * RUN_UP_M + 40.0,
-                realism=config.realism,
-                layout=config.layout,
-            )
-            for site in config.sites
-        }
+        worlds = {site: site_world(site, config) for site in config.sites}
     except VinetrainError as exc:
         raise VinetrainError(f"cannot build the vineyard: {exc}") from exc
-    size = (config.width, config.height)
     overwrite = (run or RunOptions()).overwrite
     check_outputs({"OUT": out}, [], overwrite, folders=("OUT",))  # its config file may not be inside
     with staged_dir(out, overwrite) as stage:
-        rows: dict[str, list[dict]] = {site: [] for site in config.sites}
-        annotated: dict[str, list[AnnotatedImage]] = {site: [] for site in config.sites}
-        frames = [(site, orientation, i) for site, orientation in jobs for i in range(config.frames)]
-        drives = {(site, o): plan_drive(worlds[site], config, o) for site, o in jobs}
-        for site, orientation, index in track(frames, "rendering frames", total=len(frames)):
-            drive, world = drives[site, orientation], worlds[site]
-            video_frame = index * paper.FRAME_STRIDE
-            pose, offset, heading_error = drive.pose(world, video_frame)
-            rgb, depth, mask = render(world, pose, size, rng=_frame_rng(world, config, orientation, video_frame),
-                                      motion=drive.motion(world, video_frame))
-            name = frame_name(site, orientation, index)
-            site_dir = stage / site
-            image_path = write_rgb(site_dir / "images" / f"{name}.jpg", rgb, config.jpeg_quality)
-            write_depth(site_dir / "depth" / f"{name}.png", depth)
-            write_mask(site_dir / "masks" / f"{name}.png", mask)
-            annotated[site].append(AnnotatedImage(image_path.name, image_path.stat().st_size, rough_polygons(mask)))
-            rows[site].append(
-                {
-                    "file": image_path.name,
-                    "site": site,
-                    "orientation": orientation,
-                    "sequence_index": index,
-                    "x": f"{pose.x:.4f}",
-                    "y": f"{pose.y:.4f}",
-                    "yaw": f"{pose.yaw:.5f}",
-                    "lateral_offset": f"{offset:.4f}",
-                    "heading_error": f"{heading_error:.5f}",
-                }
-            )
+        drives = map_ordered(_write_drive, [_DriveJob(site, orientation, config, stage) for site, orientation in jobs],
+                             config.workers, f"rendering {len(jobs)} drives of {config.frames} frames")
         for site in config.sites:
-            write_csv(stage / site / "manifest.csv", rows[site], MANIFEST_COLUMNS)
-            write_json(stage / site / "via.json", via2_project(annotated[site], project_name=f"vinetrain synth {site}"))
+            written = [frame for (drive_site, _), frames in zip(jobs, drives, strict=True) if drive_site == site
+                       for frame in frames]
+            write_csv(stage / site / "manifest.csv", [row for _, row in written], MANIFEST_COLUMNS)
+            write_json(stage / site / "via.json", via2_project([image for image, _ in written],
+                                                               project_name=f"vinetrain synth {site}"))
         if config.video:
             for site, orientation in track(jobs, "writing videos", total=len(jobs)):
                 write_video(stage / site / "videos" / f"{site}_{orientation}.mp4",
-                            _drive_frames(worlds[site], drives[site, orientation], config), paper.CAMERA_FPS)
+                            _drive_frames(worlds[site], plan_drive(worlds[site], config, orientation), config),
+                            paper.CAMERA_FPS)
         write_json(stage / "synth.json", {"vinetrain": __version__, **dataclasses.asdict(config)})
     return out
+
+
+def site_world(site: str, config: SynthConfig) -> World:
+    """The world `config`'s drives at `site` go through: long enough for a drive and its run-up at both ends."""
+    return make_world(site, config.seed, curve_radius=config.curve_radius,
+                      length=drive_length(config.frames) + 2 * RUN_UP_M + 40.0, realism=config.realism,
+                      layout=config.layout)
+
+
+@dataclass(frozen=True)
+class _DriveJob:
+    site: str
+    orientation: str
+    config: SynthConfig
+    stage: Path  # the folder being written
+
+
+def _write_drive(job: _DriveJob) -> list[tuple[AnnotatedImage, dict[str, str]]]:
+    """Render and write one drive's frames; their VIA entries and manifest rows, in order. A worker process
+    builds the world again (a fraction of a second) rather than receive it."""
+    config, site, orientation = job.config, job.site, job.orientation
+    world = site_world(site, config)
+    drive = plan_drive(world, config, orientation)
+    site_dir = job.stage / site
+    written = []
+    for index in range(config.frames):
+        video_frame = index * paper.FRAME_STRIDE
+        pose, offset, heading_error = drive.pose(world, video_frame)
+        rgb, depth, mask = render(world, pose, (config.width, config.height),
+                                  rng=_frame_rng(world, config, orientation, video_frame),
+                                  motion=drive.motion(world, video_frame))
+        name = frame_name(site, orientation, index)
+        image_path = write_rgb(site_dir / "images" / f"{name}.jpg", rgb, config.jpeg_quality)
+        write_depth(site_dir / "depth" / f"{name}.png", depth)
+        write_mask(site_dir / "masks" / f"{name}.png", mask)
+        row = {"file": image_path.name, "site": site, "orientation": orientation, "sequence_index": str(index),
+               "x": f"{pose.x:.4f}", "y": f"{pose.y:.4f}", "yaw": f"{pose.yaw:.5f}",
+               "lateral_offset": f"{offset:.4f}", "heading_error": f"{heading_error:.5f}"}
+        written.append((AnnotatedImage(image_path.name, image_path.stat().st_size, rough_polygons(mask)), row))
+    return written
 
 
 def _frame_rng(world: World, config: SynthConfig, orientation: str, video_frame: int) -> np.random.Generator:

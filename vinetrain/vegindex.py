@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, get_args
 
 import cv2
 import numpy as np
@@ -28,7 +29,7 @@ import numpy as np
 from vinetrain.annotations.refine import excess_green
 from vinetrain.control.run.inputs import listed
 from vinetrain.control.run.pipeline import resize_nearest
-from vinetrain.core.config import one_of, setting
+from vinetrain.core.config import check_choices, one_of, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_outputs, read_rgb, staged_dir, write_csv, write_rgb
 from vinetrain.core.progress import track
@@ -48,22 +49,23 @@ DIM = 0.35  # brightness of the grey background: dark enough that the coloured c
 # of a sum that is 0 exactly (e.g. G + R - B of 0.2 + 0.3 - 0.5), which would otherwise give a value of ~1e16.
 ZERO = 1e-9
 
-LABELS = {
+Index = Literal["gr", "exg", "vari", "gli"]  # the one declaration of the choice
+INDICES: tuple[Index, ...] = get_args(Index)
+LABELS: dict[Index, str] = {
     "gr": "GR (G - R) / (G + R)",
     "exg": "ExG 2g - r - b",
     "vari": "VARI (G - R) / (G + R - B)",
     "gli": "GLI (2G - R - B) / (2G + R + B)",
 }
-INDICES: tuple[str, ...] = tuple(LABELS)
 
 
 @dataclass(frozen=True)
 class VegindexSettings:
-    index: str = setting("vari", "gr: (G-R)/(G+R); exg: 2g-r-b on chromatic coordinates; vari: (G-R)/(G+R-B), the "
-                         "authors' index; gli: (2G-R-B)/(2G+R+B).")
+    index: Index = setting("vari", "gr: (G-R)/(G+R); exg: 2g-r-b on chromatic coordinates; vari: (G-R)/(G+R-B), "
+                           "the authors' index; gli: (2G-R-B)/(2G+R+B).")
 
     def __post_init__(self) -> None:
-        one_of("vegindex", "index", self.index, INDICES)
+        check_choices("vegindex", self)
 
 
 def _ratio(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
@@ -85,7 +87,7 @@ _FORMULAS: dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]]
 }
 
 
-def index_map(rgb: np.ndarray, name: str) -> np.ndarray:
+def index_map(rgb: np.ndarray, name: Index) -> np.ndarray:
     """Index `name` (gr, exg, vari, gli) per pixel of RGB values (..., 3), uint8 or float in [0, 1]: float64 (...)."""
     one_of("vegindex", "index", name, INDICES)
     unit = _as_unit_rgb(rgb)
@@ -137,7 +139,7 @@ def colour_map(rgb: np.ndarray, scaled: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(shown * 255.0), 0, 255).astype(np.uint8)
 
 
-def canopy_stats(image: str, raw: np.ndarray, mask: np.ndarray, name: str) -> dict[str, object]:
+def canopy_stats(image: str, raw: np.ndarray, mask: np.ndarray, name: Index) -> dict[str, object]:
     """One row of stats.csv: the raw index over the canopy pixels (None, an empty cell, without canopy)."""
     row: dict[str, object] = {"image": image, "canopy_share": round(float(mask.mean()), 6), "index": name}
     values = raw[mask]
@@ -153,7 +155,7 @@ TITLE_HEIGHT, BAR_WIDTH, LABELS_WIDTH = 30, 18, 86
 WHITE, BLACK = (255, 255, 255), (0, 0, 0)
 
 
-def render(path: Path, rgb: np.ndarray, raw: np.ndarray, mask: np.ndarray, name: str) -> Path:
+def render(path: Path, rgb: np.ndarray, raw: np.ndarray, mask: np.ndarray, name: Index) -> Path:
     """The image and its index map side by side under their titles, and a colour bar in raw index units over the
     outlier range (the map is linear in the clipped index, so the bar can give the raw values its colours stand
     for). Drawn with OpenCV, so that the runtime install writes it."""

@@ -23,6 +23,8 @@ R = TypeVar("R")
 # busy machine a mixture fit runs several times slower with them). The variables reach libraries a worker
 # loads later; threadpool_limits and setNumThreads cover those it has loaded already.
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+# A worker's own progress bars would draw over the one bar map_ordered shows for all of them.
+_WORKER_ENVIRONMENT = {**dict.fromkeys(_THREAD_VARIABLES, "1"), "VINETRAIN_PROGRESS": "0"}
 
 
 def _single_threaded() -> None:
@@ -34,9 +36,9 @@ def _single_threaded() -> None:
 
 
 @contextlib.contextmanager
-def _one_thread_per_worker() -> Iterator[None]:
-    saved = {name: os.environ.get(name) for name in _THREAD_VARIABLES}
-    os.environ.update(dict.fromkeys(_THREAD_VARIABLES, "1"))
+def _worker_environment() -> Iterator[None]:
+    saved = {name: os.environ.get(name) for name in _WORKER_ENVIRONMENT}
+    os.environ.update(_WORKER_ENVIRONMENT)
     try:
         yield
     finally:
@@ -108,7 +110,7 @@ def map_ordered(func: Callable[[T], R], items: Sequence[T], workers: int, descri
     results: list[R | None] = [None] * len(items)
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_single_threaded)
-    with _one_thread_per_worker(), pool:
+    with _worker_environment(), pool:
         futures = {pool.submit(func, item): index for index, item in enumerate(items)}
         try:
             for future in track(as_completed(futures), description, total=len(items)):

@@ -12,12 +12,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, get_args
 
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_csv, read_json
 
 MANIFEST_COLUMNS = ("id", "source", "site", "orientation", "split", "image", "mask", "depth", "sha256")
-SPLITS = ("train", "val", "test")
+Split = Literal["train", "val", "test"]  # the one declaration of the choice
+SPLITS: tuple[Split, ...] = get_args(Split)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ OUT/control/          vinetrain control-eval on the held-out site (Table II)
 OUT/simulate/         vinetrain simulate on straight and curved rows (JSON and path plots)
 OUT/layouts/          the closed loop per row layout x controller x world, network and true masks (table.md)
 OUT/vegindex/         vinetrain vegindex on a few frames of the held-out site
-OUT/results.json      every stage's key figures;  OUT/report.html  the report, self-contained
+OUT/results.json      every stage's key figures (vinetrain.demo.results);  OUT/report.html  the report, self-contained
 
 A re-run reuses every stage whose settings and inputs are unchanged (vinetrain.demo.cache) and redoes the others
 (`overwrite` redoes all). A failing stage is named with its error, and the stages before it stay as they are.
@@ -43,15 +43,13 @@ from vinetrain.core.io import check_outputs, read_json, write_json
 from vinetrain.core.progress import console as shared_console
 from vinetrain.demo.cache import RECORD, Stages, refuse_foreign
 from vinetrain.demo.report import REPORT_TITLE, summary_rows, write_report
+from vinetrain.demo.results import DemoResults, PaperFigures, dump
 from vinetrain.experiments.few_shot import FewShotSettings
 from vinetrain.synth import SynthConfig
 from vinetrain.world.field import Realism
 
-PAPER_FIGURES = {
-    "iou": 0.62,
-    "pixel_accuracy": 0.927,
-    "precision_at_iou": {"0.4": 0.968, "0.5": 0.858, "0.6": 0.628, "0.7": 0.24},
-}
+PAPER_FIGURES = PaperFigures(iou=0.62, pixel_accuracy=0.927,
+                             precision_at_iou={"0.4": 0.968, "0.5": 0.858, "0.6": 0.628, "0.7": 0.24})
 
 
 @dataclass(frozen=True)
@@ -66,7 +64,7 @@ class DemoConfig:
     seed: int = setting(SynthConfig.seed, "Seed of the synthetic worlds and of the data split.")
     width: int = setting(SynthConfig.width, "Frame width of the synthetic footage.")
     height: int = setting(SynthConfig.height, "Frame height of the synthetic footage.")
-    workers: int = setting(2, "Processes for refinement and data-set building.")
+    workers: int = setting(2, "Processes for rendering, refinement and data-set building.")
     train_config: str = setting("train_demo", "Training config: a YAML file or a bundled config's name.")
     epochs: int | None = setting(None, "Maximum training epochs (unset: the training config's).")
     finetune_epochs: int = setting(3, "Fine-tuning epochs after pruning.")
@@ -142,7 +140,8 @@ class DemoConfig:
         """The few_shot stage's settings, for fine-tunes in batches of `batch`. The drive's last quarter is the
         test block and a twentieth the gap (40 frames: 10 and 2, as scripts/few_shot.py); an epoch is 200 images
         or, when fewer, the images of the steps (a quick demo's one step); the goal is checked at the count
-        nearest to the issue's 10 frames; pre-annotate's selection is not measured."""
+        nearest to the issue's 10 frames; pre-annotate's selection is not measured. The fine-tunes run one after
+        the other, so each takes the cores free before its epochs."""
         counts = self.few_shot_counts
         at_least("demo", "few_shot_steps", self.few_shot_steps, 1)
         return FewShotSettings(counts=counts, select=min(counts, key=lambda n: abs(n - FewShotSettings.select),
@@ -150,27 +149,31 @@ class DemoConfig:
                                draws=0, steps=self.few_shot_steps, baseline_steps=3 * self.few_shot_steps,
                                test_block=max(1, self.frames // 4), gap=self.frames // 20,
                                epoch_images=min(FewShotSettings.epoch_images, self.few_shot_steps * batch),
-                               recipe=self.train_config)
+                               recipe=self.train_config, threads=0)
 
 
 def demo(out: str | Path, config: DemoConfig = DemoConfig(), overwrite: bool = False,
-         console: Console | None = None) -> dict:
+         console: Console | None = None) -> DemoResults:
     """Run every stage into `out` (one sub-folder per stage, see the module doc); returns the results."""
     out = Path(out)
     console = console or shared_console
     if out.exists() and not out.is_dir():
         raise VinetrainError(f"{out}: exists and is not a folder")
     _refuse_foreign_files(out)
-    results = run_stages(out, config, overwrite, console)
-    write_json(out / "results.json", results)
+    stages = run_stages(out, config, overwrite, console)
+    results = DemoResults(train_site=", ".join(config.train_sites), test_site=config.test_site,
+                          config=dataclasses.asdict(config), **stages.results, seconds_per_stage=stages.seconds,
+                          paper=PAPER_FIGURES)
+    write_json(out / "results.json", dump(results))
     report = write_report(out, results)
     print_results(results, console)
     console.print(f"report: {report}")
     return results
 
 
-def run_stages(out: Path, config: DemoConfig, overwrite: bool, console: Console, last: str = "vegindex") -> dict:
-    """Run (or reuse) the stages up to and including `last`; returns their results, without report or summary.
+def run_stages(out: Path, config: DemoConfig, overwrite: bool, console: Console, last: str = "vegindex") -> Stages:
+    """Run (or reuse) the stages up to and including `last`; returns them, their results (of the types of
+    vinetrain.demo.results) by stage name in `results` and their seconds in `seconds`, without report or summary.
 
     scripts/site_pairs.py stops after "evaluate" to measure segmentation on many pairs of sites.
     """
@@ -188,9 +191,7 @@ def run_stages(out: Path, config: DemoConfig, overwrite: bool, console: Console,
     stages = Stages(out, overwrite, console)
     for stage in _STAGES[: len(run)]:
         stage(stages, config, out, train_config)
-    return {"train_site": ", ".join(config.train_sites), "test_site": config.test_site,
-            "config": dataclasses.asdict(config),
-            **stages.results, "seconds_per_stage": stages.seconds, "paper": PAPER_FIGURES}
+    return stages
 
 
 def _refuse_foreign_files(out: Path) -> None:
@@ -219,7 +220,8 @@ def _synth(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.synth import synth
 
     settings = SynthConfig(sites=[*config.train_sites, config.test_site], frames=config.frames, seed=config.seed,
-                           width=config.width, height=config.height, realism=config.realism)
+                           width=config.width, height=config.height, realism=config.realism,
+                           workers=config.workers)
     def work(folder: Path) -> dict[str, Any]:
         synth(folder, settings, RunOptions(overwrite=True))
         return {"sites": settings.sites, "frames_per_site": 3 * settings.frames}
@@ -418,22 +420,22 @@ def _control(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 
 def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
-    from vinetrain.runtime.predictor import load_model
-    from vinetrain.sim.loop import SimConfig, simulate
+    from vinetrain.runtime.predictor import ModelSpec
+    from vinetrain.sim.loop import SimConfig, simulate_all
     from vinetrain.sim.plot import plot_paths
 
     def work(folder: Path) -> dict[str, Any]:
-        predictor = load_model(out / "export" / "fp32.onnx", "cpu")
+        model = ModelSpec(out / "export" / "fp32.onnx", "cpu")
+        runs = {(world, name): (spec, SimConfig(world=world, trials=config.sim_trials, seeds=config.sim_seeds,
+                                                row_length=config.sim_row_length, site=config.test_site,
+                                                seed=config.seed, realism=config.realism,
+                                                controller=config.controller))
+                for world in ("straight", "curved") for name, spec in (("model", model), ("oracle", None))}
         results = {}
-        for world in ("straight", "curved"):
-            sim = SimConfig(world=world, trials=config.sim_trials, seeds=config.sim_seeds,
-                            row_length=config.sim_row_length, site=config.test_site, seed=config.seed,
-                            realism=config.realism, controller=config.controller)
-            for name, model in (("model", predictor), ("oracle", None)):
-                result = simulate(model, sim)
-                results[f"{world}_{name}"] = result.summary()
-                write_json(folder / f"{world}_{name}.json", result.summary())
-                plot_paths(result, folder / f"{world}_{name}.png")
+        for (world, name), result in zip(runs, simulate_all(list(runs.values()), config.workers), strict=True):
+            results[f"{world}_{name}"] = result.summary()
+            write_json(folder / f"{world}_{name}.json", result.summary())
+            plot_paths(result, folder / f"{world}_{name}.png")
         return results
 
     fingerprint = {"trials": config.sim_trials, "seeds": config.sim_seeds, "row_length": config.sim_row_length,
@@ -443,14 +445,14 @@ def _simulate(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
 def _layouts(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
     from vinetrain.core.io import atomic_write_text
-    from vinetrain.runtime.predictor import load_model
+    from vinetrain.runtime.predictor import ModelSpec
     from vinetrain.sim.loop import SimConfig
     from vinetrain.sim.matrix import closed_loop_matrix, markdown
 
     def work(folder: Path) -> dict[str, Any]:
         base = SimConfig(trials=1, seeds=1, row_length=config.layout_row_length, site=config.test_site,
                          seed=config.seed, realism=config.realism)
-        rows = closed_loop_matrix(load_model(out / "export" / "fp32.onnx", "cpu"), base)
+        rows = closed_loop_matrix(ModelSpec(out / "export" / "fp32.onnx", "cpu"), base, workers=config.workers)
         atomic_write_text(folder / "table.md", markdown(rows))
         return {"rows": rows}
 
@@ -490,8 +492,8 @@ def _link_source(source: Path, synth_site: Path, masks: Path) -> Path:
 
 # --- the summary -------------------------------------------------------------------------------------------------
 
-def print_results(results: dict, console: Console) -> None:
-    table = Table(title=f"trained on {results['train_site']}, tested on the unseen {results['test_site']} "
+def print_results(results: DemoResults, console: Console) -> None:
+    table = Table(title=f"trained on {results.train_site}, tested on the unseen {results.test_site} "
                         f"(threshold {paper.SEG_THRESHOLD})")
     table.add_column("figure")
     table.add_column("vinetrain (synthetic)", justify="right")

@@ -9,5 +9,8 @@ This file holds only the names, so that settings and the runtime can list them w
 the networks are built by `vinetrain.model.registry`.
 """
 
-MODEL_NAMES = ("paper", "paper-fine", "lraspp")
-DEFAULT_MODEL = "paper"
+from typing import Literal, get_args
+
+ModelName = Literal["paper", "paper-fine", "lraspp"]  # the one declaration of the choice
+MODEL_NAMES: tuple[ModelName, ...] = get_args(ModelName)
+DEFAULT_MODEL: ModelName = "paper"

@@ -16,6 +16,7 @@ from typing import Any, Literal, Protocol, get_args
 
 import numpy as np
 
+from vinetrain.core.config import check_choices
 from vinetrain.core.device import check_device_name
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.model_files import describe_file, is_onnx_file
@@ -33,9 +34,8 @@ RUNTIMES: tuple[Runtime, ...] = get_args(Runtime)
 OPENVINO_PRECISIONS = {"openvino": "fp32", "openvino-bf16": "bf16"}
 
 
-def check_runtime(runtime: str, device: str, path: Path | None = None) -> None:
-    if runtime not in RUNTIMES:
-        raise VinetrainError(f"--runtime {runtime!r}: choose one of {', '.join(RUNTIMES)}")
+def check_runtime(runtime: Runtime, device: str, path: Path | None = None) -> None:
+    """What the runtime, a valid choice, can run: OpenVINO runs ONNX files on the CPU."""
     if runtime in ("onnxruntime", "auto"):
         return
     if device.startswith("cuda"):
@@ -76,7 +76,7 @@ class OnnxPredictor:
                               self.single_batch)
 
 
-def resolve_runtime(runtime: str, device: str, path: Path) -> str:
+def resolve_runtime(runtime: Runtime, device: str, path: Path) -> Runtime:
     """`auto` made concrete: OpenVINO for an ONNX file on the CPU when it is installed, else ONNX Runtime.
 
     On both CPU families measured (docs/benchmarks.md), OpenVINO's CPU plugin runs this network's FP32 graph
@@ -103,19 +103,20 @@ class ModelSpec:
 
     path: Path
     device: str = "auto"
-    runtime: str = "onnxruntime"
+    runtime: Runtime = "onnxruntime"
     threads: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "path", Path(self.path))
         check_device_name(self.device)
+        check_choices("model spec", self)
         check_runtime(self.runtime, self.device, self.path)
         if self.threads is not None and self.threads < 1:
             raise VinetrainError(f"--threads {self.threads}: give 1 or more CPU threads, or leave it unset (the "
                                  "runtime's default)")
 
 
-def load_model(model: ModelSpec | str | Path, device: str = "auto", runtime: str = "onnxruntime",
+def load_model(model: ModelSpec | str | Path, device: str = "auto", runtime: Runtime = "onnxruntime",
                threads: int | None = None) -> Predictor:
     """A Predictor for `model` (a ModelSpec; a path with `device`, `runtime` and `threads` makes one), refused
     with VinetrainError before any frame when the file is not what its suffix says or does not fit the

@@ -20,7 +20,9 @@ MAEs.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal, get_args
 
@@ -32,8 +34,9 @@ from vinetrain.control.spc import FaultPolicy
 from vinetrain.core import paper
 from vinetrain.core.config import at_least, in_range, setting
 from vinetrain.core.errors import VinetrainError
+from vinetrain.core.parallel import check_workers, map_ordered
 from vinetrain.core.progress import track
-from vinetrain.runtime.predictor import Predictor
+from vinetrain.runtime.predictor import ModelSpec, Predictor, load_model
 from vinetrain.sim import robot
 from vinetrain.synth import Wobble
 from vinetrain.world import Motion, Pose, World, make_world, render
@@ -166,6 +169,24 @@ def simulate(predictor: Predictor | None, config: SimConfig = SimConfig(), video
     runs = [_seed_run(predictor, config, seed, video if seed == config.seed else None) for seed in seeds]
     threshold = FramePipeline(predictor, threshold=config.threshold).threshold
     return SimResult(runs, config, "oracle" if predictor is None else predictor.name, threshold)
+
+
+SimJob = tuple[ModelSpec | None, SimConfig]  # a model to load (None: the oracle's true masks) and its settings
+
+
+def simulate_all(jobs: Sequence[SimJob], workers: int = 1) -> list[SimResult]:
+    """simulate() of every job, in order, over `workers` processes (0: every core); each process loads its job's
+    model, on one runtime thread when there are several processes, so that they do not fight over the cores."""
+    workers = min(check_workers(workers), max(1, len(jobs)))
+    if workers == 1:
+        return [simulate(None if spec is None else load_model(spec), config) for spec, config in jobs]
+    one_thread = [(None if spec is None else dataclasses.replace(spec, threads=1), config) for spec, config in jobs]
+    return map_ordered(_simulate_job, one_thread, workers, f"closed loop, {len(jobs)} runs")
+
+
+def _simulate_job(job: SimJob) -> SimResult:
+    spec, config = job
+    return simulate(None if spec is None else load_model(spec), config)
 
 
 def _seed_run(predictor: Predictor | None, config: SimConfig, seed: int, video: list | None) -> SeedRun:

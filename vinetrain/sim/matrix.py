@@ -1,6 +1,7 @@
 """The closed loop for every row layout x controller x world, with a network and with the renderer's true masks.
 
-    rows = closed_loop_matrix(predictor, SimConfig(trials=3, seeds=3, realism="field"))
+    rows = closed_loop_matrix(ModelSpec("fp32.onnx", "cpu"), SimConfig(trials=3, seeds=3, realism="field"),
+                              workers=2)
     print(markdown(rows))
 
 One row per (layout, controller, world, masks): MAE to the midline (mean +- std over seeds), trials completed and
@@ -16,33 +17,35 @@ from itertools import product
 
 from vinetrain.control.spc import CONTROLLERS, Controller
 from vinetrain.core.errors import VinetrainError
-from vinetrain.runtime.predictor import Predictor
-from vinetrain.sim.loop import WORLDS, RowShape, SimConfig, simulate
+from vinetrain.runtime.predictor import ModelSpec
+from vinetrain.sim.loop import WORLDS, RowShape, SimConfig, simulate_all
 from vinetrain.world.overhead import LAYOUTS, Layout
 
 MASKS = ("network", "true")  # what the controller steers on: the network's masks, or the renderer's (oracle)
 COLUMNS = ("layout", "controller", "world", "masks", "mae_m", "mae_std_m", "completed", "trials", "fault_rate")
 
 
-def closed_loop_matrix(predictor: Predictor | None, base: SimConfig = SimConfig(),
+def closed_loop_matrix(model: ModelSpec | None, base: SimConfig = SimConfig(),
                        layouts: Sequence[Layout] = LAYOUTS, controllers: Sequence[Controller] = CONTROLLERS,
-                       worlds: Sequence[RowShape] = WORLDS, masks: Sequence[str] = MASKS,
+                       worlds: Sequence[RowShape] = WORLDS, masks: Sequence[str] = MASKS, workers: int = 1,
                        done: Callable[[dict], None] | None = None) -> list[dict]:
-    """`base` at each layout x controller x world, on the network's masks (`predictor`) and on the true masks,
-    as `masks` asks; `done` is called with each row as it is measured (progress)."""
-    if "network" in masks and predictor is None:
+    """`base` at each layout x controller x world, on the network's masks (`model`) and on the true masks, as
+    `masks` asks, over `workers` processes (vinetrain.sim.loop.simulate_all); `done` is called with each row."""
+    if "network" in masks and model is None:
         raise VinetrainError("the layout table on the network's masks needs a network")
+    sources = [(name, model if name == "network" else None) for name in MASKS if name in masks]
+    runs = [(layout, controller, world, masks_name, spec, replace(base, layout=layout, controller=controller,
+                                                                 world=world))
+            for layout, controller, world in product(layouts, controllers, worlds) for masks_name, spec in sources]
+    results = simulate_all([(spec, config) for *_, spec, config in runs], workers)
     rows = []
-    sources = [(name, predictor if name == "network" else None) for name in MASKS if name in masks]
-    for layout, controller, world in product(layouts, controllers, worlds):
-        config = replace(base, layout=layout, controller=controller, world=world)
-        for masks_name, model in sources:
-            summary = simulate(model, config).summary()
-            row = {"layout": layout, "controller": controller, "world": world, "masks": masks_name,
-                   **{key: summary[key] for key in COLUMNS[4:]}}
-            rows.append(row)
-            if done is not None:
-                done(row)
+    for (layout, controller, world, masks_name, _, _), result in zip(runs, results, strict=True):
+        summary = result.summary()
+        row = {"layout": layout, "controller": controller, "world": world, "masks": masks_name,
+               **{key: summary[key] for key in COLUMNS[4:]}}
+        rows.append(row)
+        if done is not None:
+            done(row)
     return rows
 
 

@@ -8,9 +8,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from vinetrain.core import paper
-from vinetrain.core.config import SettingsInput, at_least, check_choices, from_mapping, in_range, one_of, setting
+from vinetrain.core.config import SettingsInput, at_least, check_choices, from_mapping, in_range, setting
 from vinetrain.core.errors import VinetrainError
-from vinetrain.model import DEFAULT_MODEL, MODEL_NAMES
+from vinetrain.model import DEFAULT_MODEL, ModelName
 
 SOURCE = "train config"
 PRETRAIN_SETTINGS_FILE = "pretrain.yaml"  # in the folder of a `vinetrain pretrain` job
@@ -18,8 +18,8 @@ PRETRAIN_SETTINGS_FILE = "pretrain.yaml"  # in the folder of a `vinetrain pretra
 
 @dataclass(frozen=True)
 class TrainConfig:
-    model: str = setting(DEFAULT_MODEL, f"Network: {', '.join(MODEL_NAMES)} (paper: the paper's Lite R-ASPP head; "
-                         "paper-fine: the same with a 1/4-resolution classifier, a sharper mask).")
+    model: ModelName = setting(DEFAULT_MODEL, "Network (paper: the paper's Lite R-ASPP head; paper-fine: the same "
+                               "with a 1/4-resolution classifier, a sharper mask).")
     pretrained: str = setting("imagenet", "Initial weights: imagenet (torchvision's backbone, downloaded once), "
                               "none, a state-dict file (its backbone), or a vinetrain checkpoint of the same model "
                               "(the whole network: how `vinetrain pretrain`'s pretrained.pt is fine-tuned).")
@@ -51,7 +51,6 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         check_choices(SOURCE, self)
-        one_of(SOURCE, "model", self.model, list(MODEL_NAMES))
         for name in ("epochs", "batch_size", "patience"):
             at_least(SOURCE, name, getattr(self, name), 1)
         for name in ("freeze_backbone_epochs", "workers"):

@@ -222,7 +222,9 @@ def _render(out: Path, settings: PretrainSettings, context: Any, minutes: dict[s
         start = time.perf_counter()
         console.print(f"rendering {len(names)} {realism} {layout} site(s) into {folder}")
         synth(folder, SynthConfig(sites=names, frames=settings.frames, seed=settings.seed, width=settings.width,
-                                  height=settings.height, realism=realism, layout=layout), RunOptions(overwrite=True))
+                                  height=settings.height, realism=realism, layout=layout,
+                                  # one process of torchrun's per core renders on its own core
+                                  workers=0 if context.world_size == 1 else 1), RunOptions(overwrite=True))
         minutes[f"render {realism}-{layout}"] = (time.perf_counter() - start) / 60
     distributed.barrier(context)
     return sources
