@@ -32,6 +32,7 @@ from vinetrain.control import SPCController
 from vinetrain.core.paper import INPUT_SIZE
 from vinetrain.core.parallel import usable_cores
 from vinetrain.core.read_ahead import DEFAULT_READ_AHEAD
+from vinetrain.core.run import RunOptions
 
 GOAL_MS = 0.2
 LOOP_GOAL_FPS = 150.0  # on 2 cores
@@ -118,12 +119,12 @@ def bench_loop(model: Path | None, frames_per_drive: int) -> None:
         for width, height in ((INPUT_SIZE, INPUT_SIZE), FRAME_SIZE):
             site = recording(folder / f"synth-{width}", (width, height), frames_per_drive)
             for ahead in (0, DEFAULT_READ_AHEAD):
-                run = control(folder / "commands.csv", model=path, rgb=site / "images", depth=site / "depth",
-                              device="cpu", overwrite=True, read_ahead=ahead)
-                fps = run.timing["frames_per_second"]
+                done = control(folder / "commands.csv", model=path, rgb=site / "images", depth=site / "depth",
+                               run=RunOptions("cpu", overwrite=True), read_ahead=ahead)
+                fps = done.timing["frames_per_second"]
                 verdict = (f"goal {LOOP_GOAL_FPS:.0f}: {'met' if fps >= LOOP_GOAL_FPS else 'NOT met'} "
                            f"({fps / LOOP_GOAL_FPS:.2f}x)")
-                print(f"  {width}x{height}  {describe(run.timing)}\n      {verdict}")
+                print(f"  {width}x{height}  {describe(done.timing)}\n      {verdict}")
         print(f"  paper, Core i3: network {PAPER_NETWORK_FPS:.0f} FPS, controller {PAPER_CONTROLLER_HZ:.0f} Hz")
 
 

@@ -19,6 +19,7 @@ from vinetrain.control.run.pipeline import FramePipeline
 from vinetrain.control.run.sequence import control
 from vinetrain.control.settings import ControlSettings
 from vinetrain.core.io import read_depth, read_mask, read_rgb, write_depth, write_rgb
+from vinetrain.core.run import RunOptions
 from vinetrain.dataset.layout import read_manifest
 from vinetrain.export.exporter import ExportSettings, export
 from vinetrain.runtime.predictor import load_model
@@ -44,7 +45,7 @@ class Scene:
     def expected(self, out: Path, settings: ControlSettings) -> list[dict[str, object]]:
         """`vinetrain control`'s commands on the frames."""
         return control(out, model=self.model, rgb=self.images, depth=self.depth, settings=settings,
-                       device="cpu").rows
+                       run=RunOptions("cpu")).rows
 
     def masks(self, settings: ControlSettings) -> np.ndarray:
         """The thresholded masks of the frames, frame by frame, as the node publishes them (mono8, 0 or 255)."""

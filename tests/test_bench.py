@@ -14,6 +14,7 @@ from vinetrain.bench.run import BenchSettings, bench
 from vinetrain.bench.table import JSON_KEYS, markdown, merge
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError
+from vinetrain.core.run import RunOptions
 from vinetrain.export.exporter import ExportSettings, export
 from vinetrain.runtime.timing import time_until
 
@@ -52,7 +53,7 @@ def test_a_model_onnxruntime_cannot_load_is_unavailable_with_the_reason(tmp_path
 
 def test_rows_per_model_and_provider(models):
     checkpoint, fp32, fp16 = models
-    rows = [r.as_dict() for r in bench([fp32, fp16], FAST, torch_checkpoint=checkpoint, device="cpu")]
+    rows = [r.as_dict() for r in bench([fp32, fp16], FAST, RunOptions("cpu"), torch_checkpoint=checkpoint)]
     assert [(r["provider"], r["graph_optimization"], r["precision"], r["model"]) for r in rows] == [
         ("pytorch", "N", "fp32", "best.pt"),
         ("onnxruntime-cpu", "N", "fp32", "fp32.onnx"), ("onnxruntime-cpu", "Y", "fp32", "fp32.onnx"),

@@ -147,7 +147,8 @@ def test_nncf_int8_export_records_its_quantizer_and_passes_parity(confident, nnc
 @pytest.mark.slow
 def test_bench_runtime_openvino_rows_fp32_bf16_int8_with_parity_and_test_iou(confident, exported, nncf_int8):
     settings = BenchSettings(runtime=["openvino"], runs=3, warmup=1, min_seconds=0.0, energy="none", threads=1)
-    rows = bench([exported["fp32"], nncf_int8.path], settings, confident.checkpoint, "cpu", data=confident.ds)
+    rows = bench([exported["fp32"], nncf_int8.path], settings, RunOptions("cpu"), torch_checkpoint=confident.checkpoint,
+                 data=confident.ds)
     by_kind = {(row.provider, row.precision): row for row in rows}
     assert list(by_kind) == [("pytorch", "fp32"), ("openvino-cpu", "fp32"), ("openvino-cpu", "bf16"),
                              ("openvino-cpu", "int8")]  # --runtime openvino: no ONNX Runtime rows
@@ -170,8 +171,8 @@ def test_bench_runtime_openvino_rows_fp32_bf16_int8_with_parity_and_test_iou(con
 def test_control_eval_and_the_commands_run_their_model_in_openvino(openvino_extra, exported, tmp_path):
     synth(tmp_path / "synth", SynthConfig(sites=["baone"], frames=3, width=160, height=120, seed=2))
     site = tmp_path / "synth" / "baone"
-    here = control_eval(exported["fp32"], site, settings=SPCSettings(runtime="openvino"), device="cpu")
-    assert here == control_eval(exported["fp32"], site, device="cpu")  # FP32 masks: the same commands
+    here = control_eval(exported["fp32"], site, settings=SPCSettings(runtime="openvino"), run=RunOptions("cpu"))
+    assert here == control_eval(exported["fp32"], site, run=RunOptions("cpu"))  # FP32 masks: the same commands
     done = runner.invoke(app, ["control-eval", "--model", str(exported["fp32"]), "--data", str(site), "--runtime",
                                "openvino", "--json", str(tmp_path / "t2.json")])
     assert done.exit_code == 0, done.output

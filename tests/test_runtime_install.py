@@ -82,7 +82,7 @@ def test_the_runtime_has_no_torch_and_runs_an_onnx_model(runtime, drive, trained
     assert done.returncode == 0, done.stderr
     here = tmp_path / "here.csv"
     control(here, model=model, rgb=site / "images", depth=site / "depth",
-            settings=json_settings(tmp_path / "c.csv"), device="cpu")
+            settings=json_settings(tmp_path / "c.csv"), run=RunOptions("cpu"))
     assert (tmp_path / "c.csv").read_bytes() == here.read_bytes()
     assert all(float(row["v_x"]) <= 0.5 for row in read_csv(here))
 
@@ -90,7 +90,7 @@ def test_the_runtime_has_no_torch_and_runs_an_onnx_model(runtime, drive, trained
                "--device", "cpu", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert read_json(tmp_path / "t2.json") == {"settings": read_json(tmp_path / "t2.json")["settings"],
-                                              **control_eval(model, site, device="cpu")}
+                                              **control_eval(model, site, run=RunOptions("cpu"))}
 
     done = run(runtime, "evaluate", str(model), "--data", str(trained.ds), "--json", "m.json", "--device", "cpu",
                cwd=tmp_path)
@@ -151,6 +151,6 @@ def test_the_runtime_runs_on_python_310(wheel, drive, tmp_path_factory, tmp_path
     done = run(env, "control", "--model", str(model), "--rgb", str(site / "images"), "--depth", str(site / "depth"),
                "--out", "c.csv", "--device", "cpu", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    control(tmp_path / "here.csv", model=model, rgb=site / "images", depth=site / "depth", device="cpu")
+    control(tmp_path / "here.csv", model=model, rgb=site / "images", depth=site / "depth", run=RunOptions("cpu"))
     assert (tmp_path / "c.csv").read_bytes() == (tmp_path / "here.csv").read_bytes()
     assert json.loads((tmp_path / "c.csv").read_text().splitlines()[0].removeprefix("# settings: "))["v_max"] == 1.0

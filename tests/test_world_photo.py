@@ -118,20 +118,12 @@ def test_filled_below_closes_gaps_narrower_than_its_diameter_and_tiles():
     np.testing.assert_array_equal(filled_below(np.roll(texture, 17, axis=1), 3), np.roll(filled, 17, axis=1))
 
 
-def test_equalised_textures_cover_the_share_their_threshold_names():
-    from vinetrain.world.noise import equalised, tileable_noise
-
-    texture = equalised(tileable_noise(np.random.default_rng(3), 128, (8, 16), (0.6, 0.4)))
-    for share in (0.1, 0.35, 0.8):
-        assert abs(float((texture < share).mean()) - share) < 1.0 / texture.size + 1e-6
-
-
 def test_photo_labels_are_drawn_as_annotators_draw_them_holes_between_leaves_filled():
     """The label is the visible canopy plus the gaps between its leaves (what a VIA polygon takes in); with the
     filling turned off (the outline texture set to the foliage itself) it is the visible canopy alone."""
     import dataclasses
 
-    world = make_world("young-7", seed=3, realism="photo", length=60.0)
+    world = make_world("young-0", seed=3, realism="photo", length=60.0)  # a sparse canopy (density 0.3)
     exact = dataclasses.replace(world, textures=dataclasses.replace(world.textures,
                                                                     outlined_clumps=world.textures.clumps))
     pose = world.layout.pose_on_midline(20.0)
@@ -139,7 +131,7 @@ def test_photo_labels_are_drawn_as_annotators_draw_them_holes_between_leaves_fil
     rgb_exact, depth_exact, leaves = render(exact, pose, SIZE)
     np.testing.assert_array_equal(rgb, rgb_exact)  # the labels change, the picture does not
     np.testing.assert_array_equal(depth, depth_exact)
-    assert (label >= leaves).all() and label.sum() > 1.05 * leaves.sum()
+    assert (label >= leaves).all() and label.sum() > 1.1 * leaves.sum()
 
 
 def test_synth_and_simulate_take_the_photo_level(tmp_path):

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from rich.console import Console
+
 from vinetrain.bench import energy, peak, runners
 from vinetrain.bench.device_info import device_name
 from vinetrain.bench.quality import Checks
@@ -32,7 +34,7 @@ from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_data_folder, signals_raise
 from vinetrain.core.model_files import describe_file, is_onnx_file
 from vinetrain.core.parallel import check_threads
-from vinetrain.core.progress import console
+from vinetrain.core.run import RunOptions
 from vinetrain.export.settings import ExportSettings
 from vinetrain.runtime.metadata import onnx_threshold, session_metadata
 from vinetrain.runtime.predictor import Engine
@@ -76,6 +78,11 @@ class BenchSettings:
             at_least(SOURCE, "threads", self.threads, 1)
             check_threads(SOURCE, self.threads, self.allow_oversubscribe,
                           hint="fewer, or pass --allow-oversubscribe to run them anyway")
+
+    @property
+    def meter_log(self) -> Path | None:
+        """The external meter's log (energy csv:PATH): an input of the bench, which no output may replace."""
+        return Path(self.energy.removeprefix("csv:")) if self.energy.startswith("csv:") else None
 
 
 def available_cores() -> int:
@@ -139,14 +146,17 @@ class _Context:
     meters: _Meters
     root: Path
     checks: Checks | None
+    console: Console
 
 
-def bench(models: Sequence[str | Path], settings: BenchSettings = BenchSettings(), torch_checkpoint: str | Path | None
-          = None, device: str = "auto", root: Path = Path("/"), data: str | Path | None = None) -> list[Row]:
+def bench(models: Sequence[str | Path], settings: BenchSettings | None = None, run: RunOptions | None = None, *,
+          torch_checkpoint: str | Path | None = None, data: str | Path | None = None,
+          root: Path = Path("/")) -> list[Row]:
     """Benchmark ONNX files (or checkpoints, exported to a temporary FP32 file first) and optionally a checkpoint in
-    PyTorch eager; returns the rows (see the module doc). `data`: a data set whose test split scores every row,
-    and whose frames check each row's parity against `torch_checkpoint`. `root` lets tests point at a fake /proc
-    and /sys."""
+    PyTorch eager on the run options' device; returns the rows (see the module doc), which vinetrain.bench.outputs
+    writes. `data`: a data set whose test split scores every row, and whose frames check each row's parity
+    against `torch_checkpoint`. `root` lets tests point at a fake /proc and /sys."""
+    settings, run = settings or BenchSettings(), run or RunOptions()
     if not models and torch_checkpoint is None:
         raise VinetrainError("bench: give at least one model (an ONNX file or a checkpoint), or --torch CKPT")
     if torch_checkpoint is not None:
@@ -158,10 +168,10 @@ def bench(models: Sequence[str | Path], settings: BenchSettings = BenchSettings(
     with signals_raise(), tempfile.TemporaryDirectory(prefix="vinetrain-bench-") as folder:
         prepared = [_prepare(Path(m), Path(folder)) for m in models]
         checks = Checks(Path(data), Path(torch_checkpoint) if torch_checkpoint else None) if data else None
-        context = _Context(settings, _Meters(settings, root), root, checks)
+        context = _Context(settings, _Meters(settings, root, run.console), root, checks, run.console)
         rows = []
         if torch_checkpoint is not None:
-            rows.append(_torch_row(Path(torch_checkpoint), device, context))
+            rows.append(_torch_row(Path(torch_checkpoint), run.device, context))
         for model in prepared:
             if "onnxruntime" in settings.runtime:
                 for provider, optimize in [("cpu", False)] + [(p, True) for p in providers]:
@@ -227,8 +237,8 @@ def _check_named_meter(spec: str, root: Path) -> None:
 class _Meters:
     """One energy meter per device kind, opened lazily, with the idle power measured once per meter."""
 
-    def __init__(self, settings: BenchSettings, root: Path) -> None:
-        self.settings, self.root = settings, root
+    def __init__(self, settings: BenchSettings, root: Path, console: Console) -> None:
+        self.settings, self.root, self.console = settings, root, console
         self.opened: dict[str, tuple[energy.EnergyMeter | None, str, float | None]] = {}
 
     def get(self, kind: str) -> tuple[energy.EnergyMeter | None, str, float | None]:
@@ -237,7 +247,7 @@ class _Meters:
             idle = None
             if meter is not None:
                 idle_seconds = max(1.0, min(self.settings.min_seconds, 5.0))
-                console.print(f"measuring idle power with {meter.source} for {idle_seconds:.0f} s")
+                self.console.print(f"measuring idle power with {meter.source} for {idle_seconds:.0f} s")
                 idle = energy.measure_idle(meter, idle_seconds)
             self.opened[kind] = (meter, reason, idle)
         return self.opened[kind]
@@ -344,7 +354,7 @@ def _failed(base: dict[str, Any], note: str) -> Row:
 
 def _measure(runner: runners.Runner, base: dict[str, Any], context: _Context) -> Row:
     settings, meters = context.settings, context.meters
-    console.print(f"{base['model']}: {runner.provider}, GO {runner.graph_optimization} ...")
+    context.console.print(f"{base['model']}: {runner.provider}, GO {runner.graph_optimization} ...")
     try:  # at least one call: a graph that loads but cannot run fails here, not inside the timed window
         for _ in range(max(settings.warmup, 1)):
             runner.call()

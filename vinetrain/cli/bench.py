@@ -9,53 +9,12 @@ import typer
 from vinetrain.bench.run import BenchSettings
 from vinetrain.cli import common
 from vinetrain.core.config import SettingsInput
+from vinetrain.core.run import RunOptions
 
 
 def register(app: typer.Typer) -> None:
     common.command(app, "bench", bench_command)
     common.command(app, "bench-table", bench_table_command)
-
-
-def _check(json_path: Path | None, markdown: Path | None, plot: Path | None, inputs: list[Path | None],
-           overwrite: bool) -> None:
-    """The outputs, before any work: none may be an input or another output, nor exist unless `overwrite`; each
-    named for what it is, and matplotlib there for --plot."""
-    from vinetrain.core.figures import check_figure_path
-    from vinetrain.core.io import check_outputs, require_suffix
-
-    check_outputs({"--json": json_path, "--markdown": markdown, "--plot": plot}, inputs, overwrite)
-    for flag, path, suffix in (("--json", json_path, ".json"), ("--markdown", markdown, ".md")):
-        if path is not None:
-            require_suffix(flag, path, suffix)
-    check_figure_path("--plot", plot)
-
-
-def _outputs(rows: list[dict], json_path: Path | None, markdown: Path | None, plot: Path | None,
-             compare_paper: bool) -> None:
-    from vinetrain.bench import table
-
-    for path, write in ((json_path, lambda p: table.write_rows(p, rows)),
-                        (markdown, lambda p: table.write_markdown(p, rows, compare_paper)),
-                        (plot, lambda p: table.plot(p, rows, compare_paper))):
-        if path is not None:
-            typer.echo(f"wrote {write(path)}")
-
-
-def _show(rows: list[dict], compare_paper: bool) -> None:
-    from rich.table import Table
-
-    from vinetrain.bench.table import COLUMNS, layout
-    from vinetrain.core.progress import console
-
-    body, footnotes = layout(rows, compare_paper)
-    table = Table(title="vinetrain bench (Table I layout; GO: graph optimisation, WP: weight precision)")
-    for name in COLUMNS:
-        table.add_column(name, justify="left" if name in ("Device", "Provider", "Model", "Energy source") else "right")
-    for cells in body:
-        table.add_row(*cells)
-    console.print(table)
-    for line in footnotes:
-        console.print(line, markup=False)
 
 
 @common.settings_options(BenchSettings, panel="Benchmark settings")
@@ -80,14 +39,15 @@ def bench_command(
     provider, graph optimisation and compute precision (GO N: PyTorch eager and ONNX Runtime without optimisation;
     GO Y: ONNX Runtime with every optimisation on each provider, and OpenVINO in fp32, bf16 or int8).
     """
+    from vinetrain.bench.outputs import check_files, print_table, write_files
     from vinetrain.bench.run import bench
 
-    chosen = settings.build()
-    meter_log = Path(chosen.energy.removeprefix("csv:")) if chosen.energy.startswith("csv:") else None
-    _check(json_path, markdown, plot, [*(models or []), torch_checkpoint, meter_log, data], overwrite)
-    rows = [row.as_dict() for row in bench(models or [], chosen, torch_checkpoint, device, data=data)]
-    _show(rows, compare_paper)
-    _outputs(rows, json_path, markdown, plot, compare_paper)
+    chosen, run = settings.build(), RunOptions(device, overwrite)
+    check_files(json_path, markdown, plot, [*(models or []), torch_checkpoint, chosen.meter_log, data], overwrite)
+    rows = [row.as_dict() for row in bench(models or [], chosen, run, torch_checkpoint=torch_checkpoint, data=data)]
+    print_table(rows, compare_paper, run.console)
+    for path in write_files(rows, json_path, markdown, plot, compare_paper):
+        typer.echo(f"wrote {path}")
 
 
 def bench_table_command(
@@ -98,9 +58,12 @@ def bench_table_command(
     overwrite: bool = common.overwrite_option(),
 ) -> None:
     """Merge the rows measured on several boards into one Table I, sorted by device."""
+    from vinetrain.bench.outputs import check_files, print_table, write_files
     from vinetrain.bench.table import merge
+    from vinetrain.core.progress import console
 
-    _check(None, markdown, plot, list(files), overwrite)
+    check_files(None, markdown, plot, files, overwrite)
     rows = merge(files)
-    _show(rows, compare_paper)
-    _outputs(rows, None, markdown, plot, compare_paper)
+    print_table(rows, compare_paper, console)
+    for path in write_files(rows, None, markdown, plot, compare_paper):
+        typer.echo(f"wrote {path}")

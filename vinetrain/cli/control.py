@@ -10,6 +10,7 @@ from vinetrain.cli import common
 from vinetrain.control.settings import ControlSettings, SPCSettings
 from vinetrain.core.config import SettingsInput
 from vinetrain.core.read_ahead import DEFAULT_READ_AHEAD
+from vinetrain.core.run import RunOptions
 
 
 def register(app: typer.Typer) -> None:
@@ -41,11 +42,10 @@ def control_command(
     from vinetrain.control.run.loop_times import describe
     from vinetrain.control.run.sequence import control
 
-    run = control(out, model, masks, rgb, depth, settings=settings.build(), device=device, overwrite=overwrite,
-                  json_path=json_path, read_ahead=read_ahead)
-    faults = sum(int(r["fault"]) for r in run.rows)
-    typer.echo(f"wrote {len(run.rows)} commands to {out} ({faults} fault frames)")
-    typer.echo(describe(run.timing))
+    done = control(out, model, masks, rgb, depth, settings.build(), RunOptions(device, overwrite),
+                   json_path=json_path, read_ahead=read_ahead)
+    typer.echo(f"wrote {len(done.rows)} commands to {out} ({done.faults} fault frames)")
+    typer.echo(describe(done.timing))
 
 
 @common.settings_options(SPCSettings, panel="Controller settings")
@@ -71,8 +71,8 @@ def control_eval_command(
 
     if (model is None) == (not oracle):
         raise VinetrainError("control-eval: give either --model or --oracle (the site's true masks)")
-    results = control_eval(model, data, json_path, settings=settings.build(), device=device,
-                           markdown_path=markdown, overwrite=overwrite)
+    results = control_eval(model, data, json_path, settings.build(), RunOptions(device, overwrite),
+                           markdown_path=markdown)
     console.print(table2_markdown(results), markup=False)
     if markdown is not None:
         typer.echo(f"wrote {markdown}")

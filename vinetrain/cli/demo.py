@@ -8,6 +8,7 @@ import typer
 
 from vinetrain.cli import common
 from vinetrain.core.config import SettingsInput
+from vinetrain.core.run import RunOptions
 from vinetrain.demo.stages import DemoConfig, demo
 
 
@@ -27,4 +28,4 @@ def demo_command(
     site, refine rough annotations, build the data set, train, evaluate, prune, export (FP32, FP16, INT8),
     benchmark, run the controller (Table II) and the closed loop, map a vegetation index; then print our figures
     beside the paper's and write OUT/report.html. Stages whose inputs and settings are unchanged are reused."""
-    demo(out, settings.build(DemoConfig.quick() if quick else None), overwrite=overwrite)
+    demo(out, settings.build(DemoConfig.quick() if quick else None), RunOptions(overwrite=overwrite))

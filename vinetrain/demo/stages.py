@@ -40,7 +40,7 @@ from vinetrain.core import paper
 from vinetrain.core.config import at_least, check_choices, find_config, setting
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_outputs, read_json, write_json
-from vinetrain.core.progress import console as shared_console
+from vinetrain.core.run import RunOptions
 from vinetrain.demo.cache import RECORD, Stages, refuse_foreign
 from vinetrain.demo.report import REPORT_TITLE, summary_rows, write_report
 from vinetrain.demo.results import DemoResults, PaperFigures, dump
@@ -152,15 +152,16 @@ class DemoConfig:
                                recipe=self.train_config, threads=0)
 
 
-def demo(out: str | Path, config: DemoConfig = DemoConfig(), overwrite: bool = False,
-         console: Console | None = None) -> DemoResults:
-    """Run every stage into `out` (one sub-folder per stage, see the module doc); returns the results."""
-    out = Path(out)
-    console = console or shared_console
+def demo(out: str | Path, config: DemoConfig | None = None, run: RunOptions | None = None) -> DemoResults:
+    """Run every stage into `out` (one sub-folder per stage, see the module doc); returns the results. Of the run
+    options, `overwrite` redoes every stage and `console` gets the report; the device is each stage's own (the
+    CPU for the figures of the benchmark, the controller and the closed loop)."""
+    out, config, run = Path(out), config or DemoConfig(), run or RunOptions()
+    console = run.console
     if out.exists() and not out.is_dir():
         raise VinetrainError(f"{out}: exists and is not a folder")
     _refuse_foreign_files(out)
-    stages = run_stages(out, config, overwrite, console)
+    stages = run_stages(out, config, run.overwrite, console)
     results = DemoResults(train_site=", ".join(config.train_sites), test_site=config.test_site,
                           config=dataclasses.asdict(config), **stages.results, seconds_per_stage=stages.seconds,
                           paper=PAPER_FIGURES)
@@ -396,7 +397,8 @@ def _bench(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
         settings = BenchSettings(providers=["cpu"], runs=10 if config.is_quick else 200,
                                  warmup=2 if config.is_quick else 20, min_seconds=config.bench_seconds)
         rows = [row.as_dict() for row in bench([out / "export" / name for name in EXPORTS], settings,
-                                               out / "train" / "run" / "best.pt", device="cpu")]
+                                               RunOptions("cpu", console=stages.console),
+                                               torch_checkpoint=out / "train" / "run" / "best.pt")]
         table.write_rows(folder / "rows.json", rows)
         table.write_markdown(folder / "table.md", rows, compare_paper=True)
         table.plot(folder / "plot.png", rows, compare_paper=True)
@@ -412,7 +414,7 @@ def _control(stages: Stages, config: DemoConfig, out: Path, _: Path) -> None:
 
     def work(folder: Path) -> dict[str, Any]:
         results = control_eval(out / "export" / "fp32.onnx", out / "synth" / config.test_site,
-                               folder / "table2.json", SPCSettings(controller=config.controller), device="cpu")
+                               folder / "table2.json", SPCSettings(controller=config.controller), RunOptions("cpu"))
         atomic_write_text(folder / "table2.md", markdown(results))
         return results
 

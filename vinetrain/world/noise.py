@@ -86,9 +86,3 @@ def filled_below(texture: np.ndarray, radius: int) -> np.ndarray:
     opened = cv2.dilate(cv2.erode(padded, kernel), kernel)
     return opened[2 * radius : -2 * radius, 2 * radius : -2 * radius]
 
-
-def equalised(texture: np.ndarray) -> np.ndarray:
-    """`texture`'s values replaced by their rank share in [0, 1): a threshold t then covers a share t of it."""
-    ranks = np.empty(texture.size, np.float32)
-    ranks[np.argsort(texture, axis=None, kind="stable")] = np.arange(texture.size, dtype=np.float32) / texture.size
-    return ranks.reshape(texture.shape)

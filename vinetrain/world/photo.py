@@ -24,7 +24,7 @@ from vinetrain.world.appearance import Appearance
 from vinetrain.world.camera import Camera, Pose
 from vinetrain.world.field import TREES, FieldScene
 from vinetrain.world.lighting import CANOPY_TEXEL_M, TREE_GREEN
-from vinetrain.world.noise import equalised, filled_below, tileable_noise
+from vinetrain.world.noise import filled_below
 
 # Lens and pose of the cameras that film rows: action cameras, phones and wide RGB-D lenses, by hand or on a rover.
 HFOV_DEG = (80.0, 125.0)
@@ -36,7 +36,7 @@ VIGNETTING = (0.0, 0.45)
 # Growth stage 0 (bare canes, first leaves) to 1 (a full summer hedge).
 CORDON_M = (0.6, 1.1)
 CANOPY_HEIGHT_M = (0.2, 0.85)  # above the cordon, from stage 0 (bare canes) to 1 (a topped hedge)
-DENSITY = (0.35, 0.75)
+DENSITY = (0.2, 0.72)
 THICKNESS_M = (0.12, 0.5)
 SPRING_GREEN = (0.30, 0.50, 0.10)
 SUMMER_GREEN = (0.13, 0.33, 0.07)
@@ -46,7 +46,6 @@ SUMMER_GREEN = (0.13, 0.33, 0.07)
 TREE_GAIN = (1.5, 5.0)
 TREE_DISTANCE_M = (15.0, 80.0)
 TREE_BRIGHTNESS = (1.0, 3.0)
-FOLIAGE_CLUMPS = 0.4  # share of the clumps' coarse noise in the photo level's foliage; the rest is leaf-scale
 # Labels as annotators draw them: a polygon around the canopy closes the holes between leaves narrower than this
 # (sky, wires and rows seen through a young canopy are canopy in the labels users bring). A radius in texels.
 ANNOTATED_GAP_TEXELS = round(0.25 / CANOPY_TEXEL_M)
@@ -137,13 +136,6 @@ def carrier_shadow(rgb: np.ndarray, mask: np.ndarray, scene: PhotoScene, pose: P
     return (rgb * shade[..., None]).astype(np.float32)
 
 
-def photo_foliage(rng: np.random.Generator, clumps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The photo level's foliage texture (a plant's density is the share of it that is leaves) and the same with
-    the gaps an annotator's outline closes filled (the labels).
-
-    Real canopy is shoots and leaves, not the clean world's smooth blobs: mixing leaf-sized noise into the clumps
-    spreads a young vine's few leaves over its band, with holes of leaf size between them.
-    """
-    leaves = tileable_noise(rng, clumps.shape[0], (16, 32, 64), (0.4, 0.35, 0.25))
-    foliage = equalised(FOLIAGE_CLUMPS * clumps + (1.0 - FOLIAGE_CLUMPS) * leaves)
-    return foliage, filled_below(foliage, ANNOTATED_GAP_TEXELS)
+def outlined_clumps(clumps: np.ndarray) -> np.ndarray:
+    """The clumps texture with the gaps an annotator's outline closes filled: the photo level's labels."""
+    return filled_below(clumps, ANNOTATED_GAP_TEXELS)

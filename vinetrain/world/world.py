@@ -13,7 +13,7 @@ from vinetrain.world.field import FieldScene, check_realism, make_field
 from vinetrain.world.geometry import Layout, make_layout
 from vinetrain.world.noise import tileable_noise
 from vinetrain.world.overhead import DEFAULT_ROWS, layout_geometry
-from vinetrain.world.photo import PhotoScene, make_photo, photo_appearance, photo_camera, photo_foliage, photo_skyline
+from vinetrain.world.photo import PhotoScene, make_photo, outlined_clumps, photo_appearance, photo_camera, photo_skyline
 
 TEXTURE_SIZE = 256
 
@@ -103,7 +103,6 @@ def make_world(
     if realism == "photo":
         assert scene is not None  # the photo level is the field level and more
         scene, photo = photo_skyline(photo_rng, scene), make_photo(photo_rng)
-        foliage, outlined = photo_foliage(photo_rng, textures.clumps)
-        textures = dataclasses.replace(textures, clumps=foliage, outlined_clumps=outlined)
+        textures = dataclasses.replace(textures, outlined_clumps=outlined_clumps(textures.clumps))
     return World(name=site, layout=rows, appearance=appearance, camera=camera or Camera(), textures=textures,
                  field=scene, photo=photo)

@@ -40,9 +40,10 @@ from vinetrain.core.io import IMAGE_SUFFIXES, check_outputs, read_depth, read_rg
 from vinetrain.core.progress import track
 from vinetrain.core.read_ahead import DEFAULT_READ_AHEAD, check_read_ahead
 from vinetrain.core.read_ahead import read_ahead as read_ahead_of
+from vinetrain.core.run import RunOptions
 from vinetrain.frames.bags import bag_frames, is_bag
 from vinetrain.frames.video import frame_stem, read_video
-from vinetrain.runtime.predictor import load_model
+from vinetrain.runtime.predictor import ModelSpec, load_model
 
 COLUMNS = ("frame", "abscissa", "v_x_raw", "w_z_raw", "v_x", "w_z", "fault")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
@@ -116,16 +117,21 @@ class ControlRun:
     rows: list[dict[str, Any]]  # one per frame, the CSV's columns
     timing: dict  # LoopTimes.summary: frames/s and each stage's share of the frame time
 
+    @property
+    def faults(self) -> int:
+        return sum(int(row["fault"]) for row in self.rows)
+
 
 def control(out: str | Path, model: str | Path | None = None, masks: str | Path | None = None,
-            rgb: str | Path | None = None, depth: str | Path | None = None,
-            settings: ControlSettings = ControlSettings(), device: str = "auto",
-            overwrite: bool = False, json_path: str | Path | None = None,
+            rgb: str | Path | None = None, depth: str | Path | None = None, settings: ControlSettings | None = None,
+            run: RunOptions | None = None, *, json_path: str | Path | None = None,
             read_ahead: int = DEFAULT_READ_AHEAD) -> ControlRun:
     """Commands for every frame of a sequence, written to the CSV `out` (after a first line `# settings: JSON`,
-    the settings used), and where the time went to `json_path` (LoopTimes.summary).
+    the settings used), and where the time went to `json_path` (LoopTimes.summary). The sequence is `rgb` run
+    through the network `model`, or the given `masks` (so `out` comes first: the inputs are alternatives).
 
     Frames are decoded and prepared by a thread `read_ahead` frames ahead of the network (0: in the loop)."""
+    settings, run = settings or ControlSettings(), run or RunOptions()
     if (model is None) == (masks is None):
         raise VinetrainError("control: give either --model (run the network on --rgb) or --masks (given masks)")
     check_read_ahead(read_ahead)
@@ -134,20 +140,21 @@ def control(out: str | Path, model: str | Path | None = None, masks: str | Path 
         raise VinetrainError(f"--out {out}: the commands file must be a .csv")
     if json_path is not None:
         require_suffix("--json", Path(json_path), ".json")
-    check_outputs({"--out": out, "--json": json_path}, [model, masks, rgb, depth], overwrite)
+    check_outputs({"--out": out, "--json": json_path}, [model, masks, rgb, depth], run.overwrite)
     if masks is not None:
         settings = _without_network(settings)
     with recording(rgb, depth, masks) as (sequence, total, has_depth):
-        predictor = load_model(model, device, settings.runtime, settings.threads) if model is not None else None
+        predictor = None if model is None else \
+            load_model(ModelSpec(Path(model), run.device, settings.runtime, settings.threads))
         if not has_depth:
             warn_no_depth("no --depth")
         pipeline = FramePipeline(predictor, settings.spc(), settings.on_fault, threshold=settings.threshold)
         rows, times = _run(pipeline, sequence, total, read_ahead)
     write_csv(out, rows, COLUMNS, comment=record_comment(settings.record(pipeline.threshold)))
-    timing = times.summary(read_ahead)
+    done = ControlRun(rows, times.summary(read_ahead))
     if json_path is not None:
-        write_json(json_path, {**timing, "faults": sum(int(row["fault"]) for row in rows)})
-    return ControlRun(rows, timing)
+        write_json(json_path, {**done.timing, "faults": done.faults})
+    return done
 
 
 NETWORK_SETTINGS = ("runtime", "threads", "threshold")

@@ -28,9 +28,10 @@ from vinetrain.core import paper
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import atomic_write_text, check_outputs, read_depth, read_rgb, write_csv, write_json
 from vinetrain.core.progress import track
+from vinetrain.core.run import RunOptions
 from vinetrain.core.site import Site
 from vinetrain.frames.bags import extracted, is_bag
-from vinetrain.runtime.predictor import Predictor, load_model
+from vinetrain.runtime.predictor import ModelSpec, Predictor, load_model
 
 
 def _orientation_from_name(site: Site, bag: Path) -> None:
@@ -51,22 +52,23 @@ def _stats(values: list[float]) -> tuple[float | None, float | None]:
 
 
 def control_eval(model: str | Path | None, data: str | Path, json_path: str | Path | None = None,
-                 settings: SPCSettings = SPCSettings(), device: str = "auto",
-                 markdown_path: str | Path | None = None, overwrite: bool = False) -> dict[str, dict]:
+                 settings: SPCSettings | None = None, run: RunOptions | None = None, *,
+                 markdown_path: str | Path | None = None) -> dict[str, dict]:
     """Table II of `model` (None: the site's true masks) on the site folder or bag `data`, one entry per
     orientation; written to `json_path` (with the settings used, under `settings`) and `markdown_path` when given."""
+    settings, run = settings or SPCSettings(), run or RunOptions()
     if model is None and is_bag(data):
         raise VinetrainError(f"{data}: a bag has no true masks; give --model")
-    check_outputs({"--json": json_path, "--markdown": markdown_path}, [data, model], overwrite)
+    check_outputs({"--json": json_path, "--markdown": markdown_path}, [data, model], run.overwrite)
     if is_bag(data):
-        predictor = _predictor(model, device, settings)
+        predictor = _predictor(model, run.device, settings)
         with extracted(data) as site:
             _orientation_from_name(site, Path(data))
             results, threshold = _table2(site, site.drives(), predictor, settings)
     else:
         site = Site(Path(data))
         groups = site.drives()  # the site's errors before the model is loaded
-        results, threshold = _table2(site, groups, _predictor(model, device, settings), settings)
+        results, threshold = _table2(site, groups, _predictor(model, run.device, settings), settings)
     if json_path is not None:
         write_json(json_path, {"settings": settings.record(threshold), **results})
     if markdown_path is not None:
@@ -75,7 +77,7 @@ def control_eval(model: str | Path | None, data: str | Path, json_path: str | Pa
 
 
 def _predictor(model: str | Path | None, device: str, settings: SPCSettings) -> Predictor | None:
-    return load_model(model, device, settings.runtime, settings.threads) if model is not None else None
+    return None if model is None else load_model(ModelSpec(Path(model), device, settings.runtime, settings.threads))
 
 
 def _table2(site: Site, groups: dict[str, list[dict[str, str]]], predictor: Predictor | None,
