@@ -211,8 +211,8 @@ def _prepare(path: Path, folder: Path) -> _Model:
     # its reason while the others are measured.
     session = ort_session(path)
     metadata = session_metadata(session, str(path))
-    input_size = tuple(metadata.get("input_size") or _declared_size(session, path))
-    return _Model(name, path, metadata.get("precision", "fp32"), path.stat().st_size / 1e6, input_size,
+    height, width = metadata.get("input_size") or _declared_size(session, path)
+    return _Model(name, path, metadata.get("precision", "fp32"), path.stat().st_size / 1e6, (height, width),
                   onnx_threshold(metadata), metadata.get("macs"), metadata.get("source", {}).get("sha256"))
 
 
