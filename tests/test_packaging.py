@@ -15,6 +15,7 @@ import pytest
 import tomllib
 import yaml
 from dsfixture import make_dataset
+from extrafixture import MODULES as EXTRA_MODULES
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -57,8 +58,13 @@ def test_every_module_imported_is_a_declared_dependency():
                 imported.add(node.module.partition(".")[0])
     third_party = imported - set(sys.stdlib_module_names) - {"vinetrain", "__future__"} - ROS_MODULES
     distributions = importlib.metadata.packages_distributions()
+    extra_of = {module: extra for extra, modules in EXTRA_MODULES.items() for module in modules}
     for module in sorted(third_party):
         found = {_normal(d) for d in distributions.get(module, [])}
+        if not found and module in extra_of:  # an extra this environment lacks: its package has the module's name
+            declared = {_normal(name.match(d).group()) for d in project["optional-dependencies"][extra_of[module]]}
+            assert _normal(module) in declared, f"{module}: not among the packages of the {extra_of[module]} extra"
+            continue
         assert found, f"{module}: imported but installed by no distribution here"
         assert found & (core | extras), f"{module} ({', '.join(found)}): not a declared dependency"
         if found & train - core:  # missing from a runtime install: the error names the extra
