@@ -69,7 +69,7 @@ def test_what_pip_cannot_install_skips_naming_it_and_the_command(tmp_path, monke
 
 
 def test_a_file_of_an_extra_skips_here_where_its_module_is_missing(monkeypatch):
-    monkeypatch.setitem(MODULES, "bags", ("rosbags", "no_such_module_here"))
+    monkeypatch.setitem(MODULES, "bags", ("zipfile", "no_such_module_here"))  # one present, one not
     with pytest.raises(pytest.skip.Exception, match=r"needs no_such_module_here, .*'vinetrain\[bags\]'.*test_extras"):
         require("bags")
     monkeypatch.setitem(MODULES, "bags", ("zipfile",))
