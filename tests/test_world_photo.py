@@ -83,10 +83,9 @@ def test_photo_sites_draw_camera_and_plants_from_the_ranges_of_real_rows():
     assert make_world("photo-1", seed=1, realism="field").camera == Camera()
 
 
-def test_photo_frames_put_the_canopy_band_nearer_the_horizon_than_field_frames():
+def test_photo_frames_put_less_canopy_higher_in_the_frame_than_field_frames():
     """What the level is for: the field world's canopy fills the top half like an alley of trees; in real rows'
-    footage it is a band from the cordon up, nearer the horizon (../shared/real-frames: its middle 0.37-0.46 of
-    the height down, against the field world's 0.24-0.28)."""
+    footage it is a band from the cordon up, a tenth to a quarter of the frame (../shared/real-frames: 9-22%)."""
     shares, middles = {}, {}
     for realism in ("field", "photo"):
         masks = []
@@ -95,43 +94,8 @@ def test_photo_frames_put_the_canopy_band_nearer_the_horizon_than_field_frames()
             masks.append(render(world, world.layout.pose_on_midline(20.0), SIZE)[2])
         shares[realism] = np.mean([m.mean() for m in masks])
         middles[realism] = np.mean([np.median(np.nonzero(m)[0]) / SIZE[1] for m in masks if m.any()])
-    assert 0.05 < shares["photo"] < 0.4
+    assert shares["photo"] < 0.75 * shares["field"] and 0.05 < shares["photo"] < 0.3
     assert middles["photo"] > middles["field"]  # nearer the horizon: the band, not the top of the frame
-
-
-def test_filled_below_closes_gaps_narrower_than_its_diameter_and_tiles():
-    from vinetrain.world.noise import filled_below
-
-    texture = np.ones((64, 64), np.float32)
-    texture[10:20, 4:60] = 0.0
-    texture[13:17, 20:23] = 1.0  # a hole 3 texels wide inside the band: a radius-3 closing fills it
-    texture[30:50, 4:60] = 0.0
-    texture[34:46, 20:32] = 1.0  # a hole 12 wide: stays
-    texture[60:64, 30:40] = 0.0  # a band across the wrap: its other half sits at rows 0-1
-    texture[0:2, 30:40] = 0.0
-    filled = filled_below(texture, 3)
-    leaves, closed = texture < 0.5, filled < 0.5
-    assert (closed >= leaves).all()  # a closing only adds
-    assert closed[13:17, 20:23].all() and not closed[36:44, 22:30].any()
-    assert closed[62:64, 30:40].all() and closed[0:2, 30:40].all()  # nothing cut at the seam
-    assert not closed[22:28].any()  # the 10-texel gap between the two bands is wider than the kernel: it stays
-    np.testing.assert_array_equal(filled_below(np.roll(texture, 17, axis=1), 3), np.roll(filled, 17, axis=1))
-
-
-def test_photo_labels_are_drawn_as_annotators_draw_them_holes_between_leaves_filled():
-    """The label is the visible canopy plus the gaps between its leaves (what a VIA polygon takes in); with the
-    filling turned off (the outline texture set to the foliage itself) it is the visible canopy alone."""
-    import dataclasses
-
-    world = make_world("young-0", seed=3, realism="photo", length=60.0)  # a sparse canopy (density 0.3)
-    exact = dataclasses.replace(world, textures=dataclasses.replace(world.textures,
-                                                                    outlined_clumps=world.textures.clumps))
-    pose = world.layout.pose_on_midline(20.0)
-    rgb, depth, label = render(world, pose, SIZE)
-    rgb_exact, depth_exact, leaves = render(exact, pose, SIZE)
-    np.testing.assert_array_equal(rgb, rgb_exact)  # the labels change, the picture does not
-    np.testing.assert_array_equal(depth, depth_exact)
-    assert (label >= leaves).all() and label.sum() > 1.1 * leaves.sum()
 
 
 def test_synth_and_simulate_take_the_photo_level(tmp_path):

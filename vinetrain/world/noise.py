@@ -73,16 +73,3 @@ def leaf_cells(rng: np.random.Generator, size: int, cells: int) -> tuple[np.ndar
             best = np.where(closer, d2, best)
     centre = np.sqrt(best)
     return value, centre.astype(np.float32), (np.sqrt(second) - centre).astype(np.float32)
-
-
-def filled_below(texture: np.ndarray, radius: int) -> np.ndarray:
-    """`texture` whose regions below any threshold have gaps narrower than about 2 * `radius` texels filled.
-
-    A morphological closing of every set {texture < t} at once: the grey opening of the texture (a minimum, then
-    a maximum filter), computed on a wrapped copy so that the result tiles like the texture.
-    """
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-    padded = np.pad(texture, 2 * radius, mode="wrap")
-    opened = cv2.dilate(cv2.erode(padded, kernel), kernel)
-    return opened[2 * radius : -2 * radius, 2 * radius : -2 * radius]
-

@@ -23,8 +23,7 @@ from vinetrain.core import paper
 from vinetrain.world.appearance import Appearance
 from vinetrain.world.camera import Camera, Pose
 from vinetrain.world.field import TREES, FieldScene
-from vinetrain.world.lighting import CANOPY_TEXEL_M, TREE_GREEN
-from vinetrain.world.noise import filled_below
+from vinetrain.world.lighting import TREE_GREEN
 
 # Lens and pose of the cameras that film rows: action cameras, phones and wide RGB-D lenses, by hand or on a rover.
 HFOV_DEG = (80.0, 125.0)
@@ -46,9 +45,6 @@ SUMMER_GREEN = (0.13, 0.33, 0.07)
 TREE_GAIN = (1.5, 5.0)
 TREE_DISTANCE_M = (15.0, 80.0)
 TREE_BRIGHTNESS = (1.0, 3.0)
-# Labels as annotators draw them: a polygon around the canopy closes the holes between leaves narrower than this
-# (sky, wires and rows seen through a young canopy are canopy in the labels users bring). A radius in texels.
-ANNOTATED_GAP_TEXELS = round(0.25 / CANOPY_TEXEL_M)
 # Young leaves against the sky glow (they let light through): foliage up to half again as bright as its colour.
 BACKLIGHT = (0.8, 1.5)
 
@@ -134,8 +130,3 @@ def carrier_shadow(rgb: np.ndarray, mask: np.ndarray, scene: PhotoScene, pose: P
     soft = cv2.GaussianBlur(shape, (0, 0), max(0.5, width / 160))
     shade = 1.0 - np.float32(scene.shadow_strength) * soft * ~mask
     return (rgb * shade[..., None]).astype(np.float32)
-
-
-def outlined_clumps(clumps: np.ndarray) -> np.ndarray:
-    """The clumps texture with the gaps an annotator's outline closes filled: the photo level's labels."""
-    return filled_below(clumps, ANNOTATED_GAP_TEXELS)

@@ -156,8 +156,7 @@ def _render_level(world: World, pose: Pose, k: np.ndarray, width: int, height: i
     rays = _column_rays(pose, k, width, height)
     layers = _row_layers(world, pose, rays)
     layer, v, z = _candidates(world, layers, rays, k, height)
-    kind_of, outline = _classify(world, layers, layer, z)
-    pixel, winner_layer, kind, nearest_rank = _nearest_hits(layers, layer, v, kind_of, width, height)
+    pixel, winner_layer, kind = _nearest_hits(world, layers, layer, v, z, width, height)
     rgb = np.empty((height * width, 3), np.float32)
     z_depth = np.zeros(height * width, np.float32)
     mask = np.zeros(height * width, bool)
@@ -175,8 +174,6 @@ def _render_level(world: World, pose: Pose, k: np.ndarray, width: int, height: i
             kind == SHOOT, kind == WEED, kind == WIRE, layers.t[hit] / k[0, 0] / layers.sin_incidence[hit],
         )
         mask[pixel] = is_canopy
-        if outline is not None:
-            mask = _as_annotated(layers, layer[outline], v[outline], nearest_rank, width)
         # The canopy is a volume: leaves at a hole's rim are seen deeper in it than the clumps' outer face.
         leafy = kind == CANOPY
         leaf, plant = hit[leafy], layers.plant[hit[leafy]]
@@ -256,14 +253,14 @@ def _candidates(world: World, layers: _Layers, rays: _Rays, k: np.ndarray,
     return layer, v, z
 
 
-def _nearest_hits(layers: _Layers, layer: np.ndarray, v: np.ndarray, kind: np.ndarray, width: int,
-                  height: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+def _nearest_hits(world: World, layers: _Layers, layer: np.ndarray, v: np.ndarray, z: np.ndarray, width: int,
+                  height: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], np.ndarray]:
     """The depth test: per pixel, the nearest candidate that hits a plant, wire or pole.
 
-    Returns the flat pixel indices, (their layer, their candidate index), what they hit, and per pixel of the
-    image the depth rank of its nearest hit (the number of layers where nothing is hit).
+    Returns the flat pixel indices, (their layer, their candidate index) and what they hit.
     """
     n_layers = layers.per_column
+    kind = _classify(world, layers, layer, z)
     hit = np.flatnonzero(kind)
     column, depth_rank = np.divmod(layer[hit], n_layers)
     pixel = v[hit] * width + column
@@ -271,23 +268,7 @@ def _nearest_hits(layers: _Layers, layer: np.ndarray, v: np.ndarray, kind: np.nd
     np.minimum.at(nearest_rank, pixel, depth_rank)
     first = depth_rank == nearest_rank[pixel]
     winner, pixel = hit[first], pixel[first]
-    return pixel, (layer[winner], winner), kind[winner], nearest_rank
-
-
-def _as_annotated(layers: _Layers, layer: np.ndarray, v: np.ndarray, nearest_rank: np.ndarray,
-                  width: int) -> np.ndarray:
-    """The canopy as annotators draw it: every pixel inside a row's outlined clumps (the small holes between
-    leaves filled), unless something nearer covers it.
-
-    The paper's masks are polygons drawn in VIA (PAPER.md, data set): an annotator's polygon closes the gaps
-    between leaves, so sky, wires and rows seen through a sparse canopy are canopy in the labels a user brings.
-    A network trained on leaf-exact masks leaves those gaps out and misses much of a young row's band.
-    """
-    column, depth_rank = np.divmod(layer, layers.per_column)
-    pixel = v * width + column
-    mask = np.zeros(nearest_rank.size, bool)
-    mask[pixel[depth_rank <= nearest_rank[pixel]]] = True
-    return mask
+    return pixel, (layer[winner], winner), kind[winner]
 
 
 def _fill_ground_and_sky(world: World, pose: Pose, rays: _Rays, covered: np.ndarray, rgb: np.ndarray,
@@ -341,10 +322,8 @@ def _canopy_texel(a: np.ndarray, z: np.ndarray, row: np.ndarray) -> tuple[np.nda
     return (a + row * 37.3) / TEXEL_M, z / TEXEL_M
 
 
-def _classify(world: World, layers: _Layers, layer: np.ndarray,
-              z: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-    """What each candidate (layer, height) hits: 0 nothing, or CANOPY, WOOD, WIRE (and WEED, SHOOT at the field
-    level); at the photo level also which candidates are inside the outlined clumps (the labels), else None."""
+def _classify(world: World, layers: _Layers, layer: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """What each candidate (layer, height) hits: 0 nothing, or CANOPY, WOOD, WIRE."""
     plants, tex, style = world.layout.plants, world.textures, world.layout.style
     plant = layers.plant
     present = plants.present[plant][layer]
@@ -382,11 +361,7 @@ def _classify(world: World, layers: _Layers, layer: np.ndarray,
         kind[shoot] = SHOOT
         low = np.flatnonzero(z < fld.WEED_REACH * world.field.weed_height)
         kind[low[fld.weeds(world.field, a[low], z[low], row[low])]] = WEED
-    outline = None
-    if tex.outlined_clumps is not None:
-        outline = (inside & (sample(tex.outlined_clumps, tu, tv) < plants.density[plant].astype(np.float32)[layer])
-                   | (kind == SHOOT))
-    return kind.astype(np.int8), outline
+    return kind.astype(np.int8)
 
 
 def _shade_plants(

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,7 +12,7 @@ from vinetrain.world.field import FieldScene, check_realism, make_field
 from vinetrain.world.geometry import Layout, make_layout
 from vinetrain.world.noise import tileable_noise
 from vinetrain.world.overhead import DEFAULT_ROWS, layout_geometry
-from vinetrain.world.photo import PhotoScene, make_photo, outlined_clumps, photo_appearance, photo_camera, photo_skyline
+from vinetrain.world.photo import PhotoScene, make_photo, photo_appearance, photo_camera, photo_skyline
 
 TEXTURE_SIZE = 256
 
@@ -25,8 +24,6 @@ class Textures:
     ground: np.ndarray  # grass patches
     grain: np.ndarray  # fine soil and bark grain
     clouds: np.ndarray
-    # The photo level's labels: the clumps with the holes an annotator's polygon closes filled (see render).
-    outlined_clumps: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -103,6 +100,5 @@ def make_world(
     if realism == "photo":
         assert scene is not None  # the photo level is the field level and more
         scene, photo = photo_skyline(photo_rng, scene), make_photo(photo_rng)
-        textures = dataclasses.replace(textures, outlined_clumps=outlined_clumps(textures.clumps))
     return World(name=site, layout=rows, appearance=appearance, camera=camera or Camera(), textures=textures,
                  field=scene, photo=photo)
