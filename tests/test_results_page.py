@@ -83,7 +83,7 @@ def test_the_table_shows_each_results_files_figures_beside_the_papers(data):
     assert _row(text, "closed loop")[1].endswith("m over 10 seeds (true masks: 0.066 +- 0.033 / 0.089 +- 0.007), "
                                                   "37/40 completed")
     assert _row(text, "few-shot")[1] == ("as is 0.908; 5 / 10 / 20 frames: 0.904 / 0.912 / 0.910; from scratch "
-                                         "(50 steps): 0.623 / 0.758 / 0.775; scratch on all 84 pool frames "
+                                         "(50 steps): 0.705 / 0.757 / 0.786; scratch on all 84 pool frames "
                                          "(150 steps): 0.868")
 
 
