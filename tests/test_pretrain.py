@@ -39,6 +39,10 @@ def test_pretrain_writes_a_checkpoint_of_every_site(job):
     checkpoint = load_checkpoint(job / "pretrained.pt")
     assert checkpoint["arch"] == "paper-fine" and checkpoint["config"]["pretrained"] == "none"  # the recipe's net
     assert checkpoint["input_size"] == [224, 224] and checkpoint["epoch"] == 1
+    # The defaults save a moving average of the weights (ema_epochs 5); run/last.pt keeps the weights as trained too.
+    assert checkpoint["config"]["ema_epochs"] == 5.0
+    last = load_checkpoint(job / "run" / "last.pt")
+    assert last["average_updates"] > 0 and last["trained_model"].keys() == last["model"].keys()
     summary = read_json(job / "pretrain.json")
     assert summary["sites"] == {"photo-vsp": ["pretrain-00", "pretrain-01"]}  # the defaults: photo look, vsp rows
     assert summary["frames"] == 6

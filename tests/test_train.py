@@ -4,6 +4,7 @@ import pytest
 import torch
 import yaml
 from dsfixture import make_dataset
+from torch.optim.optimizer import register_optimizer_step_post_hook
 from typer.testing import CliRunner
 
 from vinetrain.cli import app
@@ -12,9 +13,12 @@ from vinetrain.core.config import load_config
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import read_csv, write_csv
 from vinetrain.core.run import RunOptions
-from vinetrain.model.checkpoint import load_checkpoint
+from vinetrain.model.checkpoint import load_checkpoint, restore_model
+from vinetrain.model.registry import build_model
 from vinetrain.train import loop
 from vinetrain.train.config import TrainConfig
+from vinetrain.train.data import training_splits
+from vinetrain.train.loss import soft_iou_loss
 
 TINY = {"pretrained": "none", "epochs": 2, "batch_size": 4, "freeze_backbone_epochs": 1, "workers": 0}
 
@@ -52,8 +56,9 @@ def test_train_writes_the_run_folder(ds, tmp_path):
     assert last["config"]["batch_size"] == 4
 
 
-def test_resume_gives_the_same_result_as_an_uninterrupted_run(ds, tmp_path, monkeypatch):
-    settings = {"epochs": 3, "scheduler": "cosine", "augment": True}
+@pytest.mark.parametrize("average", [{}, {"ema_epochs": 0.5}])
+def test_resume_gives_the_same_result_as_an_uninterrupted_run(ds, tmp_path, monkeypatch, average):
+    settings = {"epochs": 3, "scheduler": "cosine", "augment": True, **average}
     run_train(ds, tmp_path / "full", **settings)
 
     real_epoch = loop.Trainer._one_epoch
@@ -72,12 +77,49 @@ def test_resume_gives_the_same_result_as_an_uninterrupted_run(ds, tmp_path, monk
 
     full = load_checkpoint(tmp_path / "full" / "last.pt")
     split = load_checkpoint(tmp_path / "split" / "last.pt")
-    assert split["epoch"] == 3
-    for key, tensor in full["model"].items():
-        assert torch.equal(tensor, split["model"][key]), key
+    assert split["epoch"] == 3 and split.get("average_updates") == full.get("average_updates")
+    for weights in ("model", "trained_model") if average else ("model",):
+        for key, tensor in full[weights].items():
+            assert torch.equal(tensor, split[weights][key]), (weights, key)
     timing = ("seconds", "images_per_s")
     assert ([{k: v for k, v in r.items() if k not in timing} for r in full["metrics"]]
             == [{k: v for k, v in r.items() if k not in timing} for r in split["metrics"]])
+
+
+def test_ema_epochs_gives_the_moving_average_of_the_weights_after_every_step(ds, tmp_path):
+    """ema_epochs: W_avg = W_1 after the first step, then d W_avg + (1 - d) W_t, d = min(1 - 1 / (ema_epochs x
+    steps per epoch), (1 + n) / (10 + n)) after n updates, recomputed here from the weights after each optimizer
+    step. Batches of 1 make 8 steps an epoch, so d is 0.5 once the warm-up passes it. The average is what is
+    validated and saved; last.pt keeps the weights as trained beside it, for --resume."""
+    trained = []
+
+    def record(optimizer, args, kwargs):
+        trained.append([p.detach().clone() for group in optimizer.param_groups for p in group["params"]])
+
+    hook = register_optimizer_step_post_hook(record)
+    try:
+        run_train(ds, tmp_path / "run", ema_epochs=0.25, batch_size=1, freeze_backbone_epochs=0, augment=False)
+    finally:
+        hook.remove()
+    assert len(trained) == 16
+    average = trained[0]
+    for n, weights in enumerate(trained[1:], start=1):
+        d = min(0.5, (1 + n) / (10 + n))
+        average = [d * a + (1 - d) * w for a, w in zip(average, weights, strict=True)]
+    last = load_checkpoint(tmp_path / "run" / "last.pt")
+    names = [name for name, _ in build_model("paper").named_parameters()]
+    assert last["average_updates"] == len(trained)
+    for name, expected, final in zip(names, average, trained[-1], strict=True):
+        assert torch.allclose(last["model"][name], expected, atol=1e-6), name
+        assert torch.equal(last["trained_model"][name], final), name
+    assert any(not torch.equal(last["model"][name], last["trained_model"][name]) for name in names)
+    # The last epoch's validation loss is the average's: the mean soft-IoU loss of last.pt's network.
+    model = restore_model(last, "last.pt").eval()
+    _, val, _ = training_splits(ds, False, 0)
+    samples = [val[i] for i in range(len(val))]
+    with torch.no_grad():
+        losses = [soft_iou_loss(model(image[None]), mask[None]).item() for image, mask in samples]
+    assert last["metrics"][-1]["val_loss"] == pytest.approx(sum(losses) / len(losses), abs=1e-4)
 
 
 def test_ctrl_c_mid_epoch_keeps_the_last_whole_epoch_and_resumes_exactly(ds, tmp_path, monkeypatch):

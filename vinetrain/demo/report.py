@@ -104,7 +104,7 @@ def _few_shot(out: Path, results: DemoResults) -> str:
         f"<p>Test IoU on the unseen {html.escape(curve.site)} after {curve.steps} fine-tuning steps on N of its "
         f"frames (rough polygons refined, spread over the {curve.pool} frames of its drives before the test "
         "blocks), and from scratch on the same frames. Here the demo's own network, trained on the training "
-        "sites, stands in for the synthetic pretraining of <code>vinetrain pretrain</code> (48 random sites); the "
+        "sites, stands in for the synthetic pretraining of <code>vinetrain pretrain</code> (96 random sites); the "
         "curve measured with that pretraining is in docs/results.md.</p>",
         figure(out / "few_shot" / "few_shot.png", f"Test IoU after {curve.steps} steps on N frames, from the "
                f"demo's network and from scratch; grey: scratch on all {curve.pool} pool frames "

@@ -5,6 +5,8 @@
     optimizer, scheduler, scaler (their state dicts; scheduler and scaler may be None)
     channels (optional): the layer widths of a pruned network, from `channel_spec`; absent for a full one
     val_metrics (optional): validation IoU / pixel accuracy of these weights, e.g. measured after pruning
+    trained_model, average_updates (last.pt of a run with ema_epochs): the weights as trained, which a resumed run
+        goes on training, and the moving average's update count; "model" is then that average
 
 Every later stage (evaluate, prune, export, bench, control) reads checkpoints through `load_checkpoint` and
 `restore_model`, so a pruned checkpoint is taken everywhere a trained one is.

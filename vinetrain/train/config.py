@@ -37,6 +37,10 @@ class TrainConfig:
     # MobileNetV3's BatchNorm momentum is 0.01 (Keras' 0.99): fine for fine-tuning, but from scratch with few
     # steps its running statistics lag far behind the weights and validation sees a different network.
     bn_momentum: float | None = setting(None, "BatchNorm momentum (unset: the model's own, 0.01).")
+    ema_epochs: float | None = setting(None, "Time constant, in epochs, of an exponential moving average of the "
+                                       "weights, updated after every step (torchvision's --model-ema): the average "
+                                       "is what is validated, early-stopped on and saved; unset: the weights as "
+                                       "trained.")
     augment: bool = setting(True, "Flips, zoom and roll, and wide colour, light and noise changes on training "
                                   "images.")
     seed: int = setting(0, "Seed of the initial weights, shuffling, dropout and augmentation.")
@@ -60,6 +64,8 @@ class TrainConfig:
         in_range(SOURCE, "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
         if self.bn_momentum is not None:
             in_range(SOURCE, "bn_momentum", self.bn_momentum, 0.0, 1.0, low_open=True)
+        if self.ema_epochs is not None:
+            in_range(SOURCE, "ema_epochs", self.ema_epochs, 0.0, float("inf"), low_open=True)
         if self.threads is not None:
             at_least(SOURCE, "threads", self.threads, 0)
         if self.max_minutes is not None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
+from torch.optim.swa_utils import AveragedModel
 from torch.utils.data import DataLoader, DistributedSampler
 
 from vinetrain.core.config import SettingsInput, to_dict
@@ -60,6 +62,31 @@ class TrainResult:
     best_metrics: dict[str, float]
     stopped: str  # 'epochs', 'early stopping' or 'time budget'
     images_per_s: float  # mean training throughput over the run's epochs, all processes together
+
+
+Tensors = Sequence[torch.Tensor]
+
+
+def _moving_average(decay: float) -> Callable[[Tensors, Tensors, torch.Tensor | int], None]:
+    """AveragedModel's update: W_avg <- d W_avg + (1 - d) W with d = min(decay, (1 + n) / (10 + n)) after n updates
+    (TensorFlow's ExponentialMovingAverage with num_updates). Without that warm-up, a run from scratch averages the
+    weights of its first steps, far from any later ones, into a network that predicts nothing for epochs."""
+
+    @torch.no_grad()
+    def update(averaged: Tensors, current: Tensors, updates: torch.Tensor | int) -> None:
+        n = float(updates)
+        weight = 1.0 - min(decay, (1.0 + n) / (10.0 + n))
+        for average, value in zip(averaged, current, strict=True):
+            if average.is_floating_point():
+                average.lerp_(value, weight)
+            else:
+                average.copy_(value)  # BatchNorm's batch counters
+
+    return update
+
+
+def _cpu_state(model: nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().cpu() for k, v in model.state_dict().items()}
 
 
 class NonFiniteLoss(Exception):
@@ -192,6 +219,18 @@ class Trainer:
         self.scheduler = (torch.optim.lr_scheduler.CosineAnnealingLR(self.optimizer, T_max=cfg.epochs)
                           if cfg.scheduler == "cosine" else None)
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp)
+        self.average: AveragedModel | None = None
+        if cfg.ema_epochs is not None:
+            world = self.context.world_size
+            steps = math.ceil(math.ceil(len(self.train_set) / world) / (cfg.batch_size // world))  # per epoch
+            decay = max(0.0, 1.0 - 1.0 / (cfg.ema_epochs * steps))
+            # use_buffers: BatchNorm's running statistics are averaged with the weights they belong to.
+            self.average = AveragedModel(self.model, multi_avg_fn=_moving_average(decay), use_buffers=True)
+
+    @property
+    def result_model(self) -> nn.Module:
+        """The network the run gives: the moving average of the weights (ema_epochs), else the weights as trained."""
+        return self.average.module if self.average is not None else self.model
 
     def say(self, text: str) -> None:
         if self.context.is_main:
@@ -203,7 +242,12 @@ class Trainer:
         distributed.barrier(self.context)
 
     def _restore(self, checkpoint: dict[str, Any]) -> None:
-        restore_model(checkpoint, self.out / "last.pt", self.model)
+        # A run with a moving average keeps the weights as trained beside it ("trained_model"): they go on training.
+        trained = {**checkpoint, "model": checkpoint.get("trained_model", checkpoint["model"])}
+        restore_model(trained, self.out / "last.pt", self.model)
+        if self.average is not None and "trained_model" in checkpoint:
+            restore_model(checkpoint, self.out / "last.pt", self.average.module)
+            self.average.n_averaged.fill_(checkpoint["average_updates"])
         if tuple(checkpoint["input_size"]) != self.input_size:
             raise VinetrainError(f"{self.data}: images are {self.input_size} but the run was trained on "
                                  f"{tuple(checkpoint['input_size'])}")
@@ -286,6 +330,8 @@ class Trainer:
                 self.scaler.scale(loss).backward()
                 self.scaler.step(self.optimizer)
                 self.scaler.update()
+                if self.average is not None:
+                    self.average.update_parameters(self.model)
                 with torch.no_grad():
                     iou, _ = _scores(logits, masks, self.cfg.threshold)
                 total += loss.item() * len(images)
@@ -297,14 +343,14 @@ class Trainer:
     def validate(self) -> dict[str, float]:
         """Validation loss, IoU and pixel accuracy (means over images); every process scores the whole split,
         which keeps their early-stopping decisions identical without communication."""
-        self.model.eval()
+        model = self.result_model.eval()
         loader = DataLoader(self.val_set, self.cfg.batch_size // self.context.world_size,
                             num_workers=self.cfg.workers)
         loss_sum, ious, accuracies = 0.0, [], []
         for images, masks in loader:
             images, masks = self._to_device(images, masks)
             with torch.autocast(self.device.type, dtype=torch.float16, enabled=self.amp):
-                logits = self.model(images)
+                logits = model(images)
             loss_sum += self.loss_fn(logits, masks).item() * len(images)
             iou, accuracy = _scores(logits, masks, self.cfg.threshold)
             ious += iou.tolist()
@@ -318,7 +364,7 @@ class Trainer:
     def checkpoint(self, full: bool) -> dict[str, Any]:
         state = {
             "arch": self.cfg.model,
-            "model": {k: v.detach().cpu() for k, v in self.model.state_dict().items()},
+            "model": _cpu_state(self.result_model),
             "config": to_dict(self.cfg),
             "data": str(self.data),
             "input_size": list(self.input_size),
@@ -334,6 +380,8 @@ class Trainer:
                 early_stopping=dict(self.early),
                 stopped=self.stopped,
             )
+            if self.average is not None:
+                state.update(trained_model=_cpu_state(self.model), average_updates=int(self.average.n_averaged))
         return state
 
     def _save_epoch(self, improved: bool) -> None:

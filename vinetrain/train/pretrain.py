@@ -55,9 +55,10 @@ SETTINGS_FILE = PRETRAIN_SETTINGS_FILE
 
 @dataclass(frozen=True)
 class PretrainSettings:
-    sites: int = setting(48, "Random sites to render (named pretrain-NN, drawn from the name and the seed): each "
+    sites: int = setting(96, "Random sites to render (named pretrain-NN, drawn from the name and the seed): each "
                          "draws its own camera, lens, growth stage, colours and light.")
-    frames: int = setting(6, "Frames per site and camera orientation (centre, left, right).")
+    frames: int = setting(3, "Frames per site and camera orientation (centre, left, right): the defaults' 864 "
+                          "frames come from many sites rather than many frames of few.")
     realism: list[Realism] = setting(help="Looks the sites are spread over: clean, field, photo (the look of real "
                                      "rows' footage, the one that transfers to real frames: docs/real_rows.md).",
                                      factory=lambda: ["photo"])
@@ -73,6 +74,10 @@ class PretrainSettings:
     threads: int | None = setting(None, "PyTorch CPU threads (0: the cores free before each epoch; unset: the "
                                   "recipe's).")
     max_minutes: float | None = setting(None, "Wall-clock budget of the training (unset: none).")
+    ema_epochs: float | None = setting(5.0, "Time constant, in epochs, of a moving average of the weights that "
+                                       "is validated and saved instead of them (the train config's ema_epochs; a "
+                                       "sixth of the default epochs, which held real-row IoU steadier over seeds: "
+                                       "docs/real_rows.md; --set ema_epochs=null: none).")
     threshold: float = setting(0.5, "Mask threshold the network is saved with. 0.5, the sigmoid's neutral point, "
                                "rather than the recipe's (the paper's 0.9, for a network run on the domain it was "
                                "trained on): the pretrained network is meant for rows it has not seen, where it "
@@ -94,6 +99,8 @@ class PretrainSettings:
             at_least(SOURCE, "threads", self.threads, 0)
         if self.max_minutes is not None:
             in_range(SOURCE, "max_minutes", self.max_minutes, 0.0, float("inf"), low_open=True)
+        if self.ema_epochs is not None:
+            in_range(SOURCE, "ema_epochs", self.ema_epochs, 0.0, float("inf"), low_open=True)
 
 
 @dataclass(frozen=True)
@@ -119,7 +126,8 @@ def training_config(settings: PretrainSettings) -> TrainConfig:
     recipe = load_config(TrainConfig, settings.recipe)
     threads = settings.threads if settings.threads is not None else recipe.threads
     return dataclasses.replace(recipe, epochs=settings.epochs, threads=threads, max_minutes=settings.max_minutes,
-                               seed=settings.seed, pretrained="none", threshold=settings.threshold)
+                               seed=settings.seed, pretrained="none", threshold=settings.threshold,
+                               ema_epochs=settings.ema_epochs)
 
 
 def stored_settings(out: Path) -> PretrainSettings:
