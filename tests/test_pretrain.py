@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from conftest import run_torchrun
@@ -13,7 +14,7 @@ from typer.testing import CliRunner
 
 from vinetrain.cli import app
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import read_json
+from vinetrain.core.io import read_json, read_mask
 from vinetrain.experiments.few_shot import FewShotSettings, epoch_rows, epochs_of, random_frames, split_drive, spread
 from vinetrain.model.checkpoint import load_checkpoint
 from vinetrain.model.registry import build_model
@@ -21,6 +22,7 @@ from vinetrain.train import distributed
 from vinetrain.train.config import TrainConfig
 from vinetrain.train.loop import Trainer
 from vinetrain.train.pretrain import PretrainSettings, site_groups
+from vinetrain.world.annotator import outline
 
 runner = CliRunner()
 TINY = ["--sites", "2", "--frames", "1", "--epochs", "1", "--width", "64", "--height", "48", "--threads", "1"]
@@ -48,6 +50,18 @@ def test_pretrain_writes_a_checkpoint_of_every_site(job):
     assert summary["frames"] == 6
     manifest = (job / "dataset" / "manifest.csv").read_text()
     assert "pretrain-00__pretrain-00_left_0000" in manifest and "pretrain-01__pretrain-01_right_0000" in manifest
+
+
+def test_pretrain_leaves_out_what_an_annotator_outline_adds_to_the_canopy(job):
+    site = job / "synth" / "photo-vsp" / "pretrain-00"
+    masks = sorted((site / "masks").glob("*.png"))
+    assert [p.name for p in sorted((site / "ignore").glob("*.png"))] == [p.name for p in masks]
+    for path in masks:
+        mask, ignored = read_mask(path), read_mask(site / "ignore" / path.name)
+        assert not (mask & ignored).any()  # never a canopy pixel
+        assert np.array_equal(mask | ignored, outline(mask))  # together: the outline, nothing beyond it
+    # The data set carries them to training, where ignored pixels count in no loss and no metric.
+    assert any((job / "dataset" / "ignore").glob("pretrain-00__*.png"))
 
 
 def test_pretrain_refuses_to_replace_a_job_and_resumes_one_without_rendering_again(job):

@@ -16,7 +16,9 @@ from vinetrain.annotations.via import read_via
 from vinetrain.cli import app
 from vinetrain.core import paper
 from vinetrain.core.io import MARKER, read_csv, read_depth, read_json, read_mask, read_rgb
-from vinetrain.synth import WALKING_SPEED, SynthConfig, synth
+from vinetrain.synth import WALKING_SPEED, SynthConfig, plan_drive, site_world, synth
+from vinetrain.world import photo
+from vinetrain.world.annotator import outline
 
 runner = CliRunner()
 
@@ -203,3 +205,34 @@ def test_the_pergola_layout_covers_the_upper_band(tmp_path):
     for mask in masks:
         assert mask[: mask.shape[0] // 4].mean() > 0.8
     assert all(image.regions for image in read_via(out / "p" / "via.json").images)
+
+
+def test_photo_drives_keep_to_a_line_beside_a_row_and_field_drives_to_the_middle():
+    config = SynthConfig(sites=[f"walk-{index}" for index in range(6)], frames=2, realism="photo")
+    shares = []
+    for site in config.sites:
+        world = site_world(site, config)
+        to_face = (world.layout.spacing - world.appearance.canopy_thickness[1]) / 2
+        for orientation in paper.ORIENTATIONS:
+            drive = plan_drive(world, config, orientation)
+            shares.append(drive.line / to_face)
+            pose, offset, _ = drive.pose(world, 50)
+            _, across = world.layout.to_rows(pose.x, pose.y)
+            assert across - world.layout.corridor_midlines()[drive.corridor] == pytest.approx(offset, abs=1e-6)
+            assert abs(offset - drive.line) <= config.lateral_amplitude + 1e-9
+    assert max(abs(share) for share in shares) <= photo.WALKING_LINE
+    assert min(shares) < -0.2 and max(shares) > 0.2  # both sides of the corridor, well off its middle
+    field = dataclasses.replace(config, realism="field")
+    assert all(plan_drive(site_world(site, field), field, "centre").line == 0.0 for site in field.sites)
+
+
+def test_an_annotator_outline_bridges_narrow_gaps_and_keeps_a_small_margin():
+    """At 200 px wide the closing kernel is 13 px (CLOSE_SHARE 0.06) and the margin kernel 5 px (GROW_SHARE
+    0.025): a 6 px gap between two plants is bridged, a 40 px one is not, and the outline reaches 2 px past
+    the canopy."""
+    mask = np.zeros((120, 200), bool)
+    mask[50:80, 20:60] = mask[50:80, 66:120] = mask[50:80, 160:190] = True
+    covered = outline(mask)
+    assert covered[mask].all() and covered[55:75, 60:66].all()  # the narrow gap, filled
+    assert not covered[50:80, 130:150].any()  # the wide one, open
+    assert covered[48, 30] and not covered[47, 30] and covered[65, 191] and not covered[65, 193]

@@ -4,12 +4,13 @@ rows' canopy does."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from vinetrain.world import Camera, lens, make_world, photo, render
+from vinetrain.world import Camera, lens, lighting, make_world, photo, render
 from vinetrain.world.camera import Pose
 
 SIZE = (160, 120)
@@ -116,3 +117,32 @@ def test_synth_and_simulate_take_the_photo_level(tmp_path):
                                "--image-size", "64", "--json", str(tmp_path / "sim.json")])
     assert done.exit_code == 0, done.output
     assert read_json(tmp_path / "sim.json")["settings"]["realism"] == "photo"
+
+
+
+def test_leaf_light_scales_the_light_of_the_leaves_and_nothing_else():
+    """A leaf's colour is (its light x the gain + glint) through the haze, affine in the gain: the step from gain 1
+    to 2 equals the step from 2 to 3 on leaves and shoots, and wood, wire and weeds do not move."""
+    base = make_world("leaf-light", seed=4, realism="photo", length=60.0)
+    n = 40
+    a = np.linspace(10.0, 30.0, n)
+    row, plant = np.full(n, 2), np.arange(n) % len(base.layout.plants.a)
+    z = np.float32(base.appearance.canopy_bottom[0]) + np.linspace(0.05, 0.3, n, dtype=np.float32)
+    kind = np.arange(n) % 5  # 0, 1: leaf; 2: shoot; 3: weed; 4: wire (wood where neither)
+    is_shoot, is_weed, is_wire = kind == 2, kind == 3, kind == 4
+    is_canopy = kind <= 2
+    colours = []
+    for gain in (1.0, 2.0, 3.0):
+        world = dataclasses.replace(base, photo=dataclasses.replace(base.photo, leaf_light=gain))
+        colours.append(lighting.shade_plants(world, base.layout.pose_on_midline(5.0), a, row, plant, z,
+                                             np.full(n, 4.0), is_canopy, is_shoot, is_weed, is_wire, np.full(n, 0.01)))
+    one, two, three = colours
+    np.testing.assert_allclose(three - two, two - one, atol=1e-5)
+    assert np.all(two[is_canopy] > one[is_canopy])  # and leaves do get brighter
+    assert np.array_equal(one[~is_canopy], two[~is_canopy])
+
+
+def test_photo_sites_draw_their_leaf_light_across_the_range():
+    gains = [make_world(f"photo-{index}", seed=1, realism="photo").photo.leaf_light for index in range(12)]
+    assert all(photo.LEAF_LIGHT[0] <= gain <= photo.LEAF_LIGHT[1] for gain in gains)
+    assert max(gains) - min(gains) > 0.5 * (photo.LEAF_LIGHT[1] - photo.LEAF_LIGHT[0])

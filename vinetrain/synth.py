@@ -25,7 +25,7 @@ from vinetrain.core.io import check_outputs, staged_dir, write_csv, write_depth,
 from vinetrain.core.parallel import map_ordered
 from vinetrain.core.progress import track
 from vinetrain.core.run import RunOptions
-from vinetrain.world import Motion, Pose, World, make_world, render
+from vinetrain.world import Motion, Pose, World, make_world, photo, render
 from vinetrain.world.annotator import rough_polygons
 from vinetrain.world.appearance import site_seed
 from vinetrain.world.field import Realism
@@ -119,13 +119,14 @@ class Drive:
     heading: Wobble
     pitch: Wobble
     roll: Wobble
+    line: float = 0.0  # metres from the corridor's middle the drive keeps to (photo level: walking beside a row)
 
     def pose(self, world: World, video_frame: int) -> tuple[Pose, float, float]:
         """Pose at a video frame (30 FPS) of the drive, with its lateral offset and heading error."""
         s = WALKING_SPEED * video_frame / paper.CAMERA_FPS
         layout = world.layout
         a = self.start + s
-        offset = self.lateral(s)
+        offset = self.line + self.lateral(s)
         mid = layout.corridor_midlines()[self.corridor]
         x, y = layout.to_world(a, mid + offset)
         heading_error = self.yaw_offset + self.heading(s)
@@ -149,7 +150,7 @@ def plan_drive(world: World, config: SynthConfig, orientation: str) -> Drive:
     length = drive_length(config.frames)
     start = float(rng.uniform(RUN_UP_M, max(RUN_UP_M, world.layout.length - length - RUN_UP_M)))
     yaw = {"centre": 0.0, "left": -1.0, "right": 1.0}[orientation] * math.radians(config.side_yaw_deg)
-    return Drive(
+    drive = Drive(
         site=world.name,
         orientation=orientation,
         corridor=corridor,
@@ -160,6 +161,11 @@ def plan_drive(world: World, config: SynthConfig, orientation: str) -> Drive:
         pitch=Wobble.draw(rng, math.radians(config.bump_amplitude_deg), (0.4, 2.0)),
         roll=Wobble.draw(rng, math.radians(config.bump_amplitude_deg), (0.5, 2.5)),
     )
+    if world.photo is None:
+        return drive
+    # Drawn last, so that the clean and field levels' drives stay the same.
+    line = photo.walking_line(rng, world.layout.spacing, world.appearance.canopy_thickness[1])
+    return dataclasses.replace(drive, line=line)
 
 
 def drive_length(frames: int) -> float:

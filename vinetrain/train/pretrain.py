@@ -40,12 +40,21 @@ from vinetrain.core.config import (
     to_dict,
 )
 from vinetrain.core.errors import VinetrainError
-from vinetrain.core.io import atomic_write_bytes, atomic_write_text, check_outputs, mark_output, write_json
+from vinetrain.core.io import (
+    atomic_write_bytes,
+    atomic_write_text,
+    check_outputs,
+    mark_output,
+    read_mask,
+    write_json,
+    write_mask,
+)
 from vinetrain.core.progress import console
 from vinetrain.core.run import RunOptions
 from vinetrain.dataset.build import DatasetSettings, build_dataset, validation_count
 from vinetrain.synth import SynthConfig, synth
 from vinetrain.train.config import PRETRAIN_SETTINGS_FILE, TrainConfig
+from vinetrain.world.annotator import outline
 from vinetrain.world.field import Realism
 from vinetrain.world.overhead import Layout
 
@@ -78,6 +87,10 @@ class PretrainSettings:
                                        "is validated and saved instead of them (the train config's ema_epochs; a "
                                        "sixth of the default epochs, which held real-row IoU steadier over seeds: "
                                        "docs/real_rows.md; --set ema_epochs=null: none).")
+    outlines_ignored: bool = setting(True, "Leave out of the loss what a hurried annotator's outline of the "
+                                     "canopy adds to the true mask (sky between shoots, gaps between plants, a "
+                                     "margin): real rows' labels are such outlines, the world's are exact to the "
+                                     "leaf, so the network is taught neither convention there (docs/real_rows.md).")
     threshold: float = setting(0.5, "Mask threshold the network is saved with. 0.5, the sigmoid's neutral point, "
                                "rather than the recipe's (the paper's 0.9, for a network run on the domain it was "
                                "trained on): the pretrained network is meant for rows it has not seen, where it "
@@ -173,6 +186,8 @@ def pretrain(out: str | Path, settings: PretrainSettings | None = None, run: Run
         try:
             sources = _render(out, settings, context, minutes)
             if context.is_main:
+                if settings.outlines_ignored:
+                    _ignore_outlines(sources)
                 _build(out, sources, settings, minutes)
                 atomic_write_text(out / "train.yaml", dump_yaml(training_config(settings)))
         except KeyboardInterrupt:
@@ -236,6 +251,17 @@ def _render(out: Path, settings: PretrainSettings, context: Any, minutes: dict[s
         minutes[f"render {realism}-{layout}"] = (time.perf_counter() - start) / 60
     distributed.barrier(context)
     return sources
+
+
+def _ignore_outlines(sources: list[Path]) -> None:
+    """Each site's ignore/ masks: its annotator outline less its true canopy (skipping those already written, so
+    a resumed job does not redo them)."""
+    for site in sources:
+        for mask_path in sorted((site / "masks").glob("*.png")):
+            ignore_path = site / "ignore" / mask_path.name
+            if not ignore_path.is_file():
+                mask = read_mask(mask_path)
+                write_mask(ignore_path, outline(mask) & ~mask)
 
 
 def _build(out: Path, sources: list[Path], settings: PretrainSettings, minutes: dict[str, float]) -> None:

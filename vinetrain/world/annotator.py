@@ -19,14 +19,20 @@ def _odd(n: float) -> int:
     return max(3, int(round(n)) | 1)
 
 
-def rough_polygons(mask: np.ndarray) -> list[np.ndarray]:
-    """Coarse outlines (each (N, 2) int32 x, y) of the canopy bands of a true mask."""
-    height, width = mask.shape
+def outline(mask: np.ndarray) -> np.ndarray:
+    """What a hurried outline of a true mask's canopy bands covers (bool): the bands with the gaps between their
+    leaves and plants bridged and a margin around them."""
+    width = mask.shape[1]
     close = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (_odd(CLOSE_SHARE * width),) * 2)
     grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (_odd(GROW_SHARE * width),) * 2)
     blob = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, close)
-    blob = cv2.dilate(blob, grow)
-    contours, _ = cv2.findContours(blob, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    return cv2.dilate(blob, grow).astype(bool)
+
+
+def rough_polygons(mask: np.ndarray) -> list[np.ndarray]:
+    """Coarse outlines (each (N, 2) int32 x, y) of the canopy bands of a true mask."""
+    height, width = mask.shape
+    contours, _ = cv2.findContours(outline(mask).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     polygons = []
     for contour in contours:
         if cv2.contourArea(contour) < MIN_AREA_SHARE * width * height:

@@ -116,6 +116,8 @@ def shade_plants(world, pose, a, row, plant, z, distance, is_canopy, is_shoot, i
     low = np.clip((z - bottom) / 0.4, 0.3, 1.0)
     sky_light = ambient * (0.55 + 0.45 * clumped) * low * (0.25 + 0.75 * response)
     light = sky_light + direct * response * (0.5 + 0.5 * clumped)
+    if world.photo is not None:
+        light = light * np.float32(world.photo.leaf_light)
     foliage = np.asarray(look.foliage, np.float32) * plants.tint[plant]
     leaf_colour = foliage * (1.0 - 0.6 * underside[:, None]) + UNDERSIDE * (0.6 * underside[:, None])
     leaf_colour = np.where(is_shoot[:, None], foliage * 1.15 + SHOOT_TIP, leaf_colour)

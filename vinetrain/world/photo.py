@@ -32,6 +32,9 @@ HEIGHT_M = (0.6, 1.5)
 TILT_DEG = (-10.0, 6.0)  # negative: looking up
 DISTORTION = (0.05, 0.4)
 VIGNETTING = (0.0, 0.45)
+# Hand-held footage is shot walking beside one row rather than down the corridor's middle: each drive keeps to a
+# line up to this share of the way from the middle to the canopy's face, either side.
+WALKING_LINE = 0.6
 # Growth stage 0 (bare canes, first leaves) to 1 (a full summer hedge).
 CORDON_M = (0.6, 1.1)
 CANOPY_HEIGHT_M = (0.2, 0.85)  # above the cordon, from stage 0 (bare canes) to 1 (a topped hedge)
@@ -47,6 +50,10 @@ TREE_DISTANCE_M = (15.0, 80.0)
 TREE_BRIGHTNESS = (1.0, 3.0)
 # Young leaves against the sky glow (they let light through): foliage up to half again as bright as its colour.
 BACKLIGHT = (0.8, 1.5)
+# Light the leaves send to the camera against the field level's shading, which makes a canopy darker than the
+# ground below it: sunlit and translucent young leaves in footage are as bright as sunlit grass or brighter, a
+# dense hedge in shade darker. Drawn per site, so that brightness alone cannot tell canopy from ground.
+LEAF_LIGHT = (0.9, 2.2)
 
 
 @dataclass(frozen=True)
@@ -57,6 +64,7 @@ class PhotoScene:
     shadow_centre: float  # across the image, in half-widths from the centre
     shadow_width: float  # half-width of the body, in image widths
     shadow_reach: float  # how far up the image the shadow reaches, in image heights
+    leaf_light: float = 1.0  # gain on the light from the leaves (LEAF_LIGHT); 1: the field level's
 
 
 def photo_camera(rng: np.random.Generator) -> Camera:
@@ -66,6 +74,12 @@ def photo_camera(rng: np.random.Generator) -> Camera:
     return Camera(hfov_deg=hfov, vfov_deg=vfov, height=float(rng.uniform(*HEIGHT_M)),
                   tilt_deg=float(rng.uniform(*TILT_DEG)), max_range=paper.DEPTH_MAX_RANGE_M,
                   distortion=float(rng.uniform(*DISTORTION)), vignetting=float(rng.uniform(*VIGNETTING)))
+
+
+def walking_line(rng: np.random.Generator, spacing: float, canopy_thickness: float) -> float:
+    """Lateral offset of a drive's line from the corridor's middle, metres, to either side."""
+    to_face = max(0.0, (spacing - canopy_thickness) / 2)
+    return float(rng.uniform(-WALKING_LINE, WALKING_LINE)) * to_face
 
 
 def _between(low_high: tuple[float, float], share: float) -> float:
@@ -111,7 +125,7 @@ def make_photo(rng: np.random.Generator) -> PhotoScene:
     shadow = rng.random() < 0.5
     return PhotoScene(shadow_strength=float(rng.uniform(0.3, 0.6)) if shadow else 0.0,
                       shadow_centre=float(rng.uniform(-0.5, 0.5)), shadow_width=float(rng.uniform(0.06, 0.14)),
-                      shadow_reach=float(rng.uniform(0.12, 0.35)))
+                      shadow_reach=float(rng.uniform(0.12, 0.35)), leaf_light=float(rng.uniform(*LEAF_LIGHT)))
 
 
 def carrier_shadow(rgb: np.ndarray, mask: np.ndarray, scene: PhotoScene, pose: Pose) -> np.ndarray:
