@@ -101,6 +101,8 @@ class FewShotResult:
 class RealRun:
     frames: list[str]
     scored_on: list[str]
+    lr: float  # of the fine-tune
+    lr_choice: dict[str, dict[str, float]]  # lr -> leave-one-out IoUs it was chosen by; empty: one lr given
     pretrained_on_these: dict[str, Any]  # IoU, pixel accuracy and steering of the network as trained
     fine_tuned: dict[str, Any]
 

@@ -200,25 +200,29 @@ def check_steps(settings: FewShotSettings) -> None:
 
 def fine_tune(out: Path, name: str, site: SiteData, chosen: Sequence[Sample], pretrained: Path | None, steps: int,
               settings: FewShotSettings) -> dict:
-    """Test IoU and pixel accuracy after `steps` steps on `chosen` (cached in OUT/results/NAME.json)."""
+    """Test IoU and pixel accuracy after `steps` steps on `chosen` (cached in OUT/results/NAME.json for the same
+    frames, steps and learning rate)."""
     from vinetrain.train.loop import train  # torch: the demo's settings import this module without it
 
     cached = out / "results" / f"{name}.json"
+    lr = settings.pretrained_lr if pretrained is not None else None  # None: the recipe's
     if cached.is_file():
         result = read_json(cached)
         assert isinstance(result, dict)  # this function's own record, below
-        return result
+        if (result.get("frames"), result.get("steps"), result.get("lr")) == ([s.id for s in chosen], steps, lr):
+            return result
     epochs = epochs_of(steps, settings)
     start = time.perf_counter()
     data = run_data(out / "data" / "runs" / name, site, chosen, settings.epoch_images)
     recipe = yaml.safe_load(find_config(settings.recipe).read_text())
     recipe.update(epochs=epochs, patience=epochs + 1, max_minutes=None, threads=settings.threads,
                   pretrained=str(pretrained) if pretrained is not None else "none",
-                  **({"lr": settings.pretrained_lr} if pretrained is not None else {}))
+                  **({"lr": lr} if lr is not None else {}))
     config = atomic_write_text(out / "configs" / f"{name}.yaml", yaml.safe_dump(recipe, sort_keys=False))
     result = train(data, out / "runs" / name, load_config(TrainConfig, config), RunOptions(overwrite=True))
     scores = score(out, name, result.last, data)
-    scores.update(frames=[s.id for s in chosen], steps=steps, minutes=round((time.perf_counter() - start) / 60, 2))
+    scores.update(frames=[s.id for s in chosen], steps=steps, lr=lr,
+                  minutes=round((time.perf_counter() - start) / 60, 2))
     write_json(cached, scores)
     return scores
 

@@ -6,7 +6,9 @@ FOLDER holds images/, masks/ and, where needed, ignore/ (as ../shared/real-frame
 them). Zero-shot: the network scored on every frame. Then, for each N of `counts`, the N frames spread over the
 folder's name order (few_shot.spread: chosen by position, never by score) are fine-tuned on as the few-shot
 curve does (vinetrain.experiments.few_shot: set steps, no early stopping, the last weights scored), and scored on
-the OTHER frames, beside the pretrained network on those same frames. Each network also steers: the SPC
+the OTHER frames, beside the pretrained network on those same frames. Given several learning rates, each
+fine-tune's is chosen by leave-one-out inside its N frames (each rate fine-tunes on N - 1 of them and is scored
+on the one left out), so the choice never sees the frames the result is scored on. Each network also steers: the SPC
 controller's corridor abscissa on each frame alone (real folders have no depth, and their frames are no drive,
 so neither the depth cut nor the fusion of consecutive masks applies) from the network's mask against the same
 from the true mask, as the mean absolute difference in columns of the 224-wide mask.
@@ -14,6 +16,7 @@ from the true mask, as the mean absolute difference in columns of the 224-wide m
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -78,13 +81,36 @@ def steering(model: Path, site: RealSite, samples: Sequence[Sample]) -> dict:
             "frames_steered": len(differences), "faults": faults, "width": width}
 
 
+def choose_lr(out: Path, site: RealSite, chosen: Sequence[Sample], pretrained: Path, lrs: Sequence[float],
+              settings: FewShotSettings) -> dict[str, dict[str, float]]:
+    """Leave-one-out inside `chosen`: {lr: {"mean": held-out IoU, frame id: its IoU}} for each of `lrs`."""
+    table = {}
+    for lr in lrs:
+        tuned = dataclasses.replace(settings, pretrained_lr=lr)
+        held_out = {}
+        for held in chosen:
+            rest = [sample for sample in chosen if sample.id != held.id]
+            name = f"real-{len(chosen)}-lr{lr:g}-without-{held.id}"
+            held_out[held.id] = fine_tune(out, name, dataclasses.replace(site, test=[held]), rest, pretrained,
+                                          tuned.steps, tuned)["iou"]
+        table[f"{lr:g}"] = {"mean": round(float(np.mean(list(held_out.values()))), 4), **held_out}
+    return table
+
+
 def real_rows(folder: str | Path, out: str | Path, pretrained: str | Path, counts: Sequence[int] = (5,),
-              settings: FewShotSettings = FewShotSettings()) -> dict:
+              settings: FewShotSettings = FewShotSettings(), lrs: Sequence[float] = ()) -> dict:
+    """`lrs`: the learning rates each fine-tune chooses from by leave-one-out (none or one: settings' or that one,
+    no choice)."""
     folder, out, pretrained = Path(folder), Path(out), Path(pretrained)
     labelled = len([path for path in (folder / "masks").glob("*") if path.is_file()])
     if max(counts) >= labelled:
         raise VinetrainError(f"counts {list(counts)}: each must leave frames to score on ({labelled} masks in "
                              f"{folder / 'masks'})")
+    if len(lrs) > 1 and min(counts) < 2:
+        raise VinetrainError(f"counts {list(counts)}: choosing among learning rates {list(lrs)} leaves one frame "
+                             "out of each count's frames, so each count must be at least 2")
+    if len(lrs) == 1:
+        settings = dataclasses.replace(settings, pretrained_lr=lrs[0])
     site = load_site(folder, out)
     everything = run_data(out / "data" / "runs" / "zero-shot", site, site.samples[:1], settings.epoch_images)
     results: dict = {"folder": str(folder), "frames": len(site.samples), "pretrained": str(pretrained),
@@ -98,10 +124,14 @@ def real_rows(folder: str | Path, out: str | Path, pretrained: str | Path, count
         site.test = [s for i, s in enumerate(site.samples) if i not in chosen_index]
         before = score(out, f"zero-shot-on-{n}", pretrained,
                        run_data(out / "data" / "runs" / f"zero-shot-on-{n}", site, chosen, settings.epoch_images))
-        tuned = fine_tune(out, f"real-{n}", site, chosen, pretrained, settings.steps, settings)
+        lr_choice = choose_lr(out, site, chosen, pretrained, lrs, settings) if len(lrs) > 1 else {}
+        lr = max(lrs, key=lambda rate: lr_choice[f"{rate:g}"]["mean"]) if lr_choice else settings.pretrained_lr
+        tuned_settings = dataclasses.replace(settings, pretrained_lr=lr)
+        tuned = fine_tune(out, f"real-{n}", site, chosen, pretrained, settings.steps, tuned_settings)
         model = out / "runs" / f"real-{n}" / "last.pt"
         results["fine_tuned"][str(n)] = {
-            "frames": [s.id for s in chosen], "scored_on": [s.id for s in site.test],
+            "frames": [s.id for s in chosen], "scored_on": [s.id for s in site.test], "lr": lr,
+            "lr_choice": lr_choice,
             "pretrained_on_these": {**before, **steering(pretrained, site, site.test)},
             "fine_tuned": {**tuned, **steering(model, site, site.test)}}
         console.print(f"fine-tuned on {n} real frames, scored on the other {len(site.test)}: "
@@ -123,7 +153,10 @@ def table(results: dict) -> str:
                              (f"fine-tuned on {n} real frames", run["fine_tuned"])):
             lines.append(f"| {name} | the other {others} | {scores['iou']:.3f} | {scores['pixel_accuracy']:.3f} | "
                          f"{_mad(scores)} |")
-    return "\n".join(lines) + "\n"
+    choices = [f"- fine-tuned on {n}: lr {run['lr']:g}, chosen by leave-one-out inside those {n} frames (mean "
+               "held-out IoU " + ", ".join(f"{lr} {scores['mean']:.3f}" for lr, scores in run["lr_choice"].items())
+               + ")" for n, run in results["fine_tuned"].items() if run.get("lr_choice")]
+    return "\n".join(lines + ([""] + choices if choices else [])) + "\n"
 
 
 def _mad(scores: dict) -> str:
