@@ -1,7 +1,7 @@
 """A pretrained network on real labelled rows: zero real labels, then fine-tuned on a few of them.
 
     python scripts/real_rows.py --pretrained runs/pretrain/pretrained.pt [--real ../shared/real-frames]
-                                [--out runs/real-rows] [--counts 5] [--steps 200] [--lrs 5e-4]
+                                [--out runs/real-rows] [--counts 5] [--steps 200] [--lrs 2e-3]
 
 The real-frame variant of the few-shot curve (vinetrain.experiments.real_rows): the network scored on every frame
 of --real as it is; then, for each N of --counts, fine-tuned on the N frames spread over the folder's name order
@@ -20,7 +20,7 @@ from pathlib import Path
 
 from vinetrain.core.errors import VinetrainError
 from vinetrain.experiments.few_shot import FewShotSettings, check_steps
-from vinetrain.experiments.real_rows import real_rows
+from vinetrain.experiments.real_rows import REAL_FRAMES_LR, real_rows
 
 
 def main() -> None:
@@ -32,9 +32,10 @@ def main() -> None:
     parser.add_argument("--counts", type=lambda text: [int(n) for n in text.split(",")], default=[5])
     parser.add_argument("--steps", type=int, default=FewShotSettings.steps)
     parser.add_argument("--lrs", type=lambda text: [float(lr) for lr in text.split(",")],
-                        default=[FewShotSettings.pretrained_lr],
-                        help="learning rate of the fine-tunes; several (comma-separated): each fine-tune chooses "
-                             "among them by leave-one-out inside its own frames")
+                        default=[REAL_FRAMES_LR],
+                        help="learning rate of the fine-tunes (default: the one chosen inside the choice frames, "
+                             "docs/real_rows.md); several (comma-separated): each fine-tune chooses among them by "
+                             "leave-one-out inside its own frames")
     args = parser.parse_args()
     try:
         settings = dataclasses.replace(FewShotSettings(), steps=args.steps, threads=0)

@@ -291,7 +291,7 @@ def test_threads_0_decides_the_threads_again_before_every_epoch(ds, tmp_path, mo
     each epoch, said in the log when it changes, and PyTorch runs with it."""
     free_now = iter([1, 2, 2])
     seen = []
-    monkeypatch.setattr(loop, "free_cores", lambda: next(free_now))
+    monkeypatch.setattr(loop.FreeCores, "__call__", lambda self: next(free_now))
     monkeypatch.setattr(loop, "usable_cores", lambda: 2)
     real_epoch = loop.Trainer.train_one_epoch
 
@@ -316,6 +316,8 @@ def test_threads_0_decides_the_threads_again_before_every_epoch(ds, tmp_path, mo
 def test_free_cores_counts_the_idle_share_of_the_machine(tmp_path, monkeypatch):
     import os
 
+    from vinetrain.core.parallel import free_cores
+
     stat = tmp_path / "stat"
     monkeypatch.setattr(os, "cpu_count", lambda: 2)
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
@@ -327,9 +329,42 @@ def test_free_cores_counts_the_idle_share_of_the_machine(tmp_path, monkeypatch):
         def sleep(_seconds):
             stat.write_text(f"cpu  {100 + 200 - idle_ticks} 0 0 {1000 + idle_ticks} 0 0 0 0 0 0\n")
 
-        return loop.free_cores(0.0, stat, sleep)
+        return free_cores(0.0, stat, sleep)
 
     assert window(200) == 2  # a quiet machine: both cores
     assert window(100) == 1  # another process holds one core
     assert window(0) == 1  # all busy: still one thread
-    assert loop.free_cores(0.0, tmp_path / "missing", lambda s: None) == 2  # no /proc: every usable core
+    assert free_cores(0.0, tmp_path / "missing", lambda s: None) == 2  # no /proc: every usable core
+
+
+def test_free_cores_after_the_first_epoch_count_what_others_ran_while_this_process_worked(tmp_path, monkeypatch):
+    """Two jobs starting an epoch together sleep through their windows at once and each would see the other's
+    core idle; measured over the epoch just run, with this process's own ticks taken out, each sees it busy."""
+    import os
+
+    from vinetrain.core.parallel import FreeCores
+
+    machine, own = tmp_path / "stat", tmp_path / "self-stat"
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+
+    def ticks(busy: int, idle: int, mine: int) -> None:
+        machine.write_text(f"cpu  {busy} 0 0 {idle} 0 0 0 0 0 0\ncpu0 1 2 3 4\n")
+        # proc(5): pid (comm) state, then fields 4..13, utime (14) and stime (15); a name with spaces and ')'
+        own.write_text("77 (python (x) y) R " + " ".join(["0"] * 10) + f" {mine - 5} 5 0 0 20 0\n")
+
+    ticks(busy=100, idle=1000, mine=10)
+
+    def quiet_window(_seconds):  # both cores idle while this process sleeps: 2 cores, 100 ticks each
+        ticks(busy=100, idle=1200, mine=10)
+
+    free = FreeCores(0.0, machine, own, quiet_window)
+    assert free() == 2  # the first answer: the window
+    ticks(busy=100 + 400, idle=1200, mine=10 + 200)  # an epoch of 200 ticks a core: all busy, half of it ours
+    assert free() == 1  # the window would have said 2: the other job's core
+    ticks(busy=500 + 200, idle=1200 + 200, mine=210 + 200)  # one core idle, the other ours
+    assert free() == 2
+    ticks(busy=700 + 400, idle=1400, mine=410 + 200)  # two threads of ours got one core's worth: the other is taken
+    assert free() == 1
+    ticks(busy=1100 + 300, idle=1400 + 100, mine=610 + 400)  # ours beyond the busy ticks (rounding): nobody else
+    assert free() == 2

@@ -63,6 +63,24 @@ def check_threads(source: str, threads: int | None, allow_oversubscribe: bool = 
                              f"would share them and run slower; give {hint}")
 
 
+def _machine_ticks(stat: Path) -> tuple[int, int]:
+    """Clock ticks since boot of all cores together: (busy, all)."""
+    fields = [int(v) for v in stat.read_text().splitlines()[0].split()[1:9]]  # guest time is inside user already
+    return sum(fields) - fields[3] - fields[4], sum(fields)  # idle and iowait are not busy
+
+
+def _own_ticks(own_stat: Path) -> int:
+    """Clock ticks this process's threads have run (user + system)."""
+    fields = own_stat.read_text().rsplit(")", 1)[1].split()  # the command name before it may hold spaces
+    return int(fields[11]) + int(fields[12])  # proc(5): utime and stime, fields 14 and 15
+
+
+def _cores_left(busy_ticks: float, all_ticks: float) -> int:
+    usable = usable_cores()
+    busy_cores = busy_ticks / max(1.0, all_ticks) * (os.cpu_count() or usable)
+    return max(1, min(usable, round((os.cpu_count() or usable) - busy_cores)))
+
+
 def free_cores(window_s: float = 0.5, stat: Path = Path("/proc/stat"),
                sleep: Callable[[float], None] = time.sleep) -> int:
     """The cores other processes leave idle, measured over `window_s` while this process sleeps; at least 1.
@@ -70,20 +88,47 @@ def free_cores(window_s: float = 0.5, stat: Path = Path("/proc/stat"),
     Two PyTorch threads on a 2-core machine whose other core is taken run far slower than one (measured: 1 img/s
     against 17), since each step waits for the thread that shares its core; on a quiet machine two are faster.
     """
-    usable = usable_cores()
-
-    def idle_and_total() -> tuple[int, int]:
-        fields = [int(v) for v in stat.read_text().splitlines()[0].split()[1:]]
-        return fields[3] + fields[4], sum(fields)  # idle + iowait, all
-
     try:
-        idle_before, total_before = idle_and_total()
+        busy_before, all_before = _machine_ticks(stat)
         sleep(window_s)
-        idle_after, total_after = idle_and_total()
+        busy_after, all_after = _machine_ticks(stat)
     except (OSError, ValueError, IndexError):  # no /proc (not Linux): take every usable core
-        return usable
-    idle_share = (idle_after - idle_before) / max(1, total_after - total_before)
-    return max(1, min(usable, round(idle_share * (os.cpu_count() or usable))))
+        return usable_cores()
+    return _cores_left(busy_after - busy_before, all_after - all_before)
+
+
+class FreeCores:
+    """`free_cores` asked again and again by one job (training, before every epoch): the first answer from a
+    window while this process sleeps, each later one from the time since the answer before, while this process
+    worked, its own ticks left out of the busy ones.
+
+    Two jobs that start an epoch together each sleep through their window while the other sleeps too, both see
+    every core idle and both take every core: two pretraining runs on 2 cores did, and an epoch ran at 2.8 img/s
+    instead of 16. Measured while working, each sees the core the other holds.
+    """
+
+    def __init__(self, window_s: float = 0.5, stat: Path = Path("/proc/stat"),
+                 own_stat: Path = Path("/proc/self/stat"), sleep: Callable[[float], None] = time.sleep) -> None:
+        self.window_s, self.stat, self.own_stat, self.sleep = window_s, stat, own_stat, sleep
+        self._since: tuple[int, int, int] | None = None  # busy, all and own ticks at the last answer
+
+    def _ticks(self) -> tuple[int, int, int] | None:
+        try:
+            return (*_machine_ticks(self.stat), _own_ticks(self.own_stat))
+        except (OSError, ValueError, IndexError):
+            return None
+
+    def __call__(self) -> int:
+        now = self._ticks()
+        if self._since is None or now is None:
+            cores = free_cores(self.window_s, self.stat, self.sleep)
+            now = self._ticks()
+        else:
+            (busy_before, all_before, own_before), (busy_after, all_after, own_after) = self._since, now
+            others = max(0, (busy_after - busy_before) - (own_after - own_before))
+            cores = _cores_left(others, all_after - all_before)
+        self._since = now
+        return cores
 
 
 def check_workers(workers: int) -> int:

@@ -34,6 +34,10 @@ from vinetrain.experiments.few_shot import FewShotSettings, fine_tune, run_data,
 from vinetrain.runtime.predictor import load_model
 from vinetrain.runtime.preprocess import resize_area, to_network_input
 
+# A fine-tune on real frames from a pretrained network: chosen over 2.5e-4..2e-3 by leave-one-out inside the five
+# choice frames (docs/real_rows.md); the synthetic few-shot curve keeps FewShotSettings.pretrained_lr.
+REAL_FRAMES_LR = 2e-3
+
 
 @dataclass
 class RealSite:

@@ -26,7 +26,7 @@ from vinetrain.core.device import resolve_device
 from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import check_outputs, write_csv
 from vinetrain.core.metrics import per_image_scores
-from vinetrain.core.parallel import free_cores, usable_cores
+from vinetrain.core.parallel import FreeCores, usable_cores
 from vinetrain.core.run import RunOptions
 from vinetrain.model.checkpoint import apply_channel_spec, load_checkpoint, restore_model, save_checkpoint
 from vinetrain.model.pretrained import init_weights
@@ -175,15 +175,17 @@ class Trainer:
         self.memory_format = torch.channels_last if self.cfg.channels_last else torch.contiguous_format
         self.loss_fn = LOSSES[self.cfg.loss]
         self.threads: int | None = None
+        self.free_cores = FreeCores()
         if self.cfg.threads:
             torch.set_num_threads(self.cfg.threads)
 
     def _choose_threads(self) -> None:
-        """`threads: 0`: as many threads as the cores free now, decided again before every epoch. Decided once,
-        a few seconds of load from another process when training starts would halve the whole run."""
+        """`threads: 0`: as many threads as the cores other processes leave free, decided again before every
+        epoch. Decided once, a few seconds of load from another process when training starts would halve the
+        whole run."""
         if self.cfg.threads != 0:
             return
-        threads = free_cores()
+        threads = self.free_cores()
         if threads != self.threads:
             self.threads = threads
             torch.set_num_threads(threads)
