@@ -37,10 +37,11 @@ class TrainConfig:
     # MobileNetV3's BatchNorm momentum is 0.01 (Keras' 0.99): fine for fine-tuning, but from scratch with few
     # steps its running statistics lag far behind the weights and validation sees a different network.
     bn_momentum: float | None = setting(None, "BatchNorm momentum (unset: the model's own, 0.01).")
-    ema_epochs: float | None = setting(None, "Time constant, in epochs, of an exponential moving average of the "
-                                       "weights, updated after every step (torchvision's --model-ema): the average "
-                                       "is what is validated, early-stopped on and saved; unset: the weights as "
-                                       "trained.")
+    ema_epochs: float | None = setting(None, "Time constant, in epochs, that an exponential moving average of "
+                                       "the weights, updated after every step (torchvision's --model-ema), grows "
+                                       "to: before, a warm-up keeps it at about a ninth of the steps run, so it "
+                                       "takes over after 9 x ema_epochs epochs. The average is what is validated, "
+                                       "early-stopped on and saved; unset: the weights as trained.")
     augment: bool = setting(True, "Flips, zoom and roll, and wide colour, light and noise changes on training "
                                   "images.")
     seed: int = setting(0, "Seed of the initial weights, shuffling, dropout and augmentation.")

@@ -83,10 +83,12 @@ class PretrainSettings:
     threads: int | None = setting(None, "PyTorch CPU threads (0: the cores free before each epoch; unset: the "
                                   "recipe's).")
     max_minutes: float | None = setting(None, "Wall-clock budget of the training (unset: none).")
-    ema_epochs: float | None = setting(5.0, "Time constant, in epochs, of a moving average of the weights that "
-                                       "is validated and saved instead of them (the train config's ema_epochs; a "
-                                       "sixth of the default epochs, which held real-row IoU steadier over seeds: "
-                                       "docs/real_rows.md; --set ema_epochs=null: none).")
+    ema_epochs: float | None = setting(5.0, "Time constant, in epochs, that a moving average of the weights, "
+                                       "validated and saved instead of them, grows to (the train config's "
+                                       "ema_epochs). Within 30 epochs its warm-up governs for any value of 3.4 or "
+                                       "more: the average spans about the last ninth of the steps run, which "
+                                       "held real-row IoU steadier over seeds (docs/real_rows.md; --set "
+                                       "ema_epochs=null: none).")
     outlines_ignored: bool = setting(True, "Leave out of the loss what a hurried annotator's outline of the "
                                      "canopy adds to the true mask (sky between shoots, gaps between plants, a "
                                      "margin): real rows' labels are such outlines, the world's are exact to the "
