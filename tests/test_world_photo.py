@@ -146,3 +146,30 @@ def test_photo_sites_draw_their_leaf_light_across_the_range():
     gains = [make_world(f"photo-{index}", seed=1, realism="photo").photo.leaf_light for index in range(12)]
     assert all(photo.LEAF_LIGHT[0] <= gain <= photo.LEAF_LIGHT[1] for gain in gains)
     assert max(gains) - min(gains) > 0.5 * (photo.LEAF_LIGHT[1] - photo.LEAF_LIGHT[0])
+
+
+def _canopy_mask(world) -> np.ndarray:
+    return render(world, world.layout.pose_on_midline(20.0), SIZE)[2]
+
+
+def test_leaf_gaps_speckle_the_canopy_and_keep_most_of_its_share():
+    """A heavy weight cuts leaf-sized holes (and fills some clump-sized ones), so canopy and background alternate
+    far more often along the image rows than with the clumps' holes alone, and the canopy keeps most of its share."""
+    base = make_world("leaf-gaps", seed=2, realism="photo", length=60.0)
+
+    def with_gaps(weight: float) -> np.ndarray:
+        return _canopy_mask(dataclasses.replace(base, photo=dataclasses.replace(base.photo, leaf_gaps=weight)))
+
+    clumps, speckled = with_gaps(0.0), with_gaps(2.0)
+
+    def transitions(mask: np.ndarray) -> int:
+        return int((mask[:, 1:] != mask[:, :-1]).sum())
+
+    assert clumps.any() and transitions(speckled) > 1.5 * transitions(clumps)
+    assert 0.5 * clumps.mean() < speckled.mean() < 1.5 * clumps.mean()
+
+
+def test_photo_sites_draw_their_leaf_gaps_across_the_range():
+    weights = [make_world(f"photo-{index}", seed=1, realism="photo").photo.leaf_gaps for index in range(12)]
+    assert all(photo.LEAF_GAPS[0] <= weight <= photo.LEAF_GAPS[1] for weight in weights)
+    assert max(weights) - min(weights) > 0.5 * (photo.LEAF_GAPS[1] - photo.LEAF_GAPS[0])

@@ -54,6 +54,9 @@ BACKLIGHT = (0.8, 1.5)
 # ground below it: sunlit and translucent young leaves in footage are as bright as sunlit grass or brighter, a
 # dense hedge in shade darker. Drawn per site, so that brightness alone cannot tell canopy from ground.
 LEAF_LIGHT = (0.9, 2.2)
+# Young shoots in footage are a speckle of single leaves with sky between them, not walls with clump-sized holes:
+# a leaf-scale noise (5-10 cm) of this per-site weight is added to the clumps' before the density cuts it.
+LEAF_GAPS = (0.0, 2.0)
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,7 @@ class PhotoScene:
     shadow_width: float  # half-width of the body, in image widths
     shadow_reach: float  # how far up the image the shadow reaches, in image heights
     leaf_light: float = 1.0  # gain on the light from the leaves (LEAF_LIGHT); 1: the field level's
+    leaf_gaps: float = 0.0  # weight of the leaf-scale holes (LEAF_GAPS); 0: the clumps' holes alone
 
 
 def photo_camera(rng: np.random.Generator) -> Camera:
@@ -125,7 +129,8 @@ def make_photo(rng: np.random.Generator) -> PhotoScene:
     shadow = rng.random() < 0.5
     return PhotoScene(shadow_strength=float(rng.uniform(0.3, 0.6)) if shadow else 0.0,
                       shadow_centre=float(rng.uniform(-0.5, 0.5)), shadow_width=float(rng.uniform(0.06, 0.14)),
-                      shadow_reach=float(rng.uniform(0.12, 0.35)), leaf_light=float(rng.uniform(*LEAF_LIGHT)))
+                      shadow_reach=float(rng.uniform(0.12, 0.35)), leaf_light=float(rng.uniform(*LEAF_LIGHT)),
+                      leaf_gaps=float(rng.uniform(*LEAF_GAPS)))
 
 
 def carrier_shadow(rgb: np.ndarray, mask: np.ndarray, scene: PhotoScene, pose: Pose) -> np.ndarray:

@@ -344,7 +344,11 @@ def _classify(world: World, layers: _Layers, layer: np.ndarray, z: np.ndarray) -
     tu, tv = _canopy_texel(a, z, row)
     ragged_edge = envelope * (0.8 + 0.4 * sample(tex.leaves, tu * 0.5, tv * 0.5))
     inside = present & (z > leaf_bottom) & (z < leaf_top) & (along < ragged_edge)
-    canopy = inside & (sample(tex.clumps, tu, tv) < plants.density[plant].astype(np.float32)[layer])
+    occupancy = sample(tex.clumps, tu, tv)
+    if world.photo is not None and world.photo.leaf_gaps > 0:
+        # Offset from the shading's reading of the same texture, so holes are not always at the brightest leaves.
+        occupancy = occupancy + np.float32(world.photo.leaf_gaps) * (sample(tex.leaves, tu + 101.0, tv + 57.0) - 0.5)
+    canopy = inside & (occupancy < plants.density[plant].astype(np.float32)[layer])
     trunk = present & (along < style.trunk_half_width) & (z < bottom + 0.1)
     cordon = present & (np.abs(z - bottom) < 0.025) & (along < half_length)
     pole = (layers.pole_gap[layer] < geo.POLE_HALF_WIDTH) & (z < style.pole_height)
