@@ -5,6 +5,8 @@
     optimizer, scheduler, scaler (their state dicts; scheduler and scaler may be None)
     channels (optional): the layer widths of a pruned network, from `channel_spec`; absent for a full one
     val_metrics (optional): validation IoU / pixel accuracy of these weights, e.g. measured after pruning
+    members (optional): N networks of `arch` whose mean probability is the output (model.ensemble), their
+        weights under members.I.; absent for one
     trained_model, average_updates (last.pt of a run with ema_epochs): the weights as trained, which a resumed run
         goes on training, and the moving average's update count; "model" is then that average
 
@@ -26,6 +28,7 @@ from vinetrain.core.errors import VinetrainError
 from vinetrain.core.io import atomic_write_bytes
 from vinetrain.core.model_files import describe_file, is_torch_file
 from vinetrain.model import MODEL_NAMES
+from vinetrain.model.ensemble import MeanOfNetworks
 from vinetrain.model.registry import build_model
 
 FORMAT = "vinetrain-checkpoint-1"
@@ -120,10 +123,15 @@ def apply_channel_spec(model: nn.Module, spec: dict[str, list[int]]) -> nn.Modul
     return model
 
 
+def build_network(arch: str, members: int = 1) -> nn.Module:
+    """A fresh `arch` network, or `members` of them whose mean probability is the output."""
+    return build_model(arch) if members == 1 else MeanOfNetworks([build_model(arch) for _ in range(members)])
+
+
 def restore_model(checkpoint: dict[str, Any], path: str | Path, model: nn.Module | None = None) -> nn.Module:
     """The checkpoint's network with its weights; refuses weights that do not fit the stated architecture."""
     if model is None:
-        model = build_model(checkpoint["arch"])
+        model = build_network(checkpoint["arch"], int(checkpoint.get("members", 1)))
         if checkpoint.get("channels"):
             apply_channel_spec(model, checkpoint["channels"])
     try:
@@ -141,3 +149,17 @@ def load_network(path: str | Path) -> tuple[dict[str, Any], nn.Module, tuple[int
     """(checkpoint, its network in eval mode, its input size (height, width)): what prune and export start from."""
     checkpoint = load_checkpoint(path)
     return checkpoint, restore_model(checkpoint, path).eval(), tuple(checkpoint["input_size"])
+
+
+def mean_of_checkpoints(checkpoints: list[dict[str, Any]]) -> dict[str, Any]:
+    """One checkpoint of the networks of `checkpoints` (one architecture and input size), their mean probability
+    its output; the first's config, data and training record stand for the whole."""
+    first = checkpoints[0]
+    for other in checkpoints[1:]:
+        for key in ("arch", "input_size"):
+            if other[key] != first[key]:
+                raise VinetrainError(f"networks to average differ in {key}: {first[key]!r} and {other[key]!r}")
+    if any(c.get("channels") or c.get("members") for c in checkpoints):
+        raise VinetrainError("networks to average must be whole single networks (not pruned, not averages)")
+    weights = {f"members.{i}.{key}": value for i, c in enumerate(checkpoints) for key, value in c["model"].items()}
+    return {**first, "model": weights, "members": len(checkpoints)}

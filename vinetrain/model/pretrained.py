@@ -115,6 +115,14 @@ def load_backbone(model: nn.Module, state: dict[str, torch.Tensor], source: str)
     return report
 
 
+def pretrained_members(pretrained: str) -> int:
+    """Networks in `pretrained` (a `TrainConfig.pretrained` value): a vinetrain checkpoint's `members`, else 1."""
+    if pretrained in ("none", "imagenet"):
+        return 1
+    state = read_pretrained(pretrained)
+    return int(state.get("members", 1)) if state.get("format") == FORMAT else 1
+
+
 def init_weights(model: nn.Module, arch: str, pretrained: str) -> LoadReport | None:
     """`pretrained` is 'imagenet', 'none', a state-dict file (the backbone) or a vinetrain checkpoint of network
     `arch` (all of it)."""

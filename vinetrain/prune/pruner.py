@@ -184,6 +184,7 @@ def _as_checkpoint(model: nn.Module, source: dict[str, Any], settings: PruneSett
         "epoch": len(rows) if rows else source.get("epoch", 0),
         "metrics": rows if rows else list(source.get("metrics", [])),
         "source_sha256": sha256_of(path),
+        **({"members": source["members"]} if source.get("members") else {}),
     }
     if settings.method == "structured":
         state["channels"] = channel_spec(model)

@@ -28,9 +28,15 @@ from vinetrain.core.io import check_outputs, write_csv
 from vinetrain.core.metrics import per_image_scores
 from vinetrain.core.parallel import FreeCores, usable_cores
 from vinetrain.core.run import RunOptions
-from vinetrain.model.checkpoint import apply_channel_spec, load_checkpoint, restore_model, save_checkpoint
-from vinetrain.model.pretrained import init_weights
-from vinetrain.model.registry import build_model
+from vinetrain.model.checkpoint import (
+    apply_channel_spec,
+    build_network,
+    load_checkpoint,
+    restore_model,
+    save_checkpoint,
+)
+from vinetrain.model.ensemble import backbones
+from vinetrain.model.pretrained import init_weights, pretrained_members
 from vinetrain.train import distributed, report, run_folder
 from vinetrain.train.config import TrainConfig, resolve_config
 from vinetrain.train.data import training_splits
@@ -152,6 +158,9 @@ class Trainer:
         self.train_set, self.val_set, self.input_size = training_splits(data, cfg.augment, cfg.seed)
         self._set_up_compute()
         self.channels = (checkpoint or initial or {}).get("channels")  # a pruned network's widths
+        # Networks whose mean is the output (pretrain's pair): as many as the run resumes, starts from or loads.
+        started = checkpoint or initial
+        self.members = int(started.get("members", 1)) if started else pretrained_members(cfg.pretrained)
         self.model = self._initial_model(fresh=checkpoint is None, initial=initial)
         if checkpoint is None:
             # After the weights loaded: a run that cannot start leaves no folder that blocks the retry.
@@ -196,7 +205,7 @@ class Trainer:
         """The network, seeded; for a new run with its pretrained backbone or the weights of `initial` (a resumed
         one gets its weights later)."""
         torch.manual_seed(self.cfg.seed)  # the initial weights, for runs without pretrained ones
-        model = build_model(self.cfg.model)
+        model = build_network(self.cfg.model, self.members)
         if self.channels:
             apply_channel_spec(model, self.channels)
         if self.cfg.bn_momentum is not None:
@@ -288,8 +297,8 @@ class Trainer:
         """Freeze or thaw the backbone; DDP registers trainable parameters when built, so rebuild it on change."""
         if frozen == self._frozen:
             return
-        for p in self.model.get_submodule("backbone").parameters():
-            p.requires_grad_(not frozen)
+        for backbone in backbones(self.model):
+            backbone.requires_grad_(not frozen)
         self._frozen = frozen
         if self.context.distributed:
             ids = [self.device.index] if self.cuda else None
@@ -316,7 +325,8 @@ class Trainer:
         """Mean training loss over this process's batches, and the number of images this process saw."""
         self.net.train()
         if self._frozen:
-            self.model.get_submodule("backbone").eval()  # frozen BatchNorm keeps its ImageNet statistics
+            for backbone in backbones(self.model):
+                backbone.eval()  # frozen BatchNorm keeps its ImageNet statistics
         loader = self._loader(epoch)
         total, seen = 0.0, 0
         with report.batches(len(loader), f"epoch {epoch + 1}/{self.cfg.epochs}", self.context.is_main) as bar:
@@ -371,6 +381,7 @@ class Trainer:
             "data": str(self.data),
             "input_size": list(self.input_size),
             **({"channels": self.channels} if self.channels else {}),
+            **({"members": self.members} if self.members > 1 else {}),
             "epoch": self.epoch,
             "metrics": list(self.rows),
         }

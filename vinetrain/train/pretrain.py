@@ -4,16 +4,22 @@
     OUT/synth/REALISM-LAYOUT/   `synth`'s drives of the sites of that look and row layout (640x480 unless set)
     OUT/dataset/                the 224x224 data set of every site, built from the TRUE masks (synthetic labels)
     OUT/train.yaml              the resolved training config (the recipe with this job's epochs, threads, budget)
-    OUT/run/                    `train`'s run folder (best.pt, last.pt, metrics.csv, curves.png)
-    OUT/pretrained.pt           best.pt, written last: the file to fine-tune (`train --pretrained OUT/pretrained.pt`)
+    OUT/run/                    `train`'s run folder (best.pt, last.pt, metrics.csv, curves.png): network 1
+    OUT/network-K/              network K (K >= 2, `networks`): synth/, dataset/, train.yaml, run/ as above, of
+                                sites drawn from seed + K - 1
+    OUT/pretrained.pt           the networks' best.pt as one network, their mean probability its output (network
+                                1's best.pt alone with one network), written last: the file to fine-tune
+                                (`train --pretrained OUT/pretrained.pt`)
     OUT/pretrain.json           sites, frame counts, minutes per stage (of the last invocation), best
                                 validation scores
 
 The sites are named `pretrain-NN` and drawn from their name and the seed, so no preset (`grugliasco`, `baone`) is
-among them and those stay unseen; they are spread in turn over every realism x layout pair. Each stage's output is
-complete or absent (staged folders, atomic files), so `--resume` reuses what a stopped job finished and continues
-its training from run/last.pt. Under torchrun every process runs this: the sites' groups are rendered by the
-processes in turn, the first builds the data set, and all of them train together (DistributedDataParallel).
+among them and those stay unseen; they are spread in turn over every realism x layout pair. Network K is what
+`pretrain --networks 1 --seed S` would train, S = seed + K - 1: its own sites, drives and shuffling. Each stage's
+output is complete or absent (staged folders, atomic files), so `--resume` reuses what a stopped job finished and
+continues the training it had started from its last.pt. Under torchrun every process runs this: the sites'
+groups are rendered by the processes in turn, the first builds the data sets, and all of them train together
+(DistributedDataParallel).
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -57,6 +63,9 @@ from vinetrain.train.config import PRETRAIN_SETTINGS_FILE, TrainConfig
 from vinetrain.world.annotator import outline
 from vinetrain.world.field import Realism
 from vinetrain.world.overhead import Layout
+
+if TYPE_CHECKING:
+    from vinetrain.train.loop import TrainResult
 
 SOURCE = "pretrain settings"
 SETTINGS_FILE = PRETRAIN_SETTINGS_FILE
@@ -93,6 +102,9 @@ class PretrainSettings:
                                      "canopy adds to the true mask (sky between shoots, gaps between plants, a "
                                      "margin): real rows' labels are such outlines, the world's are exact to the "
                                      "leaf, so the network is taught neither convention there (docs/real_rows.md).")
+    networks: int = setting(1, "Networks, each trained on sites of its own (seeds seed, seed + 1, ...), whose mean "
+                            "probability is the pretrained network's output. 2: on real rows the mean of two beats "
+                            "either (docs/real_rows.md), at twice the pretraining time and the cost at run time.")
     threshold: float = setting(0.5, "Mask threshold the network is saved with. 0.5, the sigmoid's neutral point, "
                                "rather than the recipe's (the paper's 0.9, for a network run on the domain it was "
                                "trained on): the pretrained network is meant for rows it has not seen, where it "
@@ -103,6 +115,7 @@ class PretrainSettings:
         at_least(SOURCE, "sites", self.sites, 1)
         at_least(SOURCE, "frames", self.frames, 1)
         at_least(SOURCE, "epochs", self.epochs, 1)
+        at_least(SOURCE, "networks", self.networks, 1)
         in_range(SOURCE, "threshold", self.threshold, 0.0, 1.0, low_open=True, high_open=True)
         in_range(SOURCE, "width", self.width, 16, 4096)
         in_range(SOURCE, "height", self.height, 16, 4096)
@@ -159,7 +172,6 @@ def pretrain(out: str | Path, settings: PretrainSettings | None = None, run: Run
     # Here, not at the top: the CLI builds its options from PretrainSettings where torch is not installed.
     from vinetrain.core.device import resolve_device
     from vinetrain.train import distributed
-    from vinetrain.train.loop import train
 
     run = run or RunOptions()
     device, overwrite = run.device, run.overwrite
@@ -177,48 +189,82 @@ def pretrain(out: str | Path, settings: PretrainSettings | None = None, run: Run
     _check_before_rendering(settings)
     context = distributed.setup(resolve_device(device).type)
     try:
-        minutes: dict[str, float] = {}
         if context.is_main and not resume:
             if out.exists():
                 shutil.rmtree(out)  # --overwrite of a pretraining job's folder (check_outputs): nothing old is left
             mark_output(out)
             atomic_write_text(out / SETTINGS_FILE, dump_yaml(settings))
         distributed.barrier(context)
-        hint = f"continue with `vinetrain pretrain --out {out} --resume`"
-        try:
-            sources = _render(out, settings, context, minutes)
-            if context.is_main:
-                if settings.outlines_ignored:
-                    _ignore_outlines(sources)
-                _build(out, sources, settings, minutes)
-                atomic_write_text(out / "train.yaml", dump_yaml(training_config(settings)))
-        except KeyboardInterrupt:
-            if context.is_main:
-                console.print(f"interrupted: the sites rendered so far are kept; {hint}")
-            raise
-        distributed.barrier(context)
-        start = time.perf_counter()
-        run_folder = out / "run"
-        resumed = (run_folder / "last.pt").is_file()  # a resumed job whose training had started
-        result = train(out / "dataset", run_folder,
-                       None if resumed else load_config(TrainConfig, out / "train.yaml"), RunOptions(device),
-                       resume=run_folder if resumed else None, on_interrupt=hint)
-        minutes["train"] = (time.perf_counter() - start) / 60
+        job = _Job(out, settings, context, device)
+        networks = [job.network(index) for index in range(settings.networks)]
         if not context.is_main:
             return PretrainResult(out, out / "pretrained.pt", {})
+        records = [{"epochs": n.epochs, "best_epoch": n.best_epoch, "stopped": n.stopped,
+                    "images_per_s": round(n.images_per_s, 2), "best_val": n.best_metrics} for n in networks]
         summary = {"settings": to_dict(settings), "sites": {f"{r}-{layout}": names for (r, layout), names in
                                                             site_groups(settings).items()},
-                   "frames": len(sources) * settings.frames * len(paper.ORIENTATIONS),
-                   "minutes": minutes, "epochs": result.epochs,
-                   "best_epoch": result.best_epoch, "stopped": result.stopped,
-                   "images_per_s": round(result.images_per_s, 2), "best_val": result.best_metrics}
-        checkpoint = atomic_write_bytes(out / "pretrained.pt", result.best.read_bytes())
+                   "seeds": [settings.seed + index for index in range(settings.networks)],
+                   "frames": job.frames, "minutes": job.minutes,
+                   **records[0],  # network 1's, where one network's are read
+                   **({"networks": records} if len(records) > 1 else {})}
+        checkpoint = _write_pretrained(out / "pretrained.pt", [network.best for network in networks])
         write_json(out / "pretrain.json", summary)
         console.print(f"pretrained network: {checkpoint} (fine-tune it with `vinetrain train --pretrained "
                       f"{checkpoint}`)")
         return PretrainResult(out, checkpoint, summary)
     finally:
         distributed.cleanup(context)
+
+
+class _Job:
+    """The stages of one pretraining job: per network, render its sites, build its data set, train it."""
+
+    def __init__(self, out: Path, settings: PretrainSettings, context: Any, device: str) -> None:
+        self.out, self.settings, self.context, self.device = out, settings, context, device
+        self.minutes: dict[str, float] = {}
+        self.frames = 0  # over all networks' sites
+        self.hint = f"continue with `vinetrain pretrain --out {out} --resume`"
+
+    def network(self, index: int) -> TrainResult:
+        """Network index + 1 (0: the job's own folders), trained on the sites of seed + index."""
+        from vinetrain.train import distributed
+        from vinetrain.train.loop import train
+
+        folder = self.out if index == 0 else self.out / f"network-{index + 1}"
+        settings = dataclasses.replace(self.settings, seed=self.settings.seed + index)
+        label = "" if index == 0 else f"network-{index + 1} "
+        if self.settings.networks > 1:
+            console.print(f"network {index + 1} of {self.settings.networks} (seed {settings.seed}) in {folder}")
+        try:
+            sources = _render(folder, settings, self.context, self.minutes, label)
+            if self.context.is_main:
+                if settings.outlines_ignored:
+                    _ignore_outlines(sources)
+                _build(folder, sources, settings, self.minutes, label)
+                atomic_write_text(folder / "train.yaml", dump_yaml(training_config(settings)))
+        except KeyboardInterrupt:
+            if self.context.is_main:
+                console.print(f"interrupted: the sites rendered so far are kept; {self.hint}")
+            raise
+        self.frames += len(sources) * settings.frames * len(paper.ORIENTATIONS)
+        distributed.barrier(self.context)
+        start = time.perf_counter()
+        run_folder = folder / "run"
+        resumed = (run_folder / "last.pt").is_file()  # a resumed job whose training had started
+        result = train(folder / "dataset", run_folder,
+                       None if resumed else load_config(TrainConfig, folder / "train.yaml"), RunOptions(self.device),
+                       resume=run_folder if resumed else None, on_interrupt=self.hint)
+        self.minutes[f"{label}train"] = (time.perf_counter() - start) / 60
+        return result
+
+
+def _write_pretrained(path: Path, bests: list[Path]) -> Path:
+    """The one network's best.pt as it is, or the networks' as one checkpoint of their mean."""
+    if len(bests) == 1:
+        return atomic_write_bytes(path, bests[0].read_bytes())
+    from vinetrain.model.checkpoint import load_checkpoint, mean_of_checkpoints, save_checkpoint
+
+    return save_checkpoint(path, mean_of_checkpoints([load_checkpoint(best) for best in bests]))
 
 
 def _check_before_rendering(settings: PretrainSettings) -> None:
@@ -234,7 +280,8 @@ def _check_before_rendering(settings: PretrainSettings) -> None:
                              f"sites or frames (at least {needed} frames in all)")
 
 
-def _render(out: Path, settings: PretrainSettings, context: Any, minutes: dict[str, float]) -> list[Path]:
+def _render(out: Path, settings: PretrainSettings, context: Any, minutes: dict[str, float],
+            label: str = "") -> list[Path]:
     """Every site's folder; each process renders the groups whose turn is its rank, skipping finished ones."""
     from vinetrain.train import distributed
 
@@ -250,7 +297,7 @@ def _render(out: Path, settings: PretrainSettings, context: Any, minutes: dict[s
                                   height=settings.height, realism=realism, layout=layout,
                                   # one process of torchrun's per core renders on its own core
                                   workers=0 if context.world_size == 1 else 1), RunOptions(overwrite=True))
-        minutes[f"render {realism}-{layout}"] = (time.perf_counter() - start) / 60
+        minutes[f"{label}render {realism}-{layout}"] = (time.perf_counter() - start) / 60
     distributed.barrier(context)
     return sources
 
@@ -266,11 +313,12 @@ def _ignore_outlines(sources: list[Path]) -> None:
                 write_mask(ignore_path, outline(mask) & ~mask)
 
 
-def _build(out: Path, sources: list[Path], settings: PretrainSettings, minutes: dict[str, float]) -> None:
+def _build(out: Path, sources: list[Path], settings: PretrainSettings, minutes: dict[str, float],
+           label: str = "") -> None:
     if (out / "dataset" / "manifest.csv").is_file():
         return
     start = time.perf_counter()
     console.print(f"building the {paper.INPUT_SIZE}x{paper.INPUT_SIZE} data set of {len(sources)} sites from "
                   "their true masks")
     build_dataset(sources, out / "dataset", DatasetSettings(seed=settings.seed), RunOptions(overwrite=True))
-    minutes["dataset"] = (time.perf_counter() - start) / 60
+    minutes[f"{label}dataset"] = (time.perf_counter() - start) / 60
